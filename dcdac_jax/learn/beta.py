@@ -1,0 +1,175 @@
+"""The adaptive demonstration weight beta (paper section 3, SPEC section 3).
+
+A small controller, jittable end to end, that watches the training goal rate once per
+*reporting window* and sets the weight ``beta`` of the demonstration loss in eq. (7).
+
+Bookkeeping shared by every schedule, on each :func:`beta_update` call with a finite goal rate
+``g``:
+
+* *improvement* means ``g > best + min_delta`` (strict, as Keras' early stopping); then
+  ``best <- g`` and ``since_best <- 0``;
+* otherwise ``since_best <- since_best + 1`` and ``best`` is kept (a gain smaller than
+  ``min_delta`` does not move ``best``, so slow creep cannot postpone the switch forever).
+
+``best`` starts at ``-inf`` so the first finite window is always an improvement. A NaN goal rate
+means no episode ended in the window: ``best`` and ``since_best`` (and hence beta, except under
+the clock-driven ``"linear"`` schedule) are left unchanged. ``steps`` counts every call,
+NaN windows included.
+
+Schedules (``BetaConfig.schedule``):
+
+* ``"fixed"``: ``beta = beta0`` forever (the ablation, Fig. 7; ``beta0 = 0`` is IMPALA).
+* ``"plateau"`` (paper): ``beta = beta0`` until the goal rate has failed to improve by
+  ``min_delta`` for ``patience`` consecutive (valid) updates, then ``beta = 0`` forever.
+* ``"smooth"`` (ours): once ``since_best >= max(1, patience // 2)``, beta is multiplied by
+  ``decay_rate`` on every further non-improving update; an improvement resets ``since_best`` and
+  so *pauses* the decay, but beta never grows back. When beta falls below ``floor`` it becomes
+  0 forever. This phases the demonstrations out gradually instead of in one step.
+* ``"linear"``: ``beta = beta0 * max(0, 1 - steps / horizon)``, i.e. beta0 -> 0 linearly over
+  ``horizon`` controller updates, regardless of the goal rate.
+
+With ``per_worker=True`` every field has shape ``[W]`` and each worker runs its own controller
+on its own goal rate ``[W]`` (a scalar goal rate is broadcast); otherwise the fields are scalars
+and the goal rate must be a scalar (aggregate goals / episodes over workers first, e.g. with
+:func:`goal_rate_from_counts`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+SCHEDULES = ("fixed", "plateau", "smooth", "linear")
+
+
+@dataclasses.dataclass(frozen=True)
+class BetaConfig:
+    """Static (hashable) configuration of the beta controller; see the module docstring.
+
+    Attributes:
+        schedule: one of ``"fixed"``, ``"plateau"``, ``"smooth"``, ``"linear"``.
+        beta0: initial weight, in [0, 1] (paper: 0.1).
+        patience: non-improving updates before the plateau switch (>= 1); ``"smooth"`` starts
+            decaying after ``max(1, patience // 2)``.
+        min_delta: the least goal-rate gain that counts as an improvement (>= 0).
+        decay_rate: ``"smooth"``: factor per non-improving update, in (0, 1].
+        floor: ``"smooth"``: beta below this becomes 0 for good (>= 0).
+        horizon: ``"linear"``: number of updates to reach 0 (>= 1).
+        per_worker: one controller per worker (fields ``[W]``) instead of one global one.
+    """
+
+    schedule: str = "plateau"
+    beta0: float = 0.1
+    patience: int = 10
+    min_delta: float = 0.01
+    decay_rate: float = 0.5
+    floor: float = 1e-3
+    horizon: int = 1000
+    per_worker: bool = False
+
+    def __post_init__(self):
+        if self.schedule not in SCHEDULES:
+            raise ValueError(
+                f"BetaConfig.schedule: unknown schedule {self.schedule!r}; "
+                f"expected one of {SCHEDULES}"
+            )
+        if not (0.0 <= float(self.beta0) <= 1.0):
+            raise ValueError(f"BetaConfig.beta0 must be in [0, 1], got {self.beta0}")
+        if int(self.patience) != self.patience or self.patience < 1:
+            raise ValueError(f"BetaConfig.patience must be an integer >= 1, got {self.patience}")
+        if not (float(self.min_delta) >= 0.0):
+            raise ValueError(f"BetaConfig.min_delta must be >= 0, got {self.min_delta}")
+        if not (0.0 < float(self.decay_rate) <= 1.0):
+            raise ValueError(f"BetaConfig.decay_rate must be in (0, 1], got {self.decay_rate}")
+        if not (float(self.floor) >= 0.0):
+            raise ValueError(f"BetaConfig.floor must be >= 0, got {self.floor}")
+        if int(self.horizon) != self.horizon or self.horizon < 1:
+            raise ValueError(f"BetaConfig.horizon must be an integer >= 1, got {self.horizon}")
+
+
+@struct.dataclass
+class BetaState:
+    """Controller state (scalars, or ``[W]`` with ``per_worker``).
+
+    Attributes:
+        beta: current weight of the demonstration loss (float32).
+        best: best goal rate seen so far (float32, ``-inf`` before the first valid window).
+        since_best: valid reporting windows since the last improvement (int32).
+        steps: number of :func:`beta_update` calls so far (int32).
+    """
+
+    beta: jax.Array
+    best: jax.Array
+    since_best: jax.Array
+    steps: jax.Array
+
+
+def beta_init(cfg: BetaConfig, num_workers: int = 1) -> BetaState:
+    """Initial state: ``beta = beta0``, ``best = -inf``, counters 0 (shape ``[W]`` if per_worker)."""
+    shape = (num_workers,) if cfg.per_worker else ()
+    return BetaState(
+        beta=jnp.full(shape, cfg.beta0, jnp.float32),
+        best=jnp.full(shape, -jnp.inf, jnp.float32),
+        since_best=jnp.zeros(shape, jnp.int32),
+        steps=jnp.zeros(shape, jnp.int32),
+    )
+
+
+def beta_update(cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float) -> BetaState:
+    """Advance the controller by one reporting window with the window's goal rate.
+
+    Args:
+        cfg: static configuration (pass it as a static argument under ``jit``).
+        state: current :class:`BetaState`.
+        goal_rate: goals / episodes over the window; scalar, or ``[W]`` with ``per_worker``.
+            NaN (no episode ended) leaves ``best`` / ``since_best`` / beta unchanged.
+
+    Returns:
+        The new :class:`BetaState`.
+    """
+    g = jnp.asarray(goal_rate, jnp.float32)
+    if cfg.per_worker:
+        g = jnp.broadcast_to(g, state.beta.shape)
+    elif g.ndim != 0:
+        raise ValueError(
+            f"beta_update: per_worker=False expects a scalar goal rate, got shape {g.shape}; "
+            "aggregate over workers first or set BetaConfig(per_worker=True)"
+        )
+
+    valid = jnp.isfinite(g)
+    improved = valid & (g > state.best + cfg.min_delta)
+    stalled = valid & ~improved
+    best = jnp.where(improved, g, state.best)
+    since_best = jnp.where(improved, 0, jnp.where(stalled, state.since_best + 1, state.since_best))
+    since_best = since_best.astype(jnp.int32)
+    steps = state.steps + 1
+    beta = state.beta
+    off = beta <= 0.0  # 0 is absorbing for the adaptive schedules
+
+    if cfg.schedule == "fixed":
+        beta = jnp.full_like(beta, cfg.beta0)
+    elif cfg.schedule == "plateau":
+        beta = jnp.where(off | (since_best >= cfg.patience), 0.0, beta)
+    elif cfg.schedule == "smooth":
+        start = max(1, cfg.patience // 2)
+        decayed = jnp.where(stalled & (since_best >= start), beta * cfg.decay_rate, beta)
+        beta = jnp.where(off | (decayed < cfg.floor), 0.0, decayed)
+    elif cfg.schedule == "linear":
+        frac = jnp.clip(1.0 - steps.astype(jnp.float32) / cfg.horizon, 0.0, 1.0)
+        beta = cfg.beta0 * frac
+    else:  # pragma: no cover - rejected in BetaConfig.__post_init__
+        raise ValueError(f"unknown schedule {cfg.schedule!r}")
+
+    return BetaState(
+        beta=beta.astype(jnp.float32), best=best, since_best=since_best, steps=steps
+    )
+
+
+def goal_rate_from_counts(goals: jax.Array, episodes: jax.Array) -> jax.Array:
+    """``goals / episodes`` over a window, NaN where no episode ended (``episodes == 0``)."""
+    goals = jnp.asarray(goals, jnp.float32)
+    episodes = jnp.asarray(episodes, jnp.float32)
+    return jnp.where(episodes > 0, goals / jnp.maximum(episodes, 1.0), jnp.nan)
