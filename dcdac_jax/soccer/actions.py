@@ -1,0 +1,115 @@
+"""The 12 high-level attacker actions, each executed for one cycle as agent2d would (reference 5).
+
+| id  | name        | with the ball in the kickable area        | without it                     |
+|-----|-------------|--------------------------------------------|--------------------------------|
+| 0-7 | MOVE_k      | dribble: short kick toward direction k     | run toward direction k         |
+| 8   | AUTOPASS    | pass to the best open teammate (5.2)       | nothing (HFO: kick fault)      |
+| 9   | MOVE        | ``Bhv_BasicMove``: intercept if first to the ball, else formation point |
+| 10  | GO_TO_BALL  | ``Body_GoToPoint(ball, 0.25, 100)``                                     |
+| 11  | SHOOT       | kick at 3.0 toward the best goal-mouth target (5.1) | nothing (kick fault)  |
+
+Direction k is the global angle k * 45 degrees in field coordinates (x toward the goal, y as
+rcssserver's y): 0 = +x, 2 = +y, 4 = -x, 6 = -y. Action values outside [0, 11] are clipped
+into range (documented clipping; ``Env.step`` checks shape and dtype).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+
+from dcdac_jax.soccer import skills
+from dcdac_jax.soccer.params import EnvParams, Scenario, unit
+from dcdac_jax.soccer.physics import KICK, NONE, Command, length
+
+NUM_ACTIONS = 12
+AUTOPASS, MOVE, GO_TO_BALL, SHOOT = 8, 9, 10, 11
+ACTION_NAMES = ("MOVE_E", "MOVE_NE", "MOVE_N", "MOVE_NW", "MOVE_W", "MOVE_SW", "MOVE_S", "MOVE_SE",
+                "AUTOPASS", "MOVE", "GO_TO_BALL", "SHOOT")
+KICK_ACTIONS = (AUTOPASS, SHOOT)
+
+
+def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario):
+    """Shared per-lane quantities for attacker decisions (actions and demonstrator).
+
+    Returns a dict: kickable [A], opp_pos/opp_vel [O, 2], opp_valid/is_goalie [O], passer [],
+    shot (target [2], margin, score) and pass (receiver, point [2], speed, margin, score) computed
+    for the attacker nearest the ball (the only one that can usually kick).
+    """
+    a = sc.num_offense
+    pos = state.player_pos[:a]
+    ball = state.ball_pos
+    kickable = length(ball - pos) <= params.kickable_area
+    opp_pos, opp_vel = state.player_pos[a:], state.player_vel[a:]
+    o = sc.num_defense
+    opp_valid = jnp.ones((o,), bool)
+    is_goalie = jnp.arange(o) == 0
+    passer = jnp.argmin(length(ball - pos))
+    shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
+    mate_valid = jnp.arange(a) != passer
+    pas = skills.pass_target(ball, pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params)
+    return dict(kickable=kickable, opp_pos=opp_pos, opp_vel=opp_vel, opp_valid=opp_valid, is_goalie=is_goalie,
+                passer=passer, shot=shot, pass_=pas, att_cyc=icpt_cyc[:a])
+
+
+def formation_targets(state, params: EnvParams, sc: Scenario):
+    """Attackers' agent2d formation points [A, 2], x capped at max(offside line, ball x) - 1."""
+    a = sc.num_offense
+    form = skills.formation_point(jnp.asarray(sc.offense_unums), state.ball_pos, True, params)
+    line = skills.offside_line(state.player_pos[a:], jnp.ones((sc.num_defense,), bool), params)
+    cap = jnp.maximum(line, state.ball_pos[0]) - 1.0
+    return form.at[:, 0].set(jnp.minimum(form[:, 0], cap))
+
+
+def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams, sc: Scenario):
+    """Low-level commands [A] for high-level actions [A] int32; also the kick-fault mask [A]."""
+    a = sc.num_offense
+    k = jnp.clip(actions.astype(jnp.int32), 0, NUM_ACTIONS - 1)
+    pos, vel = state.player_pos[:a], state.player_vel[:a]
+    body, effort = state.player_body[:a], state.effort[:a]
+    ball, ball_vel = state.ball_pos, state.ball_vel
+    kickable = ctx["kickable"]
+    full = jnp.full((a,), params.max_power)
+
+    direction = (k % 8).astype(jnp.float32) * (math.pi / 4)
+    run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
+    drib_want = skills.dribble_velocity(pos, vel, ball, direction, params)
+    drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)
+
+    _, p_point, p_speed, _, p_score = ctx["pass_"]
+    has_mate = jnp.isfinite(p_score)
+    p_dir = p_point - ball
+    pass_want = p_speed * p_dir / jnp.maximum(length(p_dir), 1e-6)
+    pas = skills.kick_to_velocity(pos, body, ball, ball_vel, pass_want, params)
+
+    s_target = ctx["shot"][0]
+    s_dir = s_target - ball
+    shot_want = params.ball_speed_max * s_dir / jnp.maximum(length(s_dir), 1e-6)
+    shot = skills.kick_to_velocity(pos, body, ball, ball_vel, shot_want, params)
+
+    # MOVE (Bhv_BasicMove): intercept if nobody can kick and self is first (or within 3 cycles)
+    mate_kick = jnp.any(kickable)
+    first = icpt_cyc[:a] <= jnp.min(icpt_cyc[:a])
+    go_icpt = (~mate_kick) & (first | (icpt_cyc[:a] <= 3.0))
+    form = formation_targets(state, params, sc)
+    m_target = jnp.where(go_icpt[:, None], icpt_pts[:a], form)
+    m_thr = jnp.where(go_icpt, 0.3, jnp.maximum(1.0, 0.1 * length(ball - pos)))
+    basic = skills.go_to_point(pos, vel, body, effort, m_target, m_thr, full, params)
+    to_ball = skills.go_to_point(pos, vel, body, effort, jnp.broadcast_to(ball, pos.shape), 0.25, full, params)
+
+    # option index per attacker: 0 run, 1 dribble, 2 pass, 3 shoot, 4 basic move, 5 to ball, 6 noop
+    can_pass = kickable & has_mate
+    opt = jnp.select(
+        [k < 8, k == AUTOPASS, k == MOVE, k == GO_TO_BALL],
+        [jnp.where(kickable, 1, 0), jnp.where(can_pass, 2, 6), jnp.full_like(k, 4), jnp.full_like(k, 5)],
+        jnp.where(kickable, 3, 6),
+    )
+    zeros = jnp.zeros((a,))
+    kick = jnp.full((a,), KICK, jnp.int32)
+    kinds = jnp.stack([run[0], kick, kick, kick, basic[0], to_ball[0], jnp.full((a,), NONE, jnp.int32)])
+    powers = jnp.stack([run[1], drib[0], pas[0], shot[0], basic[1], to_ball[1], zeros])
+    dirs = jnp.stack([run[2], drib[1], pas[1], shot[1], basic[2], to_ball[2], zeros])
+    pick = lambda x: jnp.take_along_axis(x, opt[None, :], axis=0)[0]
+    kick_fault = ((k == AUTOPASS) | (k == SHOOT)) & (opt == 6)
+    return Command(pick(kinds).astype(jnp.int32), pick(powers), pick(dirs)), kick_fault

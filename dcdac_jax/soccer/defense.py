@@ -1,0 +1,105 @@
+"""Scripted agent2d-like defense: field defenders and the goalkeeper (reference 6.2-6.5).
+
+Field defenders: with the ball in the kickable area, hold it (a small kick that keeps it at the
+feet, facing away from goal: the HFO referee ends the trial after ``turnover_cycles`` cycles of
+control); else the defender fastest to the ball intercepts it when it is not more than
+``intercept_slack`` cycles slower than the fastest attacker (or reaches it within 3 cycles);
+the others mark the attacker nearest their formation point (within ``mark_radius``) or hold
+their agent2d formation point. Goalkeeper: chase when its intercept point lies inside the
+penalty box (shrunk 1 m) and it is not more than ``goalie_chase_slack`` cycles slower than the
+attackers, or when a shot is heading into the goal; otherwise stand on the line x = 49.8 where
+the line from (59.5, 0) to the ball crosses it (``Bhv_GoalieBasicMove``).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from dcdac_jax.soccer import skills
+from dcdac_jax.soccer.params import EnvParams, Scenario
+from dcdac_jax.soccer.physics import KICK, NONE, Command, length
+
+
+def goalie_position(ball_pos, params: EnvParams):
+    """``Bhv_GoalieBasicMove`` target for a ball at ``ball_pos`` [2] (global frame)."""
+    gx = params.pitch_half_length
+    back_x = gx + 7.0  # virtual point 7 m behind the goal centre
+    line_x = params.goalie_line_x
+    y = ball_pos[1] * (back_x - line_x) / jnp.maximum(back_x - ball_pos[0], 1.0)
+    lim = params.goal_half_width - 0.5
+    y = jnp.clip(y, -lim, lim)
+    near_line = (ball_pos[0] > gx - 8.0) & (jnp.abs(ball_pos[1]) > params.goal_half_width + 2.0)
+    y = jnp.where(near_line, jnp.sign(ball_pos[1]) * (params.goal_half_width - 0.1), y)
+    return jnp.stack([jnp.float32(line_x) + 0.0 * y, y])
+
+
+def shot_on_goal(ball_pos, ball_vel, params: EnvParams):
+    """True when the free-rolling ball will cross the goal line inside the mouth (+0.5 m)."""
+    gx = params.pitch_half_length
+    end_x = ball_pos[0] + ball_vel[0] / (1.0 - params.ball_decay)
+    vx = jnp.where(jnp.abs(ball_vel[0]) > 1e-6, ball_vel[0], 1e-6)
+    y_cross = ball_pos[1] + ball_vel[1] / vx * (gx - ball_pos[0])
+    return (ball_vel[0] > 0.1) & (end_x >= gx) & (jnp.abs(y_cross) <= params.goal_half_width + 0.5)
+
+
+def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario) -> Command:
+    """Commands for the defense players (goalie first) [D] of one lane.
+
+    ``icpt_pts`` [P, 2] / ``icpt_cyc`` [P]: every player's intercept point and time
+    (``skills.intercept_all``), shared with the attackers' actions.
+    """
+    a, d = sc.num_offense, sc.num_defense
+    if d == 0:
+        return Command.noop(0)
+    pos, vel = state.player_pos[a:], state.player_vel[a:]
+    body, effort = state.player_body[a:], state.effort[a:]
+    ball = state.ball_pos
+    idx = jnp.arange(d)
+    field = idx > 0
+    att_best = jnp.min(icpt_cyc[:a])
+    d_cyc = icpt_cyc[a:]
+
+    # --- field defenders: the fastest one intercepts
+    fastest = jnp.argmin(jnp.where(field, d_cyc, jnp.inf))
+    chase = field & (idx == fastest) & ((d_cyc <= att_best + params.intercept_slack) | (d_cyc <= 3.0))
+
+    # --- marking / formation for the rest
+    form = skills.formation_point(jnp.asarray(sc.defense_unums), ball, False, params)  # [D, 2]
+    att_pos = state.player_pos[:a]
+    carrier = jnp.argmin(icpt_cyc[:a])
+    markable = jnp.arange(a) != carrier
+    dist_fa = length(form[:, None, :] - att_pos[None, :, :])  # [D, A]
+    dist_fa = jnp.where(markable[None, :], dist_fa, jnp.inf)
+    mark_i = jnp.argmin(dist_fa, axis=1)
+    do_mark = jnp.min(dist_fa, axis=1) <= params.mark_radius
+    marked = att_pos[mark_i]
+    mark_pt = marked + 0.1 * (ball - marked)
+    hold_pt = jnp.where(do_mark[:, None], mark_pt, form)
+
+    # --- goalkeeper
+    g_pt = icpt_pts[a]
+    in_box = (g_pt[0] >= params.penalty_area_x + 1.0) & (jnp.abs(g_pt[1]) <= params.penalty_area_half_width - 1.0)
+    g_chase = (in_box & (d_cyc[0] <= att_best + params.goalie_chase_slack)) | shot_on_goal(ball, state.ball_vel, params)
+    g_home = goalie_position(skills.ball_path(ball, state.ball_vel, params, 3)[-1], params)
+
+    target = jnp.where(chase[:, None], icpt_pts[a:], hold_pt)
+    target = target.at[0].set(jnp.where(g_chase, g_pt, g_home))
+    chasing = chase.at[0].set(g_chase)
+    dist_ball = length(ball - pos)
+    thr = jnp.where(chasing, 0.3, jnp.maximum(1.0, 0.1 * dist_ball))
+    thr = thr.at[0].set(jnp.where(g_chase, 0.3, 0.5))
+    kind, power, direction = skills.go_to_point(pos, vel, body, effort, target, thr, params.defense_dash_power, params)
+    # arrived: face the ball
+    fk, fp, fd = skills.face_point(pos, body, ball)
+    arrived = kind == NONE
+    kind, power, direction = jnp.where(arrived, fk, kind), jnp.where(arrived, fp, power), jnp.where(arrived, fd, direction)
+
+    # --- with the ball: hold it at the feet, on the side away from the goal
+    away = jnp.arctan2(jnp.sign(pos[:, 1] + 1e-3), -1.0)
+    want = skills.dribble_velocity(pos, vel, ball, away, params, ahead=0.5)
+    kp, kd = skills.kick_to_velocity(pos, body, ball, state.ball_vel, want, params)
+    kickable = dist_ball <= params.kickable_area
+    kind = jnp.where(kickable, KICK, kind).astype(jnp.int32)
+    power = jnp.where(kickable, kp, power)
+    direction = jnp.where(kickable, kd, direction)
+    return Command(kind, power, direction)

@@ -1,0 +1,156 @@
+"""Half-field offense environment: ``make_env``, ``reset``, ``step`` with auto-reset.
+
+One lane per call; vmap over lanes (``jax.vmap(env.step, in_axes=(0, 0, 0, None))``).
+One ``step`` = one rcssserver cycle: attackers' high-level actions and the scripted defense
+become low-level commands, physics moves the world, the HFO referee decides, observations and
+rewards are computed, and a finished episode is replaced by a fresh one (the terminal
+observation is kept in ``info["final_obs"]``). rcssserver simulates one more cycle after an
+ending before it resets the field; here the reset is immediate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dcdac_jax.soccer import skills
+from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands
+from dcdac_jax.soccer.defense import defense_commands
+from dcdac_jax.soccer.observe import observe
+from dcdac_jax.soccer.params import START_OFFSETS, EnvParams, Scenario, deterministic, parse_scenario
+from dcdac_jax.soccer.physics import concat_commands, simulate
+from dcdac_jax.soccer.referee import analyse
+from dcdac_jax.soccer.reward import shaped_reward, shaping_features
+from dcdac_jax.soccer.state import EnvState, zeros_like_players
+
+
+def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -> EnvState:
+    """HFO's ``resetField`` (reference 1.4): ball, attackers at shuffled offsets, defense."""
+    a, d, p = sc.num_offense, sc.num_defense, sc.num_players
+    k_u, k_perm = jax.random.split(key)
+    u = jax.random.uniform(k_u, (2 + 2 * a + 2 * max(d - 1, 0) + p,))
+    ball = jnp.stack([
+        params.ball_x_min + (params.ball_x_max - params.ball_x_min) * u[0],
+        params.ball_y_max * (2.0 * u[1] - 1.0),
+    ])
+    offsets = jnp.asarray(np.array(START_OFFSETS, np.float32))[jax.random.permutation(k_perm, len(START_OFFSETS))[:a]]
+    ua = u[2 : 2 + 2 * a].reshape(a, 2)
+    att = ball + params.offense_offset_scale * (ua + offsets)
+    att = jnp.stack([jnp.clip(att[:, 0], -0.1, params.pitch_half_length), jnp.clip(att[:, 1], -27.2, 27.2)], axis=-1)
+    parts = [att]
+    if d > 0:
+        parts.append(jnp.array([[params.pitch_half_length, 0.0]]))
+    if d > 1:
+        ud = u[2 + 2 * a : 2 + 2 * a + 2 * (d - 1)].reshape(d - 1, 2)
+        parts.append(jnp.stack([
+            params.defender_x_min + (params.pitch_half_length - params.defender_x_min) * ud[:, 0],
+            params.ball_y_max * (2.0 * ud[:, 1] - 1.0),
+        ], axis=-1))
+    pos = jnp.concatenate(parts, axis=0)
+    if body is None:
+        body = math.pi * (2.0 * u[-p:] - 1.0)
+    full = jnp.ones((p,), jnp.float32)
+    state = EnvState(
+        ball_pos=ball, ball_vel=jnp.zeros(2), player_pos=pos, player_vel=jnp.zeros((p, 2)), player_body=body,
+        stamina=full * params.stamina_max, effort=full, recovery=full, capacity=full * params.stamina_capacity,
+        prev_ball_pos=ball, prev_ball_prox=jnp.zeros((a,)), prev_kickable=-jnp.ones((a,)),
+        prev_ball_goal=jnp.float32(0.0), episode=jnp.int32(0) if episode is None else episode,
+        **zeros_like_players(p, a),
+    )
+    prox, kickable, ball_goal = shaping_features(state, params, sc)
+    return state.replace(prev_ball_prox=prox, prev_kickable=kickable, prev_ball_goal=ball_goal)
+
+
+@dataclasses.dataclass(frozen=True)
+class Env:
+    """A half-field-offense scenario. Static: sizes; dynamic: ``EnvParams`` passed to each call."""
+
+    scenario: Scenario
+    default_params: EnvParams
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def num_agents(self) -> int:
+        return self.scenario.num_offense
+
+    @property
+    def num_players(self) -> int:
+        return self.scenario.num_players
+
+    @property
+    def obs_dim(self) -> int:
+        return self.scenario.obs_dim
+
+    @property
+    def num_actions(self) -> int:
+        return NUM_ACTIONS
+
+    def reset(self, key, params: EnvParams | None = None):
+        """-> (obs [A, obs_dim] float32, state)."""
+        params = self.default_params if params is None else params
+        state = reset_state(key, params, self.scenario)
+        return observe(state, params, self.scenario), state
+
+    def _check_actions(self, actions):
+        actions = jnp.asarray(actions)
+        if actions.shape != (self.num_agents,):
+            raise ValueError(
+                f"{self.name}: actions must have shape ({self.num_agents},) (one per attacker, per lane; "
+                f"vmap over lanes), got {actions.shape}"
+            )
+        if not jnp.issubdtype(actions.dtype, jnp.integer):
+            raise TypeError(f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got dtype {actions.dtype}")
+        return actions
+
+    def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
+        """-> (obs, state, reward [A], terminated [], truncated [], info).
+
+        ``actions`` int32 [A]; values outside [0, 11] are clipped into range. ``info``:
+        ``outcome`` int32 (0 IN_PLAY ... 4 OUT_OF_TIME), ``final_obs`` [A, obs_dim] (the
+        observation before any auto-reset), ``episode_length`` int32 (cycles of the episode that
+        just ended, else the cycles so far), ``kick_fault`` [A] bool (a kick action without the ball).
+        """
+        params = self.default_params if params is None else params
+        actions = self._check_actions(actions)
+        sc = self.scenario
+        k_phys, k_reset = jax.random.split(key)
+        icpt_pts, icpt_cyc = skills.intercept_all(state, params)
+        ctx = attack_context(state, icpt_cyc, params, sc)
+        att_cmd, kick_fault = attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params, sc)
+        def_cmd = defense_commands(state, icpt_pts, icpt_cyc, params, sc)
+        nxt = simulate(state, concat_commands(att_cmd, def_cmd), k_phys, params)
+        nxt = nxt.replace(time=nxt.time + 1)
+        nxt, outcome, terminated, truncated = analyse(nxt, params, sc)
+        done = terminated | truncated
+        reward, nxt = shaped_reward(nxt, outcome, done, params, sc)
+        obs = observe(nxt, params, sc)
+        fresh = reset_state(k_reset, params, sc, body=nxt.player_body, episode=nxt.episode + 1)
+        out = jax.tree.map(lambda f, s: jnp.where(done, f, s), fresh, nxt)
+        obs_out = jnp.where(done, observe(fresh, params, sc), obs)
+        info = {"outcome": outcome, "final_obs": obs, "episode_length": nxt.time, "kick_fault": kick_fault}
+        return obs_out, out, reward, terminated, truncated, info
+
+
+def make_env(name: str = "2v2", *, deterministic_mode: bool = False, **overrides) -> Env:
+    """Build a scenario (``"1v0"``, ``"1v1"``, ``"2v2"``, ``"2v5"``, ``"4v5"`` or ``"<n>v<m>"``).
+
+    ``overrides`` replace ``EnvParams`` fields (e.g. ``max_trial_time=200``,
+    ``sparse_reward=True``); ``deterministic_mode=True`` zeroes the rcssserver noise
+    (HFO's ``--deterministic``).
+    """
+    sc = parse_scenario(name)
+    fields = {f.name for f in dataclasses.fields(EnvParams)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise TypeError(f"make_env({name!r}): unknown EnvParams field(s) {unknown}; known: {sorted(fields)}")
+    params = EnvParams(**overrides)
+    if deterministic_mode:
+        params = deterministic(params)
+    return Env(sc, params)

@@ -1,0 +1,175 @@
+"""Simulator constants (rcssserver 15.2.2 / HFO defaults) and scenario presets.
+
+Every number carries the rcssserver parameter name (``SRV:src/serverparam.cpp``) or the HFO
+flag it comes from; see ``shared/reference/hfo-rcssserver.md`` for sources. Units: metres,
+cycles (100 ms), m/cycle, degrees where rcssserver's protocol uses degrees.
+
+``EnvParams`` is a pytree (``flax.struct.dataclass``): every field may be changed per call or
+vmapped over. ``Scenario`` is static (array sizes depend on it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+from flax import struct
+
+# Roster orders (HFO:bin/Teams.py, bin/Trainer.py): offense 11, 7, 8, 9, 10, ...;
+# defense 1 (goalie), 2, 3, 4, 5, 6, 7, 8, 11, 9, 10.
+OFFENSE_UNUMS = (11, 7, 8, 9, 10, 6, 3, 2, 4, 5)
+DEFENSE_UNUMS = (1, 2, 3, 4, 5, 6, 7, 8, 11, 9, 10)
+
+# HFO's shuffled attacker offset list (HFORef::resetField), in units of 0.1 pitch length.
+START_OFFSETS = ((-1, -1), (-1, 1), (1, 1), (1, -1), (0, 2), (0, -2), (-2, -2), (-2, 2), (2, 2), (2, -2))
+
+
+@struct.dataclass
+class EnvParams:
+    """All simulator constants. Defaults are rcssserver 15.2.2 / HFO values."""
+
+    # --- field (SRV serverparam.cpp, HFO feature_extractor.cpp) ---
+    pitch_half_length: float = 52.5
+    pitch_half_width: float = 34.0
+    goal_half_width: float = 7.01  # goal_width 14.02 / 2
+    goal_post_radius: float = 0.06
+    penalty_area_x: float = 36.0  # 52.5 - penalty_area_length 16.5
+    penalty_area_half_width: float = 20.16
+    max_hfo_dist: float = 85.91  # sqrt(52.5^2 + 68^2), HFO feature normaliser
+    # --- objects ---
+    ball_size: float = 0.085
+    ball_decay: float = 0.94
+    ball_rand: float = 0.05
+    ball_speed_max: float = 3.0
+    ball_accel_max: float = 2.7
+    player_size: float = 0.3
+    player_decay: float = 0.4
+    player_rand: float = 0.1
+    player_speed_max: float = 1.05
+    player_accel_max: float = 1.0
+    kickable_margin: float = 0.7
+    # --- commands ---
+    kick_power_rate: float = 0.027
+    dash_power_rate: float = 0.006
+    max_power: float = 100.0
+    kick_rand: float = 0.1
+    inertia_moment: float = 5.0
+    dash_angle_step: float = 45.0  # degrees (UPS 19.0 uses 1)
+    side_dash_rate: float = 0.4
+    back_dash_rate: float = 0.6
+    # --- stamina (SRV player.cpp updateStamina) ---
+    stamina_max: float = 8000.0
+    stamina_inc_max: float = 45.0
+    extra_stamina: float = 50.0
+    stamina_capacity: float = 130600.0
+    recover_dec_thr: float = 0.3
+    recover_dec: float = 0.002
+    recover_min: float = 0.5
+    effort_dec_thr: float = 0.3
+    effort_dec: float = 0.005
+    effort_min: float = 0.6
+    effort_inc_thr: float = 0.6
+    effort_inc: float = 0.01
+    # --- goalie (catchable_area_l 1.2 / w 1.0 -> 1.3 reach; agent2d catches below 1.3 - 0.05) ---
+    catch_dist: float = 1.25
+    # --- HFO referee (HFO:bin/HFO, dqn-hfo uses --frames-per-trial 500) ---
+    max_untouched_time: int = 100
+    max_trial_time: int = 500
+    turnover_cycles: int = 2
+    # --- episode start (HFO --ball-x-min 0 --ball-x-max 0.2 --ball-y-min -0.8 --ball-y-max 0.8) ---
+    ball_x_min: float = 0.0
+    ball_x_max: float = 10.5
+    ball_y_max: float = 27.2
+    offense_offset_scale: float = 10.5  # 0.1 * pitch length
+    defender_x_min: float = 42.0
+    # --- reward (Hausknecht & Stone 2016, dqn-hfo HFOGameState) ---
+    sparse_reward: bool = False
+    reward_kickable_bonus: float = 1.0
+    reward_ball_goal: float = 3.0
+    reward_goal_scorer: float = 5.0
+    reward_goal_teammate: float = 1.0
+    # --- scripted defense (agent2d-like; the calibration knobs of issue 3) ---
+    defense_dash_power: float = 100.0
+    intercept_slack: float = 2.0  # a defender chases if not more than this many cycles slower
+    mark_radius: float = 12.0  # a defender marks an attacker this close to its formation point
+    goalie_chase_slack: float = 2.0
+    goalie_line_x: float = 49.8  # 52.5 - 2.7 (bhv_goalie_basic_move)
+
+    @property
+    def kickable_area(self):
+        """player_size + kickable_margin + ball_size = 1.085."""
+        return self.player_size + self.kickable_margin + self.ball_size
+
+
+def deterministic(params: EnvParams) -> EnvParams:
+    """HFO's ``--deterministic``: player_rand = ball_rand = kick_rand = 0."""
+    return params.replace(player_rand=0.0, ball_rand=0.0, kick_rand=0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """Static team sizes. ``num_defense`` counts the goalkeeper (paper naming)."""
+
+    name: str
+    num_offense: int
+    num_defense: int
+
+    def __post_init__(self):
+        if not 1 <= self.num_offense <= 10:
+            raise ValueError(f"scenario {self.name!r}: num_offense must be in [1, 10], got {self.num_offense}")
+        if not 0 <= self.num_defense <= 11:
+            raise ValueError(f"scenario {self.name!r}: num_defense must be in [0, 11], got {self.num_defense}")
+
+    @property
+    def num_players(self) -> int:
+        return self.num_offense + self.num_defense
+
+    @property
+    def has_goalie(self) -> bool:
+        return self.num_defense >= 1
+
+    @property
+    def offense_unums(self) -> tuple[int, ...]:
+        return OFFENSE_UNUMS[: self.num_offense]
+
+    @property
+    def defense_unums(self) -> tuple[int, ...]:
+        return DEFENSE_UNUMS[: self.num_defense]
+
+    @property
+    def obs_dim(self) -> int:
+        """HFO low-level features without the last-action flag: 58 + 9 (T + O)."""
+        return 58 + 9 * ((self.num_offense - 1) + self.num_defense)
+
+
+SCENARIOS = {
+    "1v0": Scenario("1v0", 1, 0),
+    "1v1": Scenario("1v1", 1, 1),
+    "2v2": Scenario("2v2", 2, 2),
+    "2v5": Scenario("2v5", 2, 5),
+    "4v5": Scenario("4v5", 4, 5),
+}
+
+
+def parse_scenario(name: str) -> Scenario:
+    """``"<offense>v<defense>"`` (defense counts the goalkeeper), e.g. ``"2v2"``, ``"3v4"``."""
+    if not isinstance(name, str):
+        raise TypeError(f"scenario name must be a string like '2v2', got {type(name).__name__}")
+    if name in SCENARIOS:
+        return SCENARIOS[name]
+    parts = name.lower().split("v")
+    if len(parts) == 2 and all(p.isdigit() for p in parts):
+        return Scenario(name, int(parts[0]), int(parts[1]))
+    raise ValueError(
+        f"unknown scenario {name!r}: expected one of {sorted(SCENARIOS)} or '<offense>v<defense>' "
+        "such as '3v3' (defense counts the goalkeeper)"
+    )
+
+
+DEG = math.pi / 180.0
+
+
+def unit(angle):
+    """Unit vector [..., 2] for angles [...] in radians."""
+    return jnp.stack([jnp.cos(angle), jnp.sin(angle)], axis=-1)

@@ -1,0 +1,262 @@
+"""agent2d-like skills shared by the defense, the attackers' high-level actions and the demonstrator.
+
+Each skill is written once here: go to a point (``Body_GoToPoint``), the intercept point on the
+decaying ball path (``Body_Intercept``), kicking the ball to a wanted velocity (one cycle of
+``Body_SmartKick``), the shot course (``ShootGenerator``, reference 5.1), the pass course
+(``Bhv_ForcePass``, 5.2), the dribble kick (5.3) and the agent2d formation point (6.3).
+Shapes are per lane; functions broadcast over leading player axes where noted.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dcdac_jax.soccer.params import EnvParams, unit
+from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, angle_of, kick_efficiency, length, norm_angle
+
+PI = math.pi
+INTERCEPT_HORIZON = 30  # cycles of the ball path searched by ``intercept`` (0.94**30 = 0.16)
+PATH_SAMPLES = 6  # points sampled on a shot/pass course by ``course_margin``
+SHOT_TARGETS = 7  # candidate targets on the goal mouth (agent2d: 25)
+NEVER = 1e3  # "cycles" for a point the ball never reaches
+
+
+# ----------------------------------------------------------------------------- moving
+def go_to_point(pos, vel, body, effort, target, dist_thr, max_power, params: EnvParams):
+    """``Body_GoToPoint``: turn toward the target, else dash forward with the power needed.
+
+    Shapes: pos, vel, target [..., 2]; body, effort, dist_thr, max_power [...] (broadcast).
+    Uses the player's inertia end point pos + vel / (1 - player_decay). Within dist_thr: no-op.
+    Returns (kind, power, direction) arrays [...].
+    """
+    inertia = pos + vel / (1.0 - params.player_decay)
+    rel = target - inertia
+    dist = length(rel)
+    diff = norm_angle(angle_of(rel) - body)
+    angle_thr = jnp.maximum(15.0 * PI / 180.0, jnp.arcsin(jnp.clip(dist_thr / jnp.maximum(dist, 1e-6), 0.0, 1.0)))
+    need_turn = jnp.abs(diff) > angle_thr
+    speed = length(vel)
+    moment = jnp.clip(diff * (1.0 + params.inertia_moment * speed), -PI, PI)
+    forward = jnp.sum(vel * unit(body), axis=-1)
+    want_accel = jnp.clip(jnp.minimum(dist, params.player_speed_max) - forward, 0.0, params.player_accel_max)
+    power = jnp.minimum(max_power, want_accel / (jnp.maximum(effort, 1e-3) * params.dash_power_rate))
+    arrived = dist < dist_thr
+    kind = jnp.where(arrived, NONE, jnp.where(need_turn, TURN, DASH)).astype(jnp.int32)
+    power = jnp.where(need_turn, moment, power)
+    return kind, jnp.where(arrived, 0.0, power), jnp.zeros_like(power)
+
+
+def face_point(pos, body, target):
+    """Turn toward a point: (kind, power=moment, direction) for a player at rest-ish."""
+    diff = norm_angle(angle_of(target - pos) - body)
+    kind = jnp.where(jnp.abs(diff) > 10.0 * PI / 180.0, TURN, NONE).astype(jnp.int32)
+    return kind, diff, jnp.zeros_like(diff)
+
+
+def ball_path(ball_pos, ball_vel, params: EnvParams, horizon: int = INTERCEPT_HORIZON):
+    """Ball positions after 1..horizon cycles of free motion: [horizon, 2]."""
+    t = jnp.arange(1, horizon + 1, dtype=jnp.float32)
+    travel = (1.0 - params.ball_decay**t) / (1.0 - params.ball_decay)
+    return ball_pos + travel[:, None] * ball_vel
+
+
+def reach_cycles(pos, vel, body, points, radius, params: EnvParams):
+    """Cycles a player needs to get within ``radius`` of each point (agent2d-style estimate).
+
+    pos, vel [2], body [], points [N, 2], radius [] or [N]. One turn cycle is added when the
+    point lies more than 30 degrees off the body; running speed is 1.0 m/cycle (full dash).
+    """
+    start = pos + vel
+    rel = points - start
+    dist = jnp.maximum(0.0, length(rel) - radius)
+    off = jnp.abs(norm_angle(angle_of(rel) - body)) > 30.0 * PI / 180.0
+    run_speed = params.dash_power_rate * params.max_power / (1.0 - params.player_decay)  # 1.0 m/cycle
+    return dist / run_speed + jnp.where(off & (dist > 0), 1.0, 0.0)
+
+
+def intercept(pos, vel, body, ball_pos, ball_vel, params: EnvParams):
+    """``Body_Intercept``: the first point of the ball's decaying path the player can reach.
+
+    Per player: pos, vel [2], body []. Returns (point [2], cycles []), where cycles is the ball
+    time of that point (or the last searched point's reach time when none is reachable in time).
+    """
+    path = ball_path(ball_pos, ball_vel, params)
+    need = reach_cycles(pos, vel, body, path, params.kickable_area * 0.8, params)
+    t = jnp.arange(1, INTERCEPT_HORIZON + 1, dtype=jnp.float32)
+    ok = need <= t
+    # also count "already kickable" as reachable at once
+    first = jnp.argmax(ok)
+    any_ok = jnp.any(ok)
+    point = jnp.where(any_ok, path[first], path[-1])
+    cycles = jnp.where(any_ok, t[first], need[-1])
+    kickable_now = length(ball_pos - pos) <= params.kickable_area
+    point = jnp.where(kickable_now, ball_pos, point)
+    cycles = jnp.where(kickable_now, 0.0, cycles)
+    return point, cycles
+
+
+def intercept_all(state, params: EnvParams):
+    """``intercept`` for every player of a lane: (points [P, 2], cycles [P])."""
+    return jax.vmap(intercept, in_axes=(0, 0, 0, None, None, None))(
+        state.player_pos, state.player_vel, state.player_body, state.ball_pos, state.ball_vel, params
+    )
+
+
+# ----------------------------------------------------------------------------- kicking
+def kick_to_velocity(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvParams):
+    """One cycle of ``Body_SmartKick``: power/direction that best turn ball_vel into want_vel.
+
+    Returns (power [], direction []) for a KICK; the power is capped at max_power, so a wanted
+    change larger than one kick can give is approached in its direction (repeat next cycle).
+    """
+    _, eff, _, _ = kick_efficiency(player_pos, body, ball_pos, params)
+    need = want_vel - ball_vel
+    power = jnp.minimum(params.max_power, length(need) / jnp.maximum(eff, 1e-6))
+    return power, norm_angle(angle_of(need) - body)
+
+
+def ball_travel_cycles(dist, speed, params: EnvParams):
+    """Cycles for a ball kicked at ``speed`` to cover ``dist`` (NEVER when it stops short)."""
+    frac = 1.0 - dist * (1.0 - params.ball_decay) / jnp.maximum(speed, 1e-6)
+    cycles = jnp.log(jnp.maximum(frac, 1e-6)) / jnp.log(params.ball_decay)
+    return jnp.where(frac > 1e-6, cycles, NEVER)
+
+
+def course_margin(start, target, speed, opp_pos, opp_vel, opp_radius, opp_valid, params: EnvParams):
+    """Safety of a kick course: min over opponents and path samples of (opponent time - ball time).
+
+    start, target [2]; speed []; opp_pos, opp_vel [O, 2]; opp_radius, opp_valid [O].
+    Positive = no opponent reaches the ball on the way (reference 5.1 step 3, 5.2).
+    """
+    s = (jnp.arange(1, PATH_SAMPLES + 1, dtype=jnp.float32) / PATH_SAMPLES)[:, None]
+    pts = start + s * (target - start)  # [S, 2]
+    t_ball = ball_travel_cycles(s[:, 0] * length(target - start), speed, params)  # [S]
+    run_speed = params.dash_power_rate * params.max_power / (1.0 - params.player_decay)
+    d = length(pts[None, :, :] - (opp_pos + opp_vel)[:, None, :])  # [O, S]
+    t_opp = jnp.maximum(0.0, d - opp_radius[:, None]) / run_speed + 1.0
+    margin = jnp.where(opp_valid[:, None], t_opp - t_ball[None, :], NEVER)
+    return jnp.min(margin, initial=NEVER)
+
+
+def opponent_radius(opp_pos, is_goalie, params: EnvParams):
+    """Control radius used against a course: goalie catch reach inside its box, else kickable."""
+    in_box = (opp_pos[:, 0] >= params.penalty_area_x) & (jnp.abs(opp_pos[:, 1]) <= params.penalty_area_half_width)
+    return jnp.where(is_goalie & in_box, params.catch_dist + 0.05, params.kickable_area)
+
+
+def shot_target(ball_pos, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvParams):
+    """Best shot course on the goal mouth (reference 5.1, simplified to one speed, 3.0).
+
+    Returns (target [2], margin [], score []): margin > 0 means no defender reaches the ball first.
+    Score prefers safe courses, then the side far from the goalie, then central targets.
+    """
+    gx = params.pitch_half_length
+    post_dist = length(ball_pos - jnp.array([gx, params.goal_half_width]))
+    post_dist = jnp.minimum(post_dist, length(ball_pos - jnp.array([gx, -params.goal_half_width])))
+    m = jnp.minimum(1.5, 0.6 + 0.042 * post_dist)
+    ys = jnp.linspace(-1.0, 1.0, SHOT_TARGETS) * (params.goal_half_width - m)
+    targets = jnp.stack([jnp.full_like(ys, gx), ys], axis=-1)  # [K, 2]
+    radius = opponent_radius(opp_pos, is_goalie, params)
+    margins = jax.vmap(course_margin, in_axes=(None, 0, None, None, None, None, None, None))(
+        ball_pos, targets, params.ball_speed_max, opp_pos, opp_vel, radius, opp_valid, params
+    )
+    # angle between course and the goalie direction (goalie_rate of 5.1, sigma^2 = 100 deg^2)
+    g_dir = jnp.sum(jnp.where((is_goalie & opp_valid)[:, None], opp_pos, 0.0), axis=0) - ball_pos
+    has_goalie = jnp.any(is_goalie & opp_valid)
+    dtheta = jnp.abs(norm_angle(angle_of(targets - ball_pos) - angle_of(g_dir))) * 180.0 / PI
+    goalie_rate = jnp.where(has_goalie, 1.0 - jnp.exp(-(dtheta**2) / 200.0), 1.0)
+    y_rate = jnp.exp(-jnp.maximum(0.0, jnp.abs(ys) - 4.0) ** 2 / (2 * 5.51**2))
+    score = jnp.where(margins > 0, 100.0, 0.0) + jnp.clip(margins, -10, 10) + goalie_rate * y_rate
+    best = jnp.argmax(score)
+    return targets[best], margins[best], score[best]
+
+
+def pass_speed(dist, params: EnvParams, end_speed: float = 1.5):
+    """First speed so the ball arrives with ``end_speed`` (Bhv_ForcePass, 5.2), capped."""
+    return jnp.clip(end_speed + dist * (1.0 - params.ball_decay), 0.5, params.ball_speed_max)
+
+
+def pass_target(ball_pos, mate_pos, mate_vel, mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvParams):
+    """Best direct pass (reference 5.2, direct receive points only).
+
+    mate_* [T, ...] candidate receivers (self excluded by ``mate_valid``). Returns
+    (receiver index [], point [2], speed [], margin [], score []). With no safe lane the best
+    scored receiver still gets a forced pass (HFO's behaviour); with no receiver, score = -inf.
+    """
+    points = mate_pos + mate_vel
+    dist = length(points - ball_pos)
+    speed = pass_speed(dist, params)
+    radius = opponent_radius(opp_pos, is_goalie, params)
+    margins = jax.vmap(course_margin, in_axes=(None, 0, 0, None, None, None, None, None))(
+        ball_pos, points, speed, opp_pos, opp_vel, radius, opp_valid, params
+    )
+    opp_d = jnp.min(jnp.where(opp_valid[None, :], length(points[:, None] - opp_pos[None]), 60.0), axis=1, initial=60.0)
+    gain = points[:, 0] - ball_pos[0]
+    score = (
+        jnp.where(margins > 0, 1000.0, 0.0)
+        + 100.0 * (0.99 ** jnp.maximum(0.0, 30.0 - opp_d)) * (0.98 ** jnp.maximum(0.0, 30.0 - gain))
+        + jnp.clip(margins, -10, 10)
+    )
+    ok = mate_valid & (dist >= 3.0) & (dist <= 40.0)
+    score = jnp.where(ok, score, -jnp.inf)
+    best = jnp.argmax(score)
+    return best, points[best], speed[best], margins[best], score[best]
+
+
+def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvParams, ahead: float = 1.0):
+    """Wanted ball velocity for a short dribble kick (5.3): the ball lands ``ahead`` metres in
+    front of the player's next position along ``direction`` (radians), speed capped at 2.0."""
+    target = player_pos + player_vel + ahead * unit(direction)
+    want = target - ball_pos
+    sp = length(want)
+    return want * jnp.minimum(1.0, 2.0 / jnp.maximum(sp, 1e-6))[..., None]
+
+
+def kick_command(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvParams):
+    """(kind, power, direction) of a KICK toward a wanted ball velocity."""
+    power, direction = kick_to_velocity(player_pos, body, ball_pos, ball_vel, want_vel, params)
+    return jnp.int32(KICK), power, direction
+
+
+# ----------------------------------------------------------------------------- formation
+# Linear fits of agent2d's normal-formation.conf (reference 6.3), team frame (own goal at -52.5).
+# FORMATION[unum, half, coord] = (const, coef_bx, coef_by); half 0: ball x <= 0, 1: ball x > 0.
+_F = np.zeros((12, 2, 2, 3), np.float32)
+_F[1] = [[[-50.0, 0, 0], [0, 0, 0]], [[-50.0, 0, 0], [0, 0, 0]]]
+_F[2] = [[[-12.3, 0.73, 0.0], [-6.45, -0.07, 0.35]], [[-13.2, 0.31, 0.05], [-6.9, 0.0, 0.30]]]
+_F[4] = [[[-10.7, 0.78, 0.02], [-18.45, -0.20, 0.32]], [[-7.1, 0.32, 0.12], [-18.0, 0.0, 0.30]]]
+_F[6] = [[[-6.9, 0.74, 0.0], [-0.2, 0.0, 0.44]], [[-5.3, 0.63, 0.0], [-0.2, 0.0, 0.50]]]
+_F[7] = [[[-1.8, 0.77, 0.05], [-12.5, -0.07, 0.36]], [[-0.2, 0.78, 0.15], [-12.7, 0.12, 0.45]]]
+_F[9] = [[[7.1, 0.58, -0.06], [-26.2, -0.09, 0.21]], [[10.0, 0.75, 0.0], [-27.4, 0.32, 0.29]]]
+_F[11] = [[[8.8, 0.67, 0.0], [-0.3, 0.0, 0.33]], [[14.7, 0.61, 0.0], [-0.25, 0.0, 0.56]]]
+for _a, _b in ((2, 3), (4, 5), (7, 8), (9, 10)):  # mirror pairs: f_b(bx, by) = M f_a(bx, -by)
+    _F[_b] = _F[_a] * np.array([[1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]], np.float32)
+FORMATION = _F
+
+
+def formation_point(unum, ball_pos, offense: bool, params: EnvParams):
+    """agent2d formation point (global frame) of player ``unum`` [...] for the ball position [2].
+
+    ``offense``: the left team (team frame = global); else the right team (team frame = -global).
+    """
+    sign = 1.0 if offense else -1.0
+    b = sign * ball_pos
+    half = (b[0] > 0).astype(jnp.int32)
+    coef = jnp.asarray(FORMATION)[unum, half]  # [..., 2, 3]
+    feats = jnp.stack([jnp.ones_like(b[0]), b[0], b[1]])
+    p = jnp.sum(coef * feats, axis=-1)  # [..., 2]
+    lim = jnp.array([params.pitch_half_length, params.pitch_half_width])
+    return sign * jnp.clip(p, -lim, lim)
+
+
+def offside_line(def_pos, def_valid, params: EnvParams):
+    """x of the second-deepest defender (the offside line; 52.5 with fewer than two)."""
+    xs = jnp.where(def_valid, def_pos[:, 0], -jnp.inf)
+    if xs.shape[0] < 2:
+        return jnp.float32(params.pitch_half_length)
+    top2 = jax.lax.top_k(xs, 2)[0]
+    return jnp.where(jnp.isfinite(top2[1]), top2[1], params.pitch_half_length)
