@@ -76,6 +76,7 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
     drib_want = skills.dribble_velocity(pos, vel, ball, direction, params)
     drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)
+    rolling = skills.dribble_rolling(pos, ball, ball_vel, direction)
 
     _, p_point, p_speed, _, p_score = ctx["pass_"]
     has_mate = jnp.isfinite(p_score)
@@ -102,7 +103,7 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     can_pass = kickable & has_mate
     opt = jnp.select(
         [k < 8, k == AUTOPASS, k == MOVE, k == GO_TO_BALL],
-        [jnp.where(kickable, 1, 0), jnp.where(can_pass, 2, 6), jnp.full_like(k, 4), jnp.full_like(k, 5)],
+        [jnp.where(kickable & ~rolling, 1, 0), jnp.where(can_pass, 2, 6), jnp.full_like(k, 4), jnp.full_like(k, 5)],
         jnp.where(kickable, 3, 6),
     )
     zeros = jnp.zeros((a,))

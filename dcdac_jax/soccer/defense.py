@@ -96,7 +96,7 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
 
     # --- with the ball: hold it at the feet, on the side away from the goal
     away = jnp.arctan2(jnp.sign(pos[:, 1] + 1e-3), -1.0)
-    want = skills.dribble_velocity(pos, vel, ball, away, params, ahead=0.5)
+    want = skills.dribble_velocity(pos, vel, ball, away, params, speed=0.0)
     kp, kd = skills.kick_to_velocity(pos, body, ball, state.ball_vel, want, params)
     kickable = dist_ball <= params.kickable_area
     kind = jnp.where(kickable, KICK, kind).astype(jnp.int32)

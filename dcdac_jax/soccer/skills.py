@@ -207,13 +207,27 @@ def pass_target(ball_pos, mate_pos, mate_vel, mate_valid, opp_pos, opp_vel, opp_
     return best, points[best], speed[best], margins[best], score[best]
 
 
-def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvParams, ahead: float = 1.0):
-    """Wanted ball velocity for a short dribble kick (5.3): the ball lands ``ahead`` metres in
-    front of the player's next position along ``direction`` (radians), speed capped at 2.0."""
-    target = player_pos + player_vel + ahead * unit(direction)
-    want = target - ball_pos
-    sp = length(want)
-    return want * jnp.minimum(1.0, 2.0 / jnp.maximum(sp, 1e-6))[..., None]
+def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvParams, speed: float = 1.0):
+    """Wanted ball velocity [..., 2] for a short dribble kick along ``direction`` (radians, 5.3).
+
+    The ball rolls along the line through the player at ``speed`` m/cycle (a full-dash player
+    keeps up for ~8 cycles), its sideways offset from that line is removed over 3 cycles, and
+    it lands at least 0.8 m ahead of the player's next position (no collision).
+    """
+    u = unit(direction)
+    rel = ball_pos - player_pos
+    ahead = jnp.sum(rel * u, axis=-1)
+    lateral = rel - ahead[..., None] * u
+    lead = jnp.sum(player_vel * u, axis=-1)
+    along = jnp.maximum(speed, 0.8 + lead - ahead)
+    return along[..., None] * u - lateral / 3.0
+
+
+def dribble_rolling(player_pos, ball_pos, ball_vel, direction):
+    """True when a dribbled ball already rolls ahead along ``direction``: chase, don't kick."""
+    u = unit(direction)
+    ahead = jnp.sum((ball_pos - player_pos) * u, axis=-1)
+    return (ahead > 0.3) & (jnp.sum(ball_vel * u, axis=-1) >= 0.5)
 
 
 def kick_command(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvParams):
