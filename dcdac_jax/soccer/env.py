@@ -28,16 +28,34 @@ from dcdac_jax.soccer.reward import shaped_reward, shaping_features
 from dcdac_jax.soccer.state import EnvState, zeros_like_players
 
 
+def draw_distinct(u, n: int):
+    """Indices [k] drawn uniformly without replacement from range(n), from k U(0, 1) draws.
+
+    The j-th pick is the floor(u_j (n - j))-th still unused index: exactly HFO's shuffled-list
+    draw for the first k entries, without a sort (``jax.random.permutation`` sorts, and costs
+    more than the rest of a reset on CPU).
+    """
+    used = jnp.zeros((n,), bool)
+    picks = []
+    for j in range(u.shape[0]):
+        rank = jnp.minimum(jnp.floor(u[j] * (n - j)), n - j - 1).astype(jnp.int32)
+        free_rank = jnp.cumsum(~used) - 1  # rank of each free index among the free ones
+        idx = jnp.argmax((~used) & (free_rank == rank))
+        picks.append(idx)
+        used = used.at[idx].set(True)
+    return jnp.stack(picks).astype(jnp.int32)
+
+
 def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -> EnvState:
     """HFO's ``resetField`` (reference 1.4): ball, attackers at shuffled offsets, defense."""
     a, d, p = sc.num_offense, sc.num_defense, sc.num_players
-    k_u, k_perm = jax.random.split(key)
-    u = jax.random.uniform(k_u, (2 + 2 * a + 2 * max(d - 1, 0) + p,))
+    n_off = len(START_OFFSETS)
+    u = jax.random.uniform(key, (2 + 2 * a + 2 * max(d - 1, 0) + p + a,))
     ball = jnp.stack([
         params.ball_x_min + (params.ball_x_max - params.ball_x_min) * u[0],
         params.ball_y_max * (2.0 * u[1] - 1.0),
     ])
-    offsets = jnp.asarray(np.array(START_OFFSETS, np.float32))[jax.random.permutation(k_perm, len(START_OFFSETS))[:a]]
+    offsets = jnp.asarray(np.array(START_OFFSETS, np.float32))[draw_distinct(u[-a:], n_off)]
     ua = u[2 : 2 + 2 * a].reshape(a, 2)
     att = ball + params.offense_offset_scale * (ua + offsets)
     att = jnp.stack([jnp.clip(att[:, 0], -0.1, params.pitch_half_length), jnp.clip(att[:, 1], -27.2, 27.2)], axis=-1)
@@ -52,7 +70,7 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
         ], axis=-1))
     pos = jnp.concatenate(parts, axis=0)
     if body is None:
-        body = math.pi * (2.0 * u[-p:] - 1.0)
+        body = math.pi * (2.0 * u[-p - a : -a] - 1.0)
     full = jnp.ones((p,), jnp.float32)
     state = EnvState(
         ball_pos=ball, ball_vel=jnp.zeros(2), player_pos=pos, player_vel=jnp.zeros((p, 2)), player_body=body,

@@ -57,13 +57,22 @@ def angle_of(v):
     return jnp.arctan2(v[..., 1], v[..., 0])
 
 
+def dot(u, v):
+    """u . v over the last axis of size 2 [..., 2] -> [...].
+
+    Written with explicit components: XLA on CPU handles a reduction over a trailing axis of
+    size 2 far more slowly than two slices (measured 4-5x on the intercept search).
+    """
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+
+
 def length(v):
-    return jnp.sqrt(jnp.sum(v * v, axis=-1))
+    return jnp.sqrt(dot(v, v))
 
 
 def safe_length(v):
     """|v| with a gradient- and NaN-safe zero."""
-    return jnp.sqrt(jnp.maximum(jnp.sum(v * v, axis=-1), 1e-12))
+    return jnp.sqrt(jnp.maximum(dot(v, v), 1e-12))
 
 
 def dash_accel(power, direction, body, stamina, effort, params: EnvParams):

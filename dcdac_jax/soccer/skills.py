@@ -16,13 +16,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.soccer.params import EnvParams, unit
-from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, angle_of, kick_efficiency, length, norm_angle
+from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, angle_of, dot, kick_efficiency, length, norm_angle
 
 PI = math.pi
 INTERCEPT_HORIZON = 30  # cycles of the ball path searched by ``intercept`` (0.94**30 = 0.16)
 PATH_SAMPLES = 6  # points sampled on a shot/pass course by ``course_margin``
 SHOT_TARGETS = 7  # candidate targets on the goal mouth (agent2d: 25)
 NEVER = 1e3  # "cycles" for a point the ball never reaches
+COS_30 = math.cos(math.pi / 6)
 
 
 # ----------------------------------------------------------------------------- moving
@@ -41,7 +42,7 @@ def go_to_point(pos, vel, body, effort, target, dist_thr, max_power, params: Env
     need_turn = jnp.abs(diff) > angle_thr
     speed = length(vel)
     moment = jnp.clip(diff * (1.0 + params.inertia_moment * speed), -PI, PI)
-    forward = jnp.sum(vel * unit(body), axis=-1)
+    forward = dot(vel, unit(body))
     want_accel = jnp.clip(jnp.minimum(dist, params.player_speed_max) - forward, 0.0, params.player_accel_max)
     power = jnp.minimum(max_power, want_accel / (jnp.maximum(effort, 1e-3) * params.dash_power_rate))
     arrived = dist < dist_thr
@@ -69,11 +70,14 @@ def reach_cycles(pos, vel, body, points, radius, params: EnvParams):
 
     pos, vel [2], body [], points [N, 2], radius [] or [N]. One turn cycle is added when the
     point lies more than 30 degrees off the body; running speed is 1.0 m/cycle (full dash).
+    Trigonometry-free (a dot product against the heading) because this runs for every player
+    and every point of the ball path each cycle.
     """
-    start = pos + vel
-    rel = points - start
-    dist = jnp.maximum(0.0, length(rel) - radius)
-    off = jnp.abs(norm_angle(angle_of(rel) - body)) > 30.0 * PI / 180.0
+    rel = points - (pos + vel)
+    d = length(rel)
+    dist = jnp.maximum(0.0, d - radius)
+    heading = unit(body)
+    off = dot(rel, heading) < COS_30 * d
     run_speed = params.dash_power_rate * params.max_power / (1.0 - params.player_decay)  # 1.0 m/cycle
     return dist / run_speed + jnp.where(off & (dist > 0), 1.0, 0.0)
 
@@ -126,20 +130,25 @@ def ball_travel_cycles(dist, speed, params: EnvParams):
     return jnp.where(frac > 1e-6, cycles, NEVER)
 
 
-def course_margin(start, target, speed, opp_pos, opp_vel, opp_radius, opp_valid, params: EnvParams):
-    """Safety of a kick course: min over opponents and path samples of (opponent time - ball time).
+def course_margin(start, targets, speeds, opp_pos, opp_vel, opp_radius, opp_valid, params: EnvParams):
+    """Safety of kick courses: min over opponents and path samples of (opponent time - ball time).
 
-    start, target [2]; speed []; opp_pos, opp_vel [O, 2]; opp_radius, opp_valid [O].
-    Positive = no opponent reaches the ball on the way (reference 5.1 step 3, 5.2).
+    start [2]; targets [K, 2]; speeds [K]; opp_pos, opp_vel [O, 2]; opp_radius, opp_valid [O].
+    Returns [K]; positive = no opponent reaches the ball on the way (reference 5.1 step 3, 5.2).
+    Written on x / y components with an explicit [K, S, O] layout (fast on CPU).
     """
-    s = (jnp.arange(1, PATH_SAMPLES + 1, dtype=jnp.float32) / PATH_SAMPLES)[:, None]
-    pts = start + s * (target - start)  # [S, 2]
-    t_ball = ball_travel_cycles(s[:, 0] * length(target - start), speed, params)  # [S]
+    frac = jnp.arange(1, PATH_SAMPLES + 1, dtype=jnp.float32) / PATH_SAMPLES  # [S]
+    dx, dy = targets[:, 0] - start[0], targets[:, 1] - start[1]  # [K]
+    px = start[0] + frac[None, :] * dx[:, None]  # [K, S]
+    py = start[1] + frac[None, :] * dy[:, None]
+    t_ball = ball_travel_cycles(frac[None, :] * jnp.sqrt(dx * dx + dy * dy)[:, None], speeds[:, None], params)
     run_speed = params.dash_power_rate * params.max_power / (1.0 - params.player_decay)
-    d = length(pts[None, :, :] - (opp_pos + opp_vel)[:, None, :])  # [O, S]
-    t_opp = jnp.maximum(0.0, d - opp_radius[:, None]) / run_speed + 1.0
-    margin = jnp.where(opp_valid[:, None], t_opp - t_ball[None, :], NEVER)
-    return jnp.min(margin, initial=NEVER)
+    ox = opp_pos[:, 0] + opp_vel[:, 0]  # [O]
+    oy = opp_pos[:, 1] + opp_vel[:, 1]
+    ex, ey = px[..., None] - ox, py[..., None] - oy  # [K, S, O]
+    t_opp = jnp.maximum(0.0, jnp.sqrt(ex * ex + ey * ey) - opp_radius) / run_speed + 1.0
+    margin = jnp.where(opp_valid, t_opp - t_ball[..., None], NEVER)
+    return jnp.min(margin, axis=(1, 2), initial=NEVER)
 
 
 def opponent_radius(opp_pos, is_goalie, params: EnvParams):
@@ -161,14 +170,16 @@ def shot_target(ball_pos, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvPar
     ys = jnp.linspace(-1.0, 1.0, SHOT_TARGETS) * (params.goal_half_width - m)
     targets = jnp.stack([jnp.full_like(ys, gx), ys], axis=-1)  # [K, 2]
     radius = opponent_radius(opp_pos, is_goalie, params)
-    margins = jax.vmap(course_margin, in_axes=(None, 0, None, None, None, None, None, None))(
-        ball_pos, targets, params.ball_speed_max, opp_pos, opp_vel, radius, opp_valid, params
-    )
-    # angle between course and the goalie direction (goalie_rate of 5.1, sigma^2 = 100 deg^2)
+    speeds = jnp.full((SHOT_TARGETS,), params.ball_speed_max)
+    margins = course_margin(ball_pos, targets, speeds, opp_pos, opp_vel, radius, opp_valid, params)
+    # angle between course and the goalie direction (goalie_rate of 5.1, sigma^2 = 100 deg^2);
+    # dtheta^2 from 2 (1 - cos dtheta), exact to second order and free of atan2
     g_dir = jnp.sum(jnp.where((is_goalie & opp_valid)[:, None], opp_pos, 0.0), axis=0) - ball_pos
     has_goalie = jnp.any(is_goalie & opp_valid)
-    dtheta = jnp.abs(norm_angle(angle_of(targets - ball_pos) - angle_of(g_dir))) * 180.0 / PI
-    goalie_rate = jnp.where(has_goalie, 1.0 - jnp.exp(-(dtheta**2) / 200.0), 1.0)
+    t_dir = targets - ball_pos
+    cos_t = dot(t_dir, g_dir) / jnp.maximum(length(t_dir) * length(g_dir), 1e-6)
+    dtheta2 = 2.0 * (1.0 - cos_t) * (180.0 / PI) ** 2
+    goalie_rate = jnp.where(has_goalie, 1.0 - jnp.exp(-dtheta2 / 200.0), 1.0)
     y_rate = jnp.exp(-jnp.maximum(0.0, jnp.abs(ys) - 4.0) ** 2 / (2 * 5.51**2))
     score = jnp.where(margins > 0, 100.0, 0.0) + jnp.clip(margins, -10, 10) + goalie_rate * y_rate
     best = jnp.argmax(score)
@@ -191,9 +202,7 @@ def pass_target(ball_pos, mate_pos, mate_vel, mate_valid, opp_pos, opp_vel, opp_
     dist = length(points - ball_pos)
     speed = pass_speed(dist, params)
     radius = opponent_radius(opp_pos, is_goalie, params)
-    margins = jax.vmap(course_margin, in_axes=(None, 0, 0, None, None, None, None, None))(
-        ball_pos, points, speed, opp_pos, opp_vel, radius, opp_valid, params
-    )
+    margins = course_margin(ball_pos, points, speed, opp_pos, opp_vel, radius, opp_valid, params)
     opp_d = jnp.min(jnp.where(opp_valid[None, :], length(points[:, None] - opp_pos[None]), 60.0), axis=1, initial=60.0)
     gain = points[:, 0] - ball_pos[0]
     score = (
@@ -216,9 +225,9 @@ def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvPar
     """
     u = unit(direction)
     rel = ball_pos - player_pos
-    ahead = jnp.sum(rel * u, axis=-1)
+    ahead = dot(rel, u)
     lateral = rel - ahead[..., None] * u
-    lead = jnp.sum(player_vel * u, axis=-1)
+    lead = dot(player_vel, u)
     along = jnp.maximum(speed, 0.8 + lead - ahead)
     return along[..., None] * u - lateral / 3.0
 
@@ -226,8 +235,8 @@ def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvPar
 def dribble_rolling(player_pos, ball_pos, ball_vel, direction):
     """True when a dribbled ball already rolls ahead along ``direction``: chase, don't kick."""
     u = unit(direction)
-    ahead = jnp.sum((ball_pos - player_pos) * u, axis=-1)
-    return (ahead > 0.3) & (jnp.sum(ball_vel * u, axis=-1) >= 0.5)
+    ahead = dot((ball_pos - player_pos), u)
+    return (ahead > 0.3) & (dot(ball_vel, u) >= 0.5)
 
 
 def kick_command(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvParams):
