@@ -71,8 +71,9 @@ class EnvParams:
     effort_min: float = 0.6
     effort_inc_thr: float = 0.6
     effort_inc: float = 0.01
-    # --- goalie (catchable_area_l 1.2 / w 1.0 -> 1.3 reach; agent2d catches below 1.3 - 0.05) ---
-    catch_dist: float = 1.25
+    # --- goalie: the HFO referee captures at kickable_area (1.085); agent2d's catch would reach
+    # 1.3 - 0.05 = 1.25 inside the box. 1.085 (HFO rule only) is the calibrated default (issue 3).
+    catch_dist: float = 1.085
     # --- HFO referee (HFO:bin/HFO, dqn-hfo uses --frames-per-trial 500) ---
     max_untouched_time: int = 100
     max_trial_time: int = 500
@@ -89,11 +90,12 @@ class EnvParams:
     reward_ball_goal: float = 3.0
     reward_goal_scorer: float = 5.0
     reward_goal_teammate: float = 1.0
-    # --- scripted defense (agent2d-like; the calibration knobs of issue 3) ---
+    # --- scripted defense (agent2d-like). Calibrated so the scripted demonstrator scores near the
+    # paper's Table 2 (52% 2v2, 20.5% 4v5); see README "Calibration". ---
     defense_dash_power: float = 100.0
-    intercept_slack: float = 2.0  # a defender chases if not more than this many cycles slower
+    intercept_slack: float = 0.0  # the fastest defender chases if not more than this many cycles slower
     mark_radius: float = 12.0  # a defender marks an attacker this close to its formation point
-    goalie_chase_slack: float = 2.0
+    goalie_chase_slack: float = 0.0
     goalie_line_x: float = 49.8  # 52.5 - 2.7 (bhv_goalie_basic_move)
 
     @property
