@@ -1,0 +1,191 @@
+"""``dcdac`` console script: train, eval, demo, render, bench.
+
+    dcdac train --scenario 2v2 --algo dcdac --env-steps 6000000 --seed 0 --out runs/2v2
+    dcdac train --resume runs/2v2
+    dcdac eval --policy scripted --scenario 2v2 --episodes 2000
+    dcdac eval --policy runs/2v2 --episodes 2000          # a trained run's latest checkpoint
+    dcdac demo --scenario 2v2 --episodes 1000 --out demos/2v2.npz
+    dcdac render --scenario 2v2 --policy scripted --out episode.png [--gif episode.gif]
+    dcdac bench [--scenarios 2v2 4v5] [--lanes 1 64 1024 4096]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def _progress_printer(label: str):
+    start = time.perf_counter()
+
+    def show(done, total):
+        frac = done / max(total, 1)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r{label} [{bar:<30s}] {done}/{total} {time.perf_counter() - start:5.1f}s")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _policy(env, spec: str):
+    from dcdac_jax import evaluate as ev
+
+    if spec == "scripted":
+        return ev.scripted_policy(env, env.default_params), "scripted"
+    if spec == "random":
+        return ev.random_policy(env), "random"
+    run_dir = Path(spec)
+    if not run_dir.is_dir():
+        raise SystemExit(f"--policy must be 'scripted', 'random' or a training run directory; {spec!r} is none")
+    from dcdac_jax.train import load_policy
+
+    return load_policy(run_dir, env), f"trained:{run_dir}"
+
+
+def cmd_eval(args):
+    import jax
+
+    from dcdac_jax.evaluate import evaluate, format_result
+    from dcdac_jax.soccer import make_env
+
+    scenario = args.scenario
+    if scenario is None and Path(args.policy).is_dir():
+        scenario = json.loads((Path(args.policy) / "config.json").read_text())["scenario"]
+    env = make_env(scenario or "2v2")
+    policy, name = _policy(env, args.policy)
+    res = evaluate(env, policy, args.episodes, jax.random.key(args.seed), name=name, lanes=args.lanes,
+                   progress=_progress_printer(f"eval {env.name}"))
+    print(format_result(res))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res.as_row(), indent=2))
+    return res
+
+
+def cmd_demo(args):
+    import jax
+
+    from dcdac_jax.demo.collect import collect_to_file
+    from dcdac_jax.soccer import make_env
+
+    env = make_env(args.scenario)
+    path, st = collect_to_file(env, args.episodes, args.out, jax.random.key(args.seed), lanes=args.lanes,
+                               progress=_progress_printer(f"demo {env.name}"))
+    print(f"wrote {path}: {st['episodes']} episodes ({st['goals']} goals, goal rate "
+          f"{st['goals'] / max(st['episodes'], 1):.3f}), {st['env_steps']} env steps; compile {st['compile_s']:.1f} s, "
+          f"collect {st['run_s']:.2f} s")
+
+
+def cmd_render(args):
+    import jax
+
+    from dcdac_jax.soccer import make_env
+    from dcdac_jax.soccer import render
+
+    env = make_env(args.scenario)
+    if args.policy == "random":
+        policy = render.random_policy(env.num_agents)
+    elif args.policy == "scripted":
+        from dcdac_jax.demo import scripted_actions
+
+        policy = lambda key, state: scripted_actions(key, state, env.default_params, env)  # noqa: E731
+    else:
+        from dcdac_jax.train import load_policy
+
+        pol = load_policy(Path(args.policy), env)
+        from dcdac_jax.soccer.observe import observe
+
+        policy = lambda key, state: pol(key, state, observe(state, env.default_params, env.scenario))  # noqa: E731
+    ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
+    render.plot_episode(ep, args.out)
+    print(f"wrote {args.out}: {env.name} {args.policy}, {ep.outcome_name} after {ep.length} cycles")
+    if args.gif:
+        render.animate_episode(ep, args.gif)
+        print(f"wrote {args.gif}")
+
+
+def cmd_bench(args):
+    from dcdac_jax.bench import bench_env_main
+
+    bench_env_main(["--scenarios", *args.scenarios, "--lanes", *map(str, args.lanes), "--steps", str(args.steps),
+                    "--out", args.out])
+
+
+def cmd_train(args):
+    from dcdac_jax.train import config_from_args, run_training
+
+    config, out_dir, resume = config_from_args(args)
+    run_training(config, out_dir, resume=resume, demo_path=args.demos, progress=not args.quiet)
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(prog="dcdac", description="DCDAC soccer agents in JAX")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo)")
+    t.add_argument("--scenario", default=None, help="2v2 (default), 4v5, 2v5, 1v0, 1v1")
+    t.add_argument("--algo", default=None, help="dcdac (default), impala, bc, ippo")
+    t.add_argument("--env-steps", type=int, default=None, help="total environment steps (default 6,000,000)")
+    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<algo>-s<seed>)")
+    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    t.add_argument("--demos", default=None, help="demonstration dataset (.npz); collected if not given")
+    t.add_argument("--lanes", type=int, default=None)
+    t.add_argument("--workers", type=int, default=None)
+    t.add_argument("--policy-lag", type=int, default=None)
+    t.add_argument("--beta", default=None, help="beta schedule: plateau (default), fixed, smooth, linear")
+    t.add_argument("--beta0", type=float, default=None)
+    t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(fn=cmd_train)
+
+    e = sub.add_parser("eval", help="evaluate a policy over N episodes")
+    e.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")
+    e.add_argument("--scenario", default=None)
+    e.add_argument("--episodes", type=int, default=2000)
+    e.add_argument("--lanes", type=int, default=256)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", default=None, help="also write the result as JSON here")
+    e.set_defaults(fn=cmd_eval)
+
+    d = sub.add_parser("demo", help="collect a demonstration dataset from the scripted demonstrator")
+    d.add_argument("--scenario", default="2v2")
+    d.add_argument("--episodes", type=int, default=1000)
+    d.add_argument("--lanes", type=int, default=256)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--out", required=True)
+    d.set_defaults(fn=cmd_demo)
+
+    r = sub.add_parser("render", help="draw one episode (PNG, optional GIF)")
+    r.add_argument("--scenario", default="2v2")
+    r.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", default="episode.png")
+    r.add_argument("--gif", default=None)
+    r.set_defaults(fn=cmd_render)
+
+    b = sub.add_parser("bench", help="environment throughput benchmark")
+    b.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
+    b.add_argument("--lanes", nargs="+", type=int, default=[1, 64, 1024, 4096])
+    b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--out", default="bench_env.json")
+    b.set_defaults(fn=cmd_bench)
+    return ap
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        args.fn(args)
+    except (ValueError, FileNotFoundError) as err:  # bad config / input: a message, not a traceback
+        raise SystemExit(f"dcdac {args.cmd}: error: {err}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

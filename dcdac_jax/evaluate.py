@@ -1,0 +1,165 @@
+"""Policy evaluation: run a policy on L lanes until N episodes have ended, count the outcomes.
+
+A policy is ``policy(key, state, obs) -> int32 [A]`` for one lane (vmapped here). Built-ins:
+``scripted`` (the demonstrator), ``random`` (uniform over the 12 actions), and trained network
+parameters through ``network_policy``. The goal rate comes with a 95% Wilson interval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dcdac_jax.soccer import OUTCOME_NAMES, Env
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalResult:
+    scenario: str
+    policy: str
+    episodes: int
+    outcomes: dict  # name -> count
+    goal_rate: float
+    ci95: tuple  # Wilson interval of the goal rate
+    mean_length: float
+    kick_fault_rate: float  # fraction of agent-steps with a kick action but no ball
+
+    def as_row(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["ci95_low"], d["ci95_high"] = d.pop("ci95")
+        d.update({f"n_{k}": v for k, v in d.pop("outcomes").items()})
+        return d
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (centre - half, centre + half)
+
+
+def scripted_policy(env: Env, params):
+    from dcdac_jax.demo import scripted_actions
+
+    return lambda key, state, obs: scripted_actions(key, state, params, env)
+
+
+def random_policy(env: Env):
+    return lambda key, state, obs: jax.random.randint(key, (env.num_agents,), 0, env.num_actions)
+
+
+def network_policy(net, net_params, greedy: bool = False):
+    """Policy from agent-stacked ActorCritic parameters (``dcdac_jax.learn.networks``)."""
+    from dcdac_jax.learn.networks import apply_agents
+
+    def policy(key, state, obs):
+        logits, _ = apply_agents(net, net_params, obs)
+        if greedy:
+            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+        return jax.random.categorical(key, logits).astype(jnp.int32)
+
+    return policy
+
+
+def make_rollout_chunk(env: Env, policy: Callable, lanes: int, steps: int, params=None):
+    """jit: (key, carry) -> (carry, per-step dict), carry = (obs [L, A, D], state [L]).
+
+    Per-step dict: outcome [T, L], length [T, L], kick_fault [T, L, A], obs [T, L, A, D] (before
+    acting), action [T, L, A], reward [T, L, A], terminated [T, L], truncated [T, L].
+    Lanes continue across calls (auto-reset), so repeated calls form one long rollout.
+    """
+    params = env.default_params if params is None else params
+    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    vpol = jax.vmap(policy)
+
+    def run(key, carry):
+        def body(carry, k):
+            obs, state = carry
+            ka, ks = jax.random.split(k)
+            action = vpol(jax.random.split(ka, lanes), state, obs).astype(jnp.int32)
+            nobs, state, reward, term, trunc, info = vstep(jax.random.split(ks, lanes), state, action, params)
+            out = dict(outcome=info["outcome"], length=info["episode_length"], kick_fault=info["kick_fault"],
+                       obs=obs, action=action, reward=reward, terminated=term, truncated=trunc)
+            return (nobs, state), out
+
+        return jax.lax.scan(body, carry, jax.random.split(key, steps))
+
+    return jax.jit(run)
+
+
+def reset_lanes(env: Env, key, lanes: int, params=None):
+    params = env.default_params if params is None else params
+    return jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(key, lanes), params)
+
+
+def make_rollout(env: Env, policy: Callable, lanes: int, steps: int, params=None):
+    """jit: (key) -> per-step dict of ``make_rollout_chunk`` from freshly reset lanes."""
+    params = env.default_params if params is None else params
+    chunk = make_rollout_chunk(env, policy, lanes, steps, params)
+
+    def run(key):
+        k0, k1 = jax.random.split(key)
+        carry = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, lanes), params)
+        return chunk(k1, carry)[1]
+
+    return jax.jit(run)
+
+
+def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "policy", lanes: int = 256,
+             params=None, max_rounds: int = 100, progress: Callable | None = None) -> EvalResult:
+    """Run rounds of ``lanes`` x ``max_trial_time`` steps until ``episodes`` episodes ended.
+
+    Every lane starts fresh each round, so no episode is counted half-way; the first
+    ``episodes`` ended episodes (in time order) are counted.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    params = env.default_params if params is None else params
+    steps = int(params.max_trial_time)
+    run = make_rollout(env, policy, lanes, steps, params)
+    outcomes, lengths, faults, agent_steps = [], [], 0, 0
+    for r in range(max_rounds):
+        out = run(jax.random.fold_in(key, r))
+        oc = np.asarray(out["outcome"])
+        ln = np.asarray(out["length"])
+        ended = oc > 0
+        order = np.argsort(np.where(ended, np.arange(oc.shape[0])[:, None], np.iinfo(np.int64).max), axis=None, kind="stable")
+        flat = ended.reshape(-1)
+        sel = order[flat[order]]
+        outcomes.append(oc.reshape(-1)[sel])
+        lengths.append(ln.reshape(-1)[sel])
+        faults += int(np.asarray(out["kick_fault"]).sum())
+        agent_steps += int(np.asarray(out["kick_fault"]).size)
+        done = sum(len(o) for o in outcomes)
+        if progress is not None:
+            progress(min(done, episodes), episodes)
+        if done >= episodes:
+            break
+    oc = np.concatenate(outcomes)[:episodes]
+    ln = np.concatenate(lengths)[:episodes]
+    counts = np.bincount(oc, minlength=len(OUTCOME_NAMES))
+    n = int(len(oc))
+    goals = int(counts[1])
+    return EvalResult(
+        scenario=env.name, policy=name, episodes=n,
+        outcomes={OUTCOME_NAMES[i]: int(counts[i]) for i in range(1, len(OUTCOME_NAMES))},
+        goal_rate=goals / max(n, 1), ci95=wilson_interval(goals, n), mean_length=float(ln.mean()) if n else float("nan"),
+        kick_fault_rate=faults / max(agent_steps, 1),
+    )
+
+
+def format_result(res: EvalResult) -> str:
+    lo, hi = res.ci95
+    parts = ", ".join(f"{k} {v}" for k, v in res.outcomes.items())
+    return (f"{res.scenario} {res.policy}: goal rate {res.goal_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}) over "
+            f"{res.episodes} episodes; {parts}; mean length {res.mean_length:.1f} cycles; "
+            f"kick faults {100 * res.kick_fault_rate:.2f}% of agent-steps")
