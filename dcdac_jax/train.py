@@ -1,0 +1,260 @@
+"""``make_train`` and the chunked host loop of ``dcdac train``.
+
+The trainer core (``dcdac_jax.learn.trainer``) compiles one chunk = ``updates_per_chunk``
+updates (rollout + learner + policy-lag push + beta controller) into one program. This module
+runs chunks, shows progress, appends ``metrics.csv``, writes ``config.json``, atomic orbax
+checkpoints of the whole ``TrainState`` (params, optimizer, beta controller, RNG, policy-lag
+buffer, env lanes) and ``curves.png``. A killed run continues with ``--resume DIR``: metrics
+rows past the last checkpoint are dropped and recomputed, so the resumed CSV equals an
+uninterrupted run's on CPU.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from dcdac_jax.learn.trainer import TrainConfig, make_train
+
+STEPS_PER_ITERATION = 3000  # the paper's iteration unit (SPEC section 0)
+CSV_FIRST = ["env_steps", "iteration", "goal_rate", "beta", "episodes", "sps"]
+DEMO_EPISODES = 1000  # episodes collected when no --demos file is given
+
+
+def steps_per_chunk(config) -> int:
+    return config.steps_per_update * config.updates_per_chunk
+
+
+def config_from_args(args):
+    """TrainConfig, run directory and resume flag from ``dcdac train`` arguments."""
+    if args.resume:
+        out = Path(args.resume)
+        cfg_path = out / "config.json"
+        if not cfg_path.exists():
+            raise FileNotFoundError(f"--resume {out}: no config.json there (not a training run directory)")
+        config = TrainConfig.from_dict(json.loads(cfg_path.read_text()))
+        if args.env_steps is not None:  # allow extending a finished run
+            config = dataclasses.replace(config, env_steps=args.env_steps)
+        config.validate()
+        return config, out, True
+    kw = {}
+    for arg, field in (("scenario", "scenario"), ("algo", "algo"), ("env_steps", "env_steps"), ("seed", "seed"),
+                       ("lanes", "num_lanes"), ("workers", "num_workers"), ("policy_lag", "policy_lag"),
+                       ("demo_mode", "demo_mode")):
+        v = getattr(args, arg, None)
+        if v is not None:
+            kw[field] = v
+    config = TrainConfig(**kw)
+    if args.beta is not None or args.beta0 is not None:
+        beta = config.beta
+        beta = dataclasses.replace(beta, **({"schedule": args.beta} if args.beta else {}),
+                                   **({"beta0": args.beta0} if args.beta0 is not None else {}))
+        config = dataclasses.replace(config, beta=beta)
+    config.validate()
+    out = Path(args.out) if args.out else Path("runs") / f"{config.scenario}-{config.algo}-s{config.seed}"
+    return config, out, False
+
+
+def needs_demos(config) -> bool:
+    return config.algo in ("dcdac", "bc")
+
+
+def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
+    """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer."""
+    from dcdac_jax.demo.dataset import load_dataset, make_demo_buffer
+    from dcdac_jax.soccer import make_env
+
+    env = make_env(config.scenario, **dict(config.env_overrides or {}))
+    if demo_path is None:
+        demo_path = out_dir / "demos.npz"
+        if not demo_path.exists():
+            from dcdac_jax.demo.collect import collect_to_file
+
+            log(f"collecting {DEMO_EPISODES} demonstration episodes of {config.scenario} -> {demo_path}")
+            _, st = collect_to_file(env, DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
+            log(f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
+                f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)")
+    ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
+    return make_demo_buffer(ds, config.gamma)
+
+
+class _Checkpoints:
+    """orbax CheckpointManager over the TrainState pytree (atomic: written to a temp dir, renamed)."""
+
+    def __init__(self, directory: Path, keep: int = 2):
+        import orbax.checkpoint as ocp
+
+        self._ocp = ocp
+        self.mgr = ocp.CheckpointManager(directory.resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=keep))
+
+    def latest(self):
+        return self.mgr.latest_step()
+
+    def save(self, step: int, state):
+        self.mgr.save(step, args=self._ocp.args.StandardSave(state))
+        self.mgr.wait_until_finished()
+
+    def restore(self, step: int, like):
+        abstract = jax.tree.map(self._ocp.utils.to_shape_dtype_struct, like)
+        return self.mgr.restore(step, args=self._ocp.args.StandardRestore(abstract))
+
+
+def _scalar_metrics(metrics) -> dict:
+    row = {}
+    for k, v in metrics.items():
+        a = np.asarray(v)
+        if a.ndim == 0:
+            row[k] = a.item()
+        elif a.size <= 8:
+            for i, x in enumerate(a.reshape(-1)):
+                row[f"{k}_{i}"] = x.item()
+    return row
+
+
+def _read_csv(path: Path):
+    if not path.exists():
+        return [], None
+    with path.open() as f:
+        r = csv.DictReader(f)
+        return list(r), r.fieldnames
+
+
+def _write_csv(path: Path, rows, fields):
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
+    """Goal rate (and beta) against env steps, with the paper's iterations on a second axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, _ = _read_csv(csv_path)
+    if not rows:
+        return
+    x = np.array([float(r["env_steps"]) for r in rows])
+    g = np.array([float(r["goal_rate"]) if r["goal_rate"] not in ("", "nan") else np.nan for r in rows])
+    b = np.array([float(r["beta"]) for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(x, g, color="tab:blue", label="goal rate (training)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("goal rate")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(x, b, color="tab:orange", alpha=0.7, label="beta")
+    ax2.set_ylabel("beta")
+    ax2.set_ylim(0, max(0.2, float(np.nanmax(b)) * 1.2 if len(b) else 1))
+    top = ax.secondary_xaxis("top", functions=(lambda s: s / STEPS_PER_ITERATION, lambda i: i * STEPS_PER_ITERATION))
+    top.set_xlabel("iterations (3,000 env steps)")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left")
+    ax.set_title(title)
+    fig.tight_layout()
+    tmp = png_path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, png_path)
+
+
+def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_path=None, progress: bool = True,
+                 checkpoint_every: int = 1, log=None):
+    """Train to ``config.env_steps``; returns (final TrainState, list of metric rows)."""
+    config.validate()
+    out_dir = Path(out_dir)
+    log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
+    cfg_path = out_dir / "config.json"
+    if not resume and cfg_path.exists():
+        raise ValueError(f"{out_dir} already holds a run (config.json); use --resume {out_dir} or another --out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        tmp = cfg_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(config.to_dict(), indent=2))
+        os.replace(tmp, cfg_path)
+
+    demos = prepare_demos(config, out_dir, demo_path, log) if needs_demos(config) else None
+    trainer = make_train(config, demos)
+    state = trainer.init(jax.random.key(config.seed))
+    ckpt = _Checkpoints(out_dir / "checkpoints")
+    csv_path = out_dir / "metrics.csv"
+    rows, fields = _read_csv(csv_path)
+    start_chunk = 0
+    if resume and ckpt.latest() is not None:
+        start_chunk = int(ckpt.latest())
+        state = ckpt.restore(start_chunk, state)
+        rows = rows[:start_chunk]
+        log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")
+    elif resume:
+        rows = []
+    total = config.num_chunks
+    t_start = time.perf_counter()
+    t0 = time.perf_counter()
+    compile_s = None
+    for chunk in range(start_chunk, total):
+        state, metrics = trainer.run_chunk(state)
+        metrics = jax.device_get(metrics)
+        now = time.perf_counter()
+        dt = now - t0
+        t0 = now
+        if compile_s is None:
+            compile_s = dt  # first call includes compilation
+        row = _scalar_metrics(metrics)
+        env_steps = int(row.get("env_steps", (chunk + 1) * steps_per_chunk(config)))
+        row["env_steps"] = env_steps
+        row["iteration"] = env_steps / STEPS_PER_ITERATION
+        row["sps"] = steps_per_chunk(config) / dt
+        row["wall_s"] = now - t_start
+        rows.append(row)
+        if fields is None or any(k not in fields for k in row):
+            fields = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
+        _write_csv(csv_path, rows, fields)
+        if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
+            ckpt.save(chunk + 1, state)
+        if progress:
+            frac = (chunk + 1) / total
+            g = row.get("goal_rate", float("nan"))
+            sys.stderr.write(
+                f"\r[{'#' * int(30 * frac):<30s}] {env_steps:>11,d}/{config.env_steps:,} steps  "
+                f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  ")
+            sys.stderr.flush()
+    if progress:
+        sys.stderr.write("\n")
+    plot_curves(csv_path, out_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}")
+    wall = time.perf_counter() - t_start
+    log(f"done: {out_dir} ({wall:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
+    return state, rows
+
+
+def load_policy(run_dir: Path, env, greedy: bool = False):
+    """Policy ``(key, state, obs) -> actions`` from a run's latest checkpoint."""
+    from dcdac_jax.evaluate import network_policy
+
+    config = TrainConfig.from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
+    if config.scenario != env.name:
+        raise ValueError(f"run {run_dir} trained on {config.scenario}, not {env.name}")
+    # the TrainState layout does not depend on the demonstrations: restore through an impala twin
+    like_cfg = dataclasses.replace(config, algo="impala") if needs_demos(config) else config
+    trainer = make_train(like_cfg, None)
+    like = trainer.init(jax.random.key(0))
+    ckpt = _Checkpoints(Path(run_dir) / "checkpoints")
+    step = ckpt.latest()
+    if step is None:
+        raise FileNotFoundError(f"run {run_dir} has no checkpoint yet")
+    state = ckpt.restore(step, like)
+    return network_policy(trainer.net, state.params, greedy=greedy)

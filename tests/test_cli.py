@@ -1,0 +1,57 @@
+"""Command line: demo collection round trip, eval output, clear errors for bad input."""
+
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from dcdac_jax.cli import main
+from dcdac_jax.demo.collect import collect_demos
+from dcdac_jax.demo.dataset import DatasetError, load_dataset
+from dcdac_jax.soccer import make_env
+
+
+def test_demo_collection_round_trip(tmp_path):
+    out = tmp_path / "d.npz"
+    main(["demo", "--scenario", "1v1", "--episodes", "40", "--lanes", "16", "--out", str(out)])
+    ds = load_dataset(out, scenario="1v1")
+    assert ds.obs.shape[1:] == (16, 1, 67)
+    assert int((ds.outcome > 0).sum()) >= 40
+    # every ended episode has exactly one of terminated / truncated, and outcome codes agree
+    ended = ds.terminated | ds.truncated
+    np.testing.assert_array_equal(ended, ds.outcome > 0)
+    assert not np.any(ds.terminated & ds.truncated)
+    with pytest.raises(DatasetError, match="scenario"):
+        load_dataset(out, scenario="2v2")
+
+
+def test_collect_stats_separate_compile_and_run():
+    env = make_env("1v0", max_trial_time=50)
+    arrays, meta, st = collect_demos(env, 20, jax.random.key(0), lanes=8, chunk_steps=32)
+    assert st["episodes"] >= 20 and st["compile_s"] > 0 and st["run_s"] > 0
+    assert meta["scenario"] == "1v0" and meta["obs_dim"] == 58
+    assert arrays["obs"].shape == (st["steps"], 8, 1, 58)
+
+
+def test_eval_prints_rate(capsys):
+    main(["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "20", "--lanes", "8"])
+    out = capsys.readouterr().out
+    assert "goal rate" in out and "20 episodes" in out
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["eval", "--scenario", "3x3", "--episodes", "5"], "unknown scenario"),
+    (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
+    (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "episodes must be >= 1"),
+])
+def test_bad_input_gives_message(argv, msg, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert msg in str(e.value)
+
+
+def test_console_script_help():
+    r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "train" in r.stdout and "eval" in r.stdout
