@@ -44,85 +44,90 @@ def _prox(d, dmax):
     return jnp.clip(1.0 - 2.0 * jnp.minimum(d / dmax, 1.0), -1.0, 1.0)
 
 
-def _dir_feats(v):
-    """(sin, cos) of a vector's direction; (0, 1) for a zero vector (atan2(0, 0) = 0)."""
-    n = length(v)
-    ok = n > 1e-6
-    u = v / jnp.where(ok, n, 1.0)[..., None]
-    return jnp.where(ok, u[..., 1], 0.0), jnp.where(ok, u[..., 0], 1.0)
-
-
-def _relative(pos, h, targets, dmax):
-    """(sin, cos) of bearing - body and proximity of targets [N, 2] seen from pos [2], heading h [2]."""
-    rel = targets - pos
-    d = length(rel)
-    u = rel / jnp.maximum(d, 1e-6)[..., None]
-    sin = u[..., 1] * h[0] - u[..., 0] * h[1]
-    cos = u[..., 0] * h[0] + u[..., 1] * h[1]
-    return sin, cos, _prox(d, dmax)
-
-
-def _player_blocks(pos, h, others_pos, others_vel, others_body, valid, params):
-    """8 features per other player [N, 8], zero where invalid."""
-    s, c, p = _relative(pos, h, others_pos, params.max_hfo_dist)
-    bs, bc = jnp.sin(others_body), jnp.cos(others_body)
-    sp = _norm(length(others_vel), 0.0, 0.75)
-    vs, vc = _dir_feats(others_vel)
-    block = jnp.stack([s, c, p, bs, bc, sp, vs, vc], axis=-1)
-    return jnp.where(valid[:, None], block, 0.0)
+def _rank_select(key, feats, slots: int):
+    """Sort-free "nearest first": rows of ``feats`` [A, N, F] reordered by ``key`` [A, N]
+    (ascending, ties by index, +inf = missing) into ``slots`` rows; returns (blocks [A, S, F],
+    chosen-valid [A, S], index one-hot [A, S, N]). A rank by pairwise comparison and a one-hot
+    contraction replace ``argsort`` (XLA's CPU sort is slow for many tiny rows)."""
+    n = key.shape[-1]
+    idx = jnp.arange(n)
+    less = (key[:, None, :] < key[:, :, None]) | ((key[:, None, :] == key[:, :, None]) & (idx[None, None, :] < idx[None, :, None]))
+    rank = jnp.sum(less, axis=-1)  # [A, N]: how many candidates come before each
+    onehot = (rank[:, None, :] == jnp.arange(slots)[None, :, None]) & jnp.isfinite(key)[:, None, :]  # [A, S, N]
+    w = onehot.astype(feats.dtype)
+    # an elementwise product + sum: a batched dot of tiny matrices is slow on CPU
+    return jnp.sum(w[..., None] * feats[:, None, :, :], axis=2), jnp.any(onehot, axis=-1), w
 
 
 def observe(state, params: EnvParams, sc: Scenario):
-    """Observations [A, 58 + 9 (T + O)] float32 for every attacker of one lane."""
-    a = sc.num_offense
+    """Observations [A, 58 + 9 (T + O)] float32 for every attacker of one lane.
+
+    Written on x / y components with all attackers at once (no per-attacker vmap, no sort):
+    this runs twice per step (the returned and the terminal observation).
+    """
+    a, p = sc.num_offense, sc.num_players
+    dmax = params.max_hfo_dist
+    px, py = state.player_pos[:, 0], state.player_pos[:, 1]  # [P]
+    vx, vy = state.player_vel[:, 0], state.player_vel[:, 1]
+    hx, hy = jnp.cos(state.player_body), jnp.sin(state.player_body)
+    speed = jnp.sqrt(vx * vx + vy * vy)
+    moving = speed > 1e-6
+    inv_s = 1.0 / jnp.where(moving, speed, 1.0)
+    vs, vc = jnp.where(moving, vy * inv_s, 0.0), jnp.where(moving, vx * inv_s, 1.0)  # velocity direction
+    sx, sy, shx, shy = px[:a], py[:a], hx[:a], hy[:a]  # attackers (self)
+
+    def relative(tx, ty):
+        """Targets [..., N] (or [N]) seen from each attacker: (sin, cos, proximity) [A, N]."""
+        rx, ry = tx - sx[:, None], ty - sy[:, None]
+        d = jnp.sqrt(rx * rx + ry * ry)
+        inv = 1.0 / jnp.maximum(d, 1e-6)
+        sin = (ry * shx[:, None] - rx * shy[:, None]) * inv
+        cos = (rx * shx[:, None] + ry * shy[:, None]) * inv
+        return sin, cos, _prox(d, dmax), d
+
+    pm = lambda b: jnp.where(b, 1.0, -1.0)
+    bx, by = state.ball_pos[0], state.ball_pos[1]
+    bvx, bvy = state.ball_vel[0], state.ball_vel[1]
+    d_ball = jnp.sqrt((bx - sx) ** 2 + (by - sy) ** 2)
+    ones, neg = jnp.ones((a,)), -jnp.ones((a,))
+    head = jnp.stack([
+        ones, ones,
+        jnp.where(moving[:a], shy * vc[:a] - shx * vs[:a], 0.0), jnp.where(moving[:a], shx * vc[:a] + shy * vs[:a], 0.0),
+        _norm(speed[:a], 0.0, 0.46), shy, shx, _norm(state.stamina[:a], 0.0, params.stamina_max), neg,
+        pm(state.collided_ball[:a]), pm(state.collided_player[:a]), neg, pm(d_ball <= params.kickable_area),
+    ], axis=-1)  # [A, 13]
     lm = landmarks(params)
-    ball, ball_vel = state.ball_pos, state.ball_vel
-    all_unums = jnp.asarray(np.array(sc.offense_unums + sc.defense_unums, np.float32) / 100.0)
-    listed = state.player_pos[:, 0] > 0.0  # HFO lists a player only if its x > 0
+    ls, lc, lp, _ = relative(lm[:, 0], lm[:, 1])
+    lmf = jnp.stack([ls, lc, lp], axis=-1).reshape(a, -1)  # [A, 33]
+    lines = jnp.stack([
+        _prox(sx, 57.75), _prox(params.pitch_half_length - sx, 57.75),
+        _prox(params.pitch_half_width + sy, 71.4), _prox(params.pitch_half_width - sy, 71.4),
+    ], axis=-1)
+    bs, bc, bp, _ = relative(bx[None], by[None])
+    b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
+    b_mov = b_speed > 1e-6
+    b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
+    ballf = jnp.concatenate([
+        ones[:, None], bs, bc, bp, ones[:, None],
+        jnp.broadcast_to(jnp.stack([_norm(b_speed, 0.0, 5.0), jnp.where(b_mov, bvy * b_inv, 0.0),
+                                    jnp.where(b_mov, bvx * b_inv, 1.0)]), (a, 3)),
+    ], axis=-1)  # [A, 8]
 
-    def one(i):
-        pos, vel, body = state.player_pos[i], state.player_vel[i], state.player_body[i]
-        h = jnp.stack([jnp.cos(body), jnp.sin(body)])
-        vs, vc = _dir_feats(vel)
-        # sin / cos of (body - velocity direction); (0, 0) at rest
-        moving = length(vel) > 1e-6
-        rel_s = jnp.where(moving, h[1] * vc - h[0] * vs, 0.0)
-        rel_c = jnp.where(moving, h[0] * vc + h[1] * vs, 0.0)
-        kickable = length(ball - pos) <= params.kickable_area
-        pm = lambda b: jnp.where(b, 1.0, -1.0)
-        head = jnp.stack([
-            1.0, 1.0, rel_s, rel_c, _norm(length(vel), 0.0, 0.46), h[1], h[0],
-            _norm(state.stamina[i], 0.0, params.stamina_max), -1.0,
-            pm(state.collided_ball[i]), pm(state.collided_player[i]), -1.0, pm(kickable),
-        ])
-        ls, lc, lp = _relative(pos, h, lm, params.max_hfo_dist)
-        lmf = jnp.stack([ls, lc, lp], axis=-1).reshape(-1)
-        x, y = pos[0], pos[1]
-        lines = jnp.stack([
-            _prox(x, 57.75), _prox(params.pitch_half_length - x, 57.75),
-            _prox(params.pitch_half_width + y, 71.4), _prox(params.pitch_half_width - y, 71.4),
-        ])
-        bs, bc, bp = _relative(pos, h, ball[None], params.max_hfo_dist)
-        bvs, bvc = _dir_feats(ball_vel)
-        ballf = jnp.stack([1.0, bs[0], bc[0], bp[0], 1.0, _norm(length(ball_vel), 0.0, 5.0), bvs, bvc])
-        feats = [head, lmf, lines, ballf]
-        unums = []
-        for group in (np.array([j for j in range(a) if True]), np.arange(a, sc.num_players)):
-            if group.size == 0:
-                continue
-            others = jnp.asarray(group)
-            valid = listed[others]
-            if group[0] < a:  # teammates: drop self
-                valid = valid & (others != i)
-            d = length(state.player_pos[others] - pos)
-            order = jnp.argsort(jnp.where(valid, d, jnp.inf))
-            if group[0] < a:
-                order = order[:-1]  # self sorts last (invalid); T = A - 1 slots
-            sel = others[order]
-            v = valid[order]
-            blocks = _player_blocks(pos, h, state.player_pos[sel], state.player_vel[sel], state.player_body[sel], v, params)
-            feats.append(blocks.reshape(-1))
-            unums.append(jnp.where(v, all_unums[sel], -1.0))
-        return jnp.concatenate(feats + unums).astype(jnp.float32)
-
-    return jax.vmap(one)(jnp.arange(a))
+    # other players: 8-feature blocks, nearest first, only those with x > 0
+    os_, oc, op, od = relative(px, py)  # [A, P]
+    per_player = jnp.stack([hy, hx, _norm(speed, 0.0, 0.75), vs, vc], axis=-1)  # [P, 5]
+    feats = jnp.concatenate([jnp.stack([os_, oc, op], axis=-1), jnp.broadcast_to(per_player, (a, p, 5))], axis=-1)
+    unums = jnp.asarray(np.array(sc.offense_unums + sc.defense_unums, np.float32) / 100.0)
+    feats = jnp.concatenate([feats, jnp.broadcast_to(unums[:, None], (a, p, 1))], axis=-1)  # [A, P, 9]
+    listed = px > 0.0
+    not_self = ~jnp.eye(a, p, dtype=bool)
+    key = jnp.where(listed[None, :] & not_self, od, jnp.inf)  # [A, P]
+    out = [head, lmf, lines, ballf]
+    unum_out = []
+    for lo, hi, slots in ((0, a, a - 1), (a, p, p - a)):
+        if slots == 0:
+            continue
+        blocks, valid, _ = _rank_select(key[:, lo:hi], feats[:, lo:hi], slots)
+        out.append(jnp.where(valid[..., None], blocks[..., :8], 0.0).reshape(a, -1))
+        unum_out.append(jnp.where(valid, blocks[..., 8], -1.0))
+    return jnp.concatenate(out + unum_out, axis=-1).astype(jnp.float32)
