@@ -55,3 +55,14 @@ def test_bad_input_gives_message(argv, msg, capsys):
 def test_console_script_help():
     r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "train" in r.stdout and "eval" in r.stdout
+
+
+@pytest.mark.parametrize("name", ["1v0", "2v2"])
+def test_step_keeps_state_types(name):
+    """step returns a state with exactly the reset state's shapes, dtypes and weak types, so a
+    jitted loop that feeds it back never recompiles."""
+    env = make_env(name)
+    _, s0 = jax.jit(env.reset)(jax.random.key(0))
+    s1 = jax.jit(env.step)(jax.random.key(1), s0, jax.numpy.zeros(env.num_agents, jax.numpy.int32))[1]
+    for a, b in zip(jax.tree.leaves(s0), jax.tree.leaves(s1)):
+        assert (a.shape, a.dtype, a.weak_type) == (b.shape, b.dtype, b.weak_type)

@@ -24,7 +24,7 @@ def shaping_features(state, params: EnvParams, sc: Scenario):
     a = sc.num_offense
     d_ball = length(state.player_pos[:a] - state.ball_pos)
     prox = 1.0 - 2.0 * jnp.minimum(d_ball / params.max_hfo_dist, 1.0)
-    kickable = jnp.where(d_ball <= params.kickable_area, 1.0, -1.0)
+    kickable = jnp.where(d_ball <= params.kickable_area, jnp.float32(1.0), jnp.float32(-1.0))
     goal = jnp.array([params.pitch_half_length, 0.0])
     ball_goal = 2.0 * length(state.ball_pos - goal) / params.max_hfo_dist
     return prox, kickable, ball_goal
