@@ -73,7 +73,8 @@ def observe(state, params: EnvParams, sc: Scenario):
     speed = jnp.sqrt(vx * vx + vy * vy)
     moving = speed > 1e-6
     inv_s = 1.0 / jnp.where(moving, speed, 1.0)
-    vs, vc = jnp.where(moving, vy * inv_s, 0.0), jnp.where(moving, vx * inv_s, 1.0)  # velocity direction
+    vs = jnp.clip(jnp.where(moving, vy * inv_s, 0.0), -1.0, 1.0)  # velocity direction
+    vc = jnp.clip(jnp.where(moving, vx * inv_s, 1.0), -1.0, 1.0)
     sx, sy, shx, shy = px[:a], py[:a], hx[:a], hy[:a]  # attackers (self)
 
     def relative(tx, ty):
@@ -81,8 +82,9 @@ def observe(state, params: EnvParams, sc: Scenario):
         rx, ry = tx - sx[:, None], ty - sy[:, None]
         d = jnp.sqrt(rx * rx + ry * ry)
         inv = 1.0 / jnp.maximum(d, 1e-6)
-        sin = (ry * shx[:, None] - rx * shy[:, None]) * inv
-        cos = (rx * shx[:, None] + ry * shy[:, None]) * inv
+        # clipped: float32 rounding can give 1.0000001
+        sin = jnp.clip((ry * shx[:, None] - rx * shy[:, None]) * inv, -1.0, 1.0)
+        cos = jnp.clip((rx * shx[:, None] + ry * shy[:, None]) * inv, -1.0, 1.0)
         return sin, cos, _prox(d, dmax), d
 
     pm = lambda b: jnp.where(b, 1.0, -1.0)
@@ -92,7 +94,8 @@ def observe(state, params: EnvParams, sc: Scenario):
     ones, neg = jnp.ones((a,)), -jnp.ones((a,))
     head = jnp.stack([
         ones, ones,
-        jnp.where(moving[:a], shy * vc[:a] - shx * vs[:a], 0.0), jnp.where(moving[:a], shx * vc[:a] + shy * vs[:a], 0.0),
+        jnp.where(moving[:a], jnp.clip(shy * vc[:a] - shx * vs[:a], -1.0, 1.0), 0.0),
+        jnp.where(moving[:a], jnp.clip(shx * vc[:a] + shy * vs[:a], -1.0, 1.0), 0.0),
         _norm(speed[:a], 0.0, 0.46), shy, shx, _norm(state.stamina[:a], 0.0, params.stamina_max), neg,
         pm(state.collided_ball[:a]), pm(state.collided_player[:a]), neg, pm(d_ball <= params.kickable_area),
     ], axis=-1)  # [A, 13]
@@ -109,8 +112,8 @@ def observe(state, params: EnvParams, sc: Scenario):
     b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
     ballf = jnp.concatenate([
         ones[:, None], bs, bc, bp, ones[:, None],
-        jnp.broadcast_to(jnp.stack([_norm(b_speed, 0.0, 5.0), jnp.where(b_mov, bvy * b_inv, 0.0),
-                                    jnp.where(b_mov, bvx * b_inv, 1.0)]), (a, 3)),
+        jnp.broadcast_to(jnp.stack([_norm(b_speed, 0.0, 5.0), jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
+                                    jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0)]), (a, 3)),
     ], axis=-1)  # [A, 8]
 
     # other players: 8-feature blocks, nearest first, only those with x > 0

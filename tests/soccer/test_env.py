@@ -437,14 +437,8 @@ def test_random_rollout_invariants(rollout_small):
     assert int(acc["trunc"]) > 0 and int(acc["trunc"]) <= counts[OUT_OF_TIME]
 
 
-OBS_ROUNDING_BUG = (
-    "observe.py: sin/cos features are built by rotating a normalised vector (_relative, the body-velocity "
-    "angle in observe.one) without a clip, so float32 rounding gives |value| = 1.0000001 > 1 "
-    "(SPEC 1: all features in [-1, 1])"
-)
 
 
-@pytest.mark.xfail(reason=OBS_ROUNDING_BUG, strict=True)
 def test_random_rollout_observations_exactly_within_unit_interval(rollout_small):
     _, _, acc = rollout_small
     assert bool(acc["obs_bounded_exact"])

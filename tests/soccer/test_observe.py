@@ -18,11 +18,6 @@ VOBSERVE = jax.jit(jax.vmap(observe, in_axes=(0, None, None)), static_argnums=2)
 D = 85.91
 SCEN = {"1v0": (1, 0), "1v1": (1, 1), "2v2": (2, 2), "2v5": (2, 5), "4v5": (4, 5)}
 
-OBS_ROUNDING_BUG = (
-    "observe.py: sin/cos features are built by rotating a normalised vector (_relative, the body-velocity "
-    "angle in observe.one) without a clip, so float32 rounding gives |value| = 1.0000001 > 1 "
-    "(SPEC 1: all features in [-1, 1])"
-)
 
 
 def canon(tree):
@@ -140,7 +135,6 @@ def test_observations_bounded_over_random_rollouts():
         assert worst <= 1.0 + 1e-6, (name, worst)
 
 
-@pytest.mark.xfail(reason=OBS_ROUNDING_BUG, strict=True)
 def test_features_exactly_within_unit_interval_facing_the_goal():
     # a 1v0 attacker facing the goal centre from a grid of positions: the cos feature (index 14)
     # is cos(0) = 1, computed as u . heading with a float32-normalised u; it comes out 1.0000001
