@@ -1,0 +1,222 @@
+"""The paper's experiments (SPEC section 4): Fig. 5 (2v2), Fig. 6 (4v5), Fig. 7 (2v5 beta ablation)
+and Table 2 (demonstrator vs DCDAC), each with several seeds.
+
+    python experiments/paper.py fig5 --quick            # minutes on 2 CPU cores
+    python experiments/paper.py fig5                    # paper size: 2,000 iterations (6M steps)
+    python experiments/paper.py fig6 [--quick]          # 4v5, paper size 5,000 iterations
+    python experiments/paper.py fig7 [--quick]          # 2v5, beta in {0, .1, .2, .5}, plateau, smooth, sample
+    python experiments/paper.py table2                  # from the fig5 / fig6 results present
+
+Writes under ``--out`` (default ``experiments/results/<exp>[-quick]``): ``runs/<method>-s<seed>/``
+(each a normal ``dcdac train`` run directory, resumable: re-running the command continues
+unfinished runs), ``metrics.csv`` (all runs, with ``method`` and ``seed`` columns), ``<exp>.png``
+(goal rate against iterations, mean with a min-max band over seeds, the demonstrator as a
+horizontal line), ``results.md`` (final goal rates, mean +- std over seeds, training window and
+evaluation over ``--eval-episodes``) and ``results.json``.
+
+Seeds run one after another: on 2 CPU cores one run already keeps both cores busy with its 256
+lanes, so vmapping seeds into one program does not pay here (it would on an accelerator).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from dcdac_jax.learn.beta import BetaConfig
+from dcdac_jax.learn.trainer import TrainConfig
+from dcdac_jax.train import STEPS_PER_ITERATION, _read_csv, run_training
+
+PAPER = {  # what the paper reports (SPEC section 4, Table 2)
+    "fig5": dict(scenario="2v2", iterations=2000, demonstrator=0.52, dcdac=0.63),
+    "fig6": dict(scenario="4v5", iterations=5000, demonstrator=0.205, dcdac=0.35),
+    "fig7": dict(scenario="2v5", iterations=2000),
+}
+QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
+
+
+def methods(exp: str) -> dict[str, dict]:
+    """method name -> TrainConfig overrides."""
+    if exp in ("fig5", "fig6"):
+        return {"dcdac": dict(algo="dcdac"), "impala": dict(algo="impala"), "bc": dict(algo="bc"),
+                "ippo": dict(algo="ippo")}
+    fixed = lambda b: dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=b))  # noqa: E731
+    return {
+        "beta=0": dict(algo="impala"), "beta=0.1": fixed(0.1), "beta=0.2": fixed(0.2), "beta=0.5": fixed(0.5),
+        "adaptive (plateau)": dict(algo="dcdac", beta=BetaConfig(schedule="plateau", beta0=0.1)),
+        "smooth": dict(algo="dcdac", beta=BetaConfig(schedule="smooth", beta0=0.1)),
+        "plateau, sample": dict(algo="dcdac", demo_mode="sample", beta=BetaConfig(schedule="plateau", beta0=0.1)),
+    }
+
+
+def slug(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "=.-" else "_" for c in name).strip("_")
+
+
+def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, log=print):
+    from dcdac_jax.demo.collect import collect_to_file
+    from dcdac_jax.evaluate import evaluate, scripted_policy
+    from dcdac_jax.soccer import make_env
+    from dcdac_jax.train import load_policy
+
+    spec = PAPER[exp]
+    env = make_env(spec["scenario"])
+    out.mkdir(parents=True, exist_ok=True)
+    demos = out / "demos.npz"
+    if not demos.exists():
+        log(f"collecting demonstrations for {spec['scenario']} -> {demos}")
+        collect_to_file(env, 1000, demos, jax.random.key(12345))
+    results = {}
+    demo_eval = out / "demonstrator.json"
+    if not demo_eval.exists():
+        res = evaluate(env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted")
+        demo_eval.write_text(json.dumps(res.as_row(), indent=2))
+    results["demonstrator"] = json.loads(demo_eval.read_text())
+    env_steps = iterations * STEPS_PER_ITERATION
+    for name, over in methods(exp).items():
+        if only and name not in only:
+            continue
+        for seed in seeds:
+            run_dir = out / "runs" / f"{slug(name)}-s{seed}"
+            base = TrainConfig(scenario=spec["scenario"], seed=seed, env_steps=env_steps)
+            cfg = dataclasses.replace(base, **over)
+            # round the budget to whole chunks
+            chunk = cfg.steps_per_update * cfg.updates_per_chunk
+            cfg = dataclasses.replace(cfg, env_steps=max(chunk, (env_steps // chunk) * chunk)).validate()
+            done_marker = run_dir / "eval.json"
+            if not done_marker.exists():
+                t0 = time.perf_counter()
+                log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
+                run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
+                             demo_path=demos if cfg.algo in ("dcdac", "bc") else None, progress=sys.stderr.isatty())
+                wall = time.perf_counter() - t0
+                res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed),
+                               name=f"{name} s{seed}")
+                row = res.as_row()
+                row["train_wall_s"] = wall
+                done_marker.write_text(json.dumps(row, indent=2))
+            results.setdefault(name, []).append(json.loads(done_marker.read_text()) | {"run_dir": str(run_dir)})
+    return results
+
+
+def collect_metrics(out: Path):
+    rows = []
+    for run_dir in sorted((out / "runs").glob("*-s*")):
+        method, seed = run_dir.name.rsplit("-s", 1)
+        r, _ = _read_csv(run_dir / "metrics.csv")
+        for x in r:
+            x["method"], x["seed"] = method, seed
+        rows += r
+    return rows
+
+
+def _final_window(rows, frac=0.1):
+    """Mean training goal rate over the last ``frac`` of a run's rows."""
+    g = [float(r["goal_rate"]) for r in rows if r["goal_rate"] not in ("", "nan")]
+    if not g:
+        return float("nan")
+    k = max(1, int(len(g) * frac))
+    return float(np.mean(g[-k:]))
+
+
+def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = collect_metrics(out)
+    if rows:
+        fields = ["method", "seed"] + [k for k in rows[0] if k not in ("method", "seed")]
+        with (out / "metrics.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    table = []
+    for name in [m for m in methods(exp) if m in results]:
+        curves = []
+        for res in results[name]:
+            r, _ = _read_csv(Path(res["run_dir"]) / "metrics.csv")
+            it = np.array([float(x["iteration"]) for x in r])
+            g = np.array([float(x["goal_rate"]) if x["goal_rate"] not in ("", "nan") else np.nan for x in r])
+            curves.append((it, g, _final_window(r)))
+        n = min(len(c[0]) for c in curves)
+        it = curves[0][0][:n]
+        G = np.stack([c[1][:n] for c in curves])
+        mean = np.nanmean(G, axis=0)
+        line, = ax.plot(it, mean, label=name)
+        if len(curves) > 1:
+            ax.fill_between(it, np.nanmin(G, axis=0), np.nanmax(G, axis=0), color=line.get_color(), alpha=0.2)
+        ev = np.array([r["goal_rate"] for r in results[name]])
+        tr = np.array([c[2] for c in curves])
+        table.append((name, len(ev), tr.mean(), tr.std(), ev.mean(), ev.std(),
+                      int(np.mean([r["episodes"] for r in results[name]]))))
+    demo = results["demonstrator"]
+    ax.axhline(demo["goal_rate"], color="k", ls="--", label=f"demonstrator ({demo['goal_rate']:.2f})")
+    ax.set_xlabel("iterations (3,000 env steps)")
+    ax.set_ylabel("goal rate (training)")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({len(results[next(iter(k for k in results if k != 'demonstrator'))])} seeds)"
+                 f"{title_suffix}")
+    fig.tight_layout()
+    fig.savefig(out / f"{exp}.png", dpi=120)
+    plt.close(fig)
+    lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations ({iterations * STEPS_PER_ITERATION:,} env steps)",
+             "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed |",
+             "| --- | --- | --- | --- | --- |"]
+    for name, n, tm, ts, em, es, ne in table:
+        lines.append(f"| {name} | {n} | {tm:.3f} +- {ts:.3f} | {em:.3f} +- {es:.3f} | {ne} |")
+    lo, hi = demo["ci95_low"], demo["ci95_high"]
+    lines.append(f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} |")
+    if "demonstrator" in PAPER[exp]:
+        lines += ["", f"Paper (Table 2): demonstrator {PAPER[exp]['demonstrator']:.3f}, DCDAC {PAPER[exp]['dcdac']:.3f}."]
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
+    print("\n".join(lines))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("exp", choices=["fig5", "fig6", "fig7", "table2"])
+    ap.add_argument("--quick", action="store_true", help=f"{QUICK_ITERATIONS['fig5']} iterations, 2 seeds, 300 eval episodes")
+    ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--eval-episodes", type=int, default=None)
+    ap.add_argument("--only", nargs="*", default=None, help="run only these methods")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    if args.exp == "table2":
+        lines = ["| scenario | demonstrator (ours) | DCDAC (ours) | demonstrator (paper) | DCDAC (paper) |", "| --- | --- | --- | --- | --- |"]
+        for exp in ("fig5", "fig6"):
+            for suffix in ("", "-quick"):
+                p = Path("experiments/results") / f"{exp}{suffix}" / "results.json"
+                if p.exists():
+                    r = json.loads(p.read_text())
+                    d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
+                    lines.append(f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
+                                 f"{d.mean():.3f} +- {d.std():.3f} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
+        Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+        return
+    iterations = args.iterations or (QUICK_ITERATIONS[args.exp] if args.quick else PAPER[args.exp]["iterations"])
+    seeds = range(args.seeds or (2 if args.quick else 3))
+    eval_episodes = args.eval_episodes or (300 if args.quick else 2000)
+    out = Path(args.out or f"experiments/results/{args.exp}{'-quick' if args.quick else ''}")
+    results = run_all(args.exp, out, seeds, iterations, eval_episodes, only=args.only)
+    write_outputs(args.exp, out, results, iterations, " quick" if args.quick else "")
+
+
+if __name__ == "__main__":
+    main()
