@@ -69,7 +69,7 @@ from flax import struct
 from dcdac_jax.demo.dataset import DemoBuffer, sample_demo
 from dcdac_jax.learn import losses as L
 from dcdac_jax.learn.beta import BetaConfig, BetaState, beta_init, beta_update, goal_rate_from_counts
-from dcdac_jax.learn.networks import ActorCritic, apply_agents, init_agent_params, log_prob_entropy, sample_actions
+from dcdac_jax.learn.networks import ActorCritic, apply_agents, log_prob_entropy, sample_actions
 from dcdac_jax.learn.policy_lag import PolicyLag, lag_init, lag_push, worker_params
 from dcdac_jax.soccer import GOAL, make_env, parse_scenario
 from dcdac_jax.soccer.env import Env
@@ -410,6 +410,13 @@ def _to_key_data(key) -> jax.Array:
     return key.astype(jnp.uint32)
 
 
+def _global_norm(tree) -> jax.Array:
+    tree_ns = getattr(optax, "tree", None)
+    if tree_ns is not None and hasattr(tree_ns, "norm"):
+        return tree_ns.norm(tree)
+    return optax.global_norm(tree)  # older optax
+
+
 def _bootstrapped_rewards(cfg: TrainConfig, traj: Trajectory, v_final: jax.Array):
     """Rewards and discounts ``[T, L, A]`` with truncated steps bootstrapped (see module doc)."""
     term = traj.terminated[..., None]
@@ -467,9 +474,11 @@ class Trainer:
             self.demo_buffer = None  # impala / ippo never read it
         self.net = ActorCritic(hidden=tuple(cfg.hidden), num_actions=self.env.num_actions)
         self.optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr))
-        # impala is dcdac with beta forced to 0
-        if cfg.algo == "impala":
-            self.beta_cfg = BetaConfig(schedule="fixed", beta0=0.0, per_worker=cfg.beta.per_worker)
+        # impala is dcdac with beta forced to 0; ippo has no demo term (beta 0) and bc only the
+        # demo term (beta 1): fixed controllers, so that the reported beta says so.
+        if cfg.algo in ("impala", "ippo", "bc"):
+            b0 = 1.0 if cfg.algo == "bc" else 0.0
+            self.beta_cfg = BetaConfig(schedule="fixed", beta0=b0, per_worker=cfg.beta.per_worker)
         else:
             self.beta_cfg = cfg.beta
         self._step_env = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))
@@ -479,21 +488,44 @@ class Trainer:
     # --- public API ----------------------------------------------------------------------------
     def init(self, key) -> TrainState:
         """Initial state from a PRNG key (typed key or raw ``uint32`` key data)."""
-        return self._init_jit(_to_key_data(key), self.env_params)
+        key = _to_key_data(key)
+        key, k_par = jax.random.split(key)
+        params = self._init_params(k_par)
+        return self._init_jit(key, params, self.env_params)
+
+    def _init_params(self, key):
+        """Same values as ``init_agent_params`` (one key per copy, stacked), but built one copy at a
+        time, eagerly and outside any ``jit``.
+
+        Why: the orthogonal initialiser calls LAPACK QR; jaxlib 0.10's CPU LAPACK kernels split a
+        *batched* QR (``vmap`` over agents) across XLA's intra-op thread pool and block waiting for
+        the pieces, so when the thunk executor runs as many such QRs concurrently as the pool has
+        threads (one per layer inside one jitted program, 2 threads on a 2-core machine) every pool
+        thread waits and the program deadlocks (observed here, intermittently). Unbatched QRs,
+        dispatched one program at a time and waited for, avoid that.
+        """
+        cfg = self.config
+        A, D = self.env.num_agents, self.env.obs_dim
+        n = 1 if cfg.share_params else A
+        dummy = jnp.zeros((1, D), jnp.float32)
+        copies = []
+        for k in jax.random.split(key, n):
+            p = self.net.init(k, dummy)
+            jax.block_until_ready(p)
+            copies.append(p)
+        return jax.tree.map(lambda *xs: jnp.stack(xs), *copies)
 
     def run_chunk(self, state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         """Run ``updates_per_chunk`` updates; returns the new state and the chunk's metrics."""
         return self._chunk_jit(state, self.env_params, self.demo_buffer)
 
     # --- pieces --------------------------------------------------------------------------------
-    def _init(self, key_data, env_params) -> TrainState:
+    def _init(self, key_data, params, env_params) -> TrainState:
         cfg = self.config
-        A, D, Lanes = self.env.num_agents, self.env.obs_dim, cfg.num_lanes
-        key = key_data
-        key, k_par, k_env = jax.random.split(key, 3)
-        params = init_agent_params(k_par, self.net, A, D, share=cfg.share_params)
+        A, Lanes = self.env.num_agents, cfg.num_lanes
+        key, k_env = jax.random.split(key_data)
         obs, env_state = jax.vmap(self.env.reset, in_axes=(0, None))(jax.random.split(k_env, Lanes), env_params)
-        return TrainState(
+        state = TrainState(
             params=params,
             opt_state=self.optimizer.init(params),
             lag=lag_init(params, cfg.policy_lag),
@@ -506,6 +538,9 @@ class Trainer:
             env_steps=jnp.zeros((), jnp.int32),
             stats=EpisodeStats.zeros(cfg.num_workers, A),
         )
+        # No weak types anywhere: a state restored from a checkpoint (numpy arrays) must have the
+        # same avals as a fresh one, or run_chunk would recompile after every resume.
+        return jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), state)
 
     def _behaviour(self, state: TrainState, obs):
         """Logits / values ``[L, A, ...]`` of each worker's snapshot on its lanes."""
@@ -615,7 +650,7 @@ class Trainer:
 
     def _apply(self, params, opt_state, grads):
         updates, opt_state = self.optimizer.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, optax.global_norm(grads)
+        return optax.apply_updates(params, updates), opt_state, _global_norm(grads)
 
     def _learn_bc(self, state: TrainState, demo):
         def loss_fn(params):
@@ -669,8 +704,7 @@ class Trainer:
             jax.random.split(key, cfg.ppo_epochs))
         idxs = perms.reshape(cfg.ppo_epochs * M, Lm)
         (params, opt_state), aux = jax.lax.scan(mb_step, (state.params, state.opt_state), idxs)
-        aux = jax.tree.map(jnp.mean, aux)
-        aux["max_abs_log_rho"] = aux["max_abs_log_rho"]  # mean over minibatches of the max
+        aux = {k: (jnp.max(v) if k == "max_abs_log_rho" else jnp.mean(v)) for k, v in aux.items()}
         aux["loss_demo"] = jnp.zeros((), jnp.float32)
         return params, opt_state, aux
 
@@ -720,10 +754,7 @@ class Trainer:
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)
         nan = jnp.float32(jnp.nan)
         has = st.episodes > 0
-        if cfg.algo == "bc":
-            beta_now = jnp.ones((), jnp.float32)
-        else:
-            beta_now = jnp.mean(state.beta.beta)
+        beta_now = jnp.mean(state.beta.beta)
         metrics = {
             "env_steps": state.env_steps,
             "update": state.update,

@@ -17,7 +17,7 @@ import pytest
 from dcdac_jax.demo import scripted_actions
 from dcdac_jax.demo.dataset import DemoDataset, make_demo_buffer
 from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.networks import init_agent_params
+from dcdac_jax.learn.networks import apply_agents, init_agent_params, log_prob_entropy
 from dcdac_jax.learn.trainer import TrainConfig, TrainState, Trajectory, make_train, vtrace_targets
 
 SCENARIO = "2v2"
@@ -79,11 +79,11 @@ BAD = [
     (dict(demo_advantage="nope"), "demo_advantage"),
     (dict(algo="ippo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),
     (dict(env_overrides={"not_a_field": 1}), "env_overrides"),
-    (dict(beta=BetaConfig(beta0=0.1).__class__.__new__(BetaConfig)), "beta"),
+    (dict(beta={"schedule": "plateau"}.get("x")), "beta"),
 ]
 
 
-@pytest.mark.parametrize("kw,field", BAD[:-1])
+@pytest.mark.parametrize("kw,field", BAD)
 def test_validate_rejects(kw, field):
     cfg = tiny(**kw)
     with pytest.raises(ValueError, match=rf"TrainConfig\.{field}"):
@@ -160,6 +160,9 @@ def trainers(demo_buf):
                 "impala_sync": tiny(algo="impala", policy_lag=1),
                 "bc": tiny(algo="bc"),
                 "ippo": tiny(algo="ippo"),
+                # three switches in one compile: per-worker beta, Bernoulli demo sampling, shared net
+                "dcdac_pw_sample": tiny(algo="dcdac", beta=BetaConfig(beta0=0.5, per_worker=True),
+                                        demo_mode="sample", share_params=True),
             }[name]
             cache[name] = make_train(cfg, demo_buf if cfg.uses_demo else None)
         return cache[name]
@@ -185,7 +188,7 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-@pytest.mark.parametrize("name", ["dcdac_lag3", "impala_sync", "bc", "ippo"])
+@pytest.mark.parametrize("name", ["dcdac_lag3", "impala_sync", "bc", "ippo", "dcdac_pw_sample"])
 def test_chunk_runs(trainers, name):
     tr = trainers(name)
     cfg = tr.config
@@ -204,6 +207,12 @@ def test_chunk_runs(trainers, name):
         assert abs(float(m1["beta"]) - 0.1) < 1e-6  # plateau: patience 10 not reached in 2 updates
     if name == "bc":
         assert float(m2["loss_demo"]) == float(m2["loss_total"]) > 0
+    if name == "dcdac_pw_sample":
+        assert np.asarray(m2["beta_workers"]).shape == (cfg.num_workers,)
+        assert np.asarray(s2.beta.beta).shape == (cfg.num_workers,)
+        # sampled demo weight: mean over workers of Bernoulli(beta) draws
+        assert float(m2["beta_weight"]) in (0.0, 0.25, 0.5, 0.75, 1.0)
+        assert jax.tree.leaves(s2.params)[0].shape[0] == 1  # shared parameters
 
 
 def test_policy_lag_log_rhos(trainers):
@@ -237,31 +246,30 @@ def test_vtrace_target_from_lagged_policy_differs(trainers):
     A, D = env.num_agents, env.obs_dim
     T, Lanes = cfg.rollout_len, cfg.num_lanes
     k = jax.random.split(jax.random.PRNGKey(11), 8)
-    p_new = init_agent_params(k[0], net, A, D)
-    p_old = init_agent_params(k[1], net, A, D)
+    p_new = tr._init_params(k[0])
+    p_old = tr._init_params(k[1])
     obs = jax.random.normal(k[2], (T, Lanes, A, D))
     last = jax.random.normal(k[3], (Lanes, A, D))
-    logits_old, _ = jax.vmap(lambda o: tr.net.apply(jax.tree.map(lambda x: x[0], p_old), o))(obs)
     action = jax.random.randint(k[4], (T, Lanes, A), 0, 12)
     reward = jax.random.normal(k[5], (T, Lanes, A))
-    from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
 
-    lo, _ = apply_agents(net, p_old, obs)
-    logp_old, _ = log_prob_entropy(lo * 300.0, action)  # a sharply different behaviour policy
-    ln, _ = apply_agents(net, p_new, obs)
-    logp_new, _ = log_prob_entropy(ln, action)
+    @jax.jit
+    def logp_of(params, scale):
+        logits, _ = apply_agents(net, params, obs)
+        return log_prob_entropy(logits * scale, action)[0]
+
+    logp_old = logp_of(p_old, 300.0)  # a sharply different (stale) behaviour policy
+    logp_new = logp_of(p_new, 1.0)
     base = dict(obs=obs, action=action, value_mu=jnp.zeros((T, Lanes, A)), reward=reward,
                 terminated=jnp.zeros((T, Lanes), bool), truncated=jnp.zeros((T, Lanes), bool),
                 final_obs=obs, last_obs=last)
-    lagged = Trajectory(logp_mu=logp_old, **base)
-    onpol = Trajectory(logp_mu=logp_new, **base)
-    out_l, rho_l, _ = vtrace_targets(cfg, net, p_new, lagged)
-    out_o, rho_o, _ = vtrace_targets(cfg, net, p_new, onpol)
+    targets = jax.jit(lambda p, traj: vtrace_targets(cfg, net, p, traj))
+    out_l, rho_l, _ = targets(p_new, Trajectory(logp_mu=logp_old, **base))
+    out_o, rho_o, _ = targets(p_new, Trajectory(logp_mu=logp_new, **base))
     np.testing.assert_allclose(np.asarray(rho_o), 0.0, atol=1e-6)
     assert float(jnp.mean(jnp.abs(rho_l))) > 0.1
     assert float(jnp.mean(jnp.abs(out_l.vs - out_o.vs))) > 1e-3
     assert float(jnp.mean(jnp.abs(out_l.pg_advantages - out_o.pg_advantages))) > 1e-3
-    del logits_old
 
 
 def test_truncation_bootstraps_final_obs(trainers):
@@ -271,26 +279,28 @@ def test_truncation_bootstraps_final_obs(trainers):
     A, D = env.num_agents, env.obs_dim
     T, Lanes = 3, 2
     k = jax.random.split(jax.random.PRNGKey(5), 4)
-    params = init_agent_params(k[0], net, A, D)
+    params = tr._init_params(k[0])
     obs = jax.random.normal(k[1], (T, Lanes, A, D))
     final = jax.random.normal(k[2], (T, Lanes, A, D))
     last = jax.random.normal(k[3], (Lanes, A, D))
     trunc = jnp.zeros((T, Lanes), bool).at[1, 0].set(True)
     term = jnp.zeros((T, Lanes), bool).at[1, 1].set(True)
-    traj = Trajectory(obs=obs, action=jnp.zeros((T, Lanes, A), jnp.int32), logp_mu=jnp.zeros((T, Lanes, A)),
-                      value_mu=jnp.zeros((T, Lanes, A)), reward=jnp.zeros((T, Lanes, A)),
-                      terminated=term, truncated=trunc, final_obs=final, last_obs=last)
-    from dcdac_jax.learn.networks import apply_agents
+    action = jnp.zeros((T, Lanes, A), jnp.int32)
 
-    # make pi == mu so rho = 1 and the V-trace target is the n-step return
-    logits, _ = apply_agents(net, params, obs)
-    logp = jax.nn.log_softmax(logits)[..., 0]
-    traj = traj.replace(logp_mu=logp)
-    out, _, _ = vtrace_targets(cfg, net, params, traj)
-    _, v_final = apply_agents(net, params, final)
-    np.testing.assert_allclose(np.asarray(out.vs[1, 0]), np.asarray(cfg.gamma * v_final[1, 0]), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(out.vs[1, 1]), 0.0, atol=1e-6)
-    np.testing.assert_allclose(np.asarray(out.vs[0, 0]), np.asarray(cfg.gamma**2 * v_final[1, 0]), rtol=1e-5, atol=1e-6)
+    @jax.jit
+    def run(params):
+        logits, _ = apply_agents(net, params, obs)
+        logp, _ = log_prob_entropy(logits, action)  # pi == mu: rho = 1, vs = n-step return
+        traj = Trajectory(obs=obs, action=action, logp_mu=logp, value_mu=jnp.zeros((T, Lanes, A)),
+                          reward=jnp.zeros((T, Lanes, A)), terminated=term, truncated=trunc,
+                          final_obs=final, last_obs=last)
+        out, _, _ = vtrace_targets(cfg, net, params, traj)
+        return out.vs, apply_agents(net, params, final)[1]
+
+    vs, v_final = run(params)
+    np.testing.assert_allclose(np.asarray(vs[1, 0]), np.asarray(cfg.gamma * v_final[1, 0]), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(vs[1, 1]), 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(vs[0, 0]), np.asarray(cfg.gamma**2 * v_final[1, 0]), rtol=1e-5, atol=1e-6)
 
 
 def test_determinism_and_pure_pytree(trainers):
@@ -322,9 +332,20 @@ def test_determinism_and_pure_pytree(trainers):
     restored = jax.tree.unflatten(treedef, [jnp.asarray(x) for x in host])
     assert isinstance(restored, TrainState)
     _, m1 = tr.run_chunk(s_a)
+    n_compiled = tr._chunk_jit._cache_size()
     _, m2 = tr.run_chunk(restored)
+    assert tr._chunk_jit._cache_size() == n_compiled  # same avals: no recompile after a restore
     for k in m1:
         np.testing.assert_array_equal(np.asarray(m1[k]), np.asarray(m2[k]), err_msg=k)
+    # the eager, one-copy-at-a-time parameter init has init_agent_params' layout (not executed:
+    # a batched QR can deadlock jaxlib's CPU LAPACK, see Trainer._init_params)
+    k = jax.random.PRNGKey(9)
+    ref = jax.eval_shape(lambda kk: init_agent_params(kk, tr.net, tr.env.num_agents, tr.env.obs_dim), k)
+    got = tr._init_params(k)
+    assert jax.tree.structure(ref) == jax.tree.structure(got)
+    assert [x.shape for x in jax.tree.leaves(ref)] == [x.shape for x in jax.tree.leaves(got)]
+    w = got["params"]["torso_0"]["kernel"]
+    assert float(jnp.max(jnp.abs(w[0] - w[1]))) > 0  # independent copies per attacker
     # typed keys are accepted too
     s_t = tr.init(jax.random.key(42))
     np.testing.assert_array_equal(np.asarray(s_t.key), np.asarray(tr.init(jax.random.PRNGKey(42)).key))
@@ -337,7 +358,7 @@ def test_determinism_and_pure_pytree(trainers):
 
 def _learn_1v0(algo, chunks, demo=None, seed=0):
     cfg = TrainConfig(scenario="1v0", algo=algo, num_lanes=32, rollout_len=16, num_workers=2, policy_lag=2,
-                      hidden=(64,), lr=1e-3, updates_per_chunk=10, demo_batch=64,
+                      hidden=(64,), lr=2e-3, updates_per_chunk=10, demo_batch=64,
                       env_overrides={"max_trial_time": 100})
     tr = make_train(cfg, demo)
     s = tr.init(jax.random.PRNGKey(seed))
@@ -349,17 +370,18 @@ def _learn_1v0(algo, chunks, demo=None, seed=0):
 
 
 def test_impala_learns_1v0():
-    """1 attacker, no defense: the random policy (almost) never scores; IMPALA with 2 lagged workers
-    scores most episodes after ~200k env-steps (compile ~30 s + ~5 s of training here)."""
-    rates, m = _learn_1v0("impala", 40)
+    """1 attacker, no defense: the random policy (almost) never scores; IMPALA with 2 workers and
+    policy lag 2 scores in most episodes after 60-230k env-steps (seeds 0-3; compile ~25 s, then
+    ~4 s for the 410k env-steps here)."""
+    rates, m = _learn_1v0("impala", 80)
     assert np.nanmean(rates[:2]) < 0.1, rates
     assert np.nanmean(rates[-5:]) > 0.5, rates
-    assert int(m["env_steps"]) == 40 * 10 * 32 * 16
+    assert int(m["env_steps"]) == 80 * 10 * 32 * 16
 
 
 @pytest.mark.slow
 def test_dcdac_learns_1v0():
     cfg1v0 = TrainConfig(scenario="1v0", gamma=0.99, env_overrides={"max_trial_time": 100})
     demo = scripted_demo_buffer(cfg1v0, steps=400, lanes=8)
-    rates, _ = _learn_1v0("dcdac", 40, demo)
+    rates, _ = _learn_1v0("dcdac", 80, demo)
     assert np.nanmean(rates[-5:]) > 0.5, rates
