@@ -27,9 +27,11 @@ DCDAC learner (paper eqs. 1-7):
   ``A = G^D - V(s^D)`` from the same network (stop-gradient), combined by eq. (7)
   ``l = beta l_D + (1 - beta)(l_pg + c_v l_v - c_e H)``.
 
-Beta. The beta controller (:mod:`dcdac_jax.learn.beta`) is stepped **once per update**, after
-the rollout, with the goal rate of the episodes that ended in that rollout (NaN if none: the
-controller then holds), and the new beta weights that update's loss. With
+Beta. The beta controller (:mod:`dcdac_jax.learn.beta`) is stepped **once per chunk** (the
+reporting window of ``updates_per_chunk`` updates, 40,960 env steps by default), with the goal
+rate of the episodes that ended in that chunk (NaN if none: the controller then holds); the
+resulting beta weights every update of the next chunk, and ``patience`` counts chunks.
+(Stepping it per update, on ~40 episodes, switched beta off on noise within the first chunk.) With
 ``BetaConfig.per_worker`` each worker has its own controller fed by its own lanes' goal rate;
 each lane's RL loss terms are then weighted by ``1 - beta_worker(lane)`` and the demo loss by the
 mean beta over workers (which reduces to eq. 7 when all betas are equal).
@@ -713,12 +715,8 @@ class Trainer:
         key, k_roll, k_demo, k_beta, k_ppo = jax.random.split(state.key, 5)
         traj, env_state, obs, ep_ret, roll = self._rollout(state, env_params, k_roll)
 
-        # beta controller: once per update, on this rollout's goal rate
-        if self.beta_cfg.per_worker:
-            g = goal_rate_from_counts(roll.worker_goals, roll.worker_episodes)
-        else:
-            g = goal_rate_from_counts(roll.goals, roll.episodes)
-        beta = beta_update(self.beta_cfg, state.beta, g)
+        # beta is held for the whole chunk; the controller runs once per chunk (``_run_chunk``)
+        beta = state.beta
 
         demo = sample_demo(k_demo, demo_buffer, cfg.demo_batch) if cfg.uses_demo else None
         if cfg.algo in ("dcdac", "impala"):
@@ -751,6 +749,14 @@ class Trainer:
         state, per = jax.lax.scan(lambda s, _: self._update(s, env_params, demo_buffer),
                                   state, None, length=cfg.updates_per_chunk)
         st = state.stats
+        # beta controller: once per chunk (the reporting window, ~40 episodes per update x
+        # updates_per_chunk), on the chunk's training goal rate; patience counts chunks.
+        # Per update it would see ~40 episodes and switch beta off on noise within one chunk.
+        if self.beta_cfg.per_worker:
+            g = goal_rate_from_counts(st.worker_goals, st.worker_episodes)
+        else:
+            g = goal_rate_from_counts(st.goals, st.episodes)
+        state = state.replace(beta=beta_update(self.beta_cfg, state.beta, g))
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)
         nan = jnp.float32(jnp.nan)
         has = st.episodes > 0
