@@ -457,8 +457,16 @@ class Trainer:
     ``env``, ``env_params``, ``net``, ``optimizer``, ``demo_buffer``.
     """
 
-    def __init__(self, config: TrainConfig, demo_buffer: DemoBuffer | None = None, *, donate: bool = False):
+    def __init__(self, config: TrainConfig, demo_buffer: DemoBuffer | None = None, *, donate: bool = False,
+                 mesh=None):
         cfg = config.validate()
+        self.mesh = mesh
+        if mesh is not None:
+            n = mesh.devices.size
+            if cfg.num_lanes % n or cfg.num_workers % n and n % cfg.num_workers:
+                raise ValueError(
+                    f"num_lanes={cfg.num_lanes} must be divisible by the {n} devices of the mesh "
+                    f"(and num_workers={cfg.num_workers} by the devices or the devices by the workers)")
         self.config = cfg
         self.env = cfg.make_env()
         self.env_params = self.env.default_params
@@ -484,8 +492,42 @@ class Trainer:
         else:
             self.beta_cfg = cfg.beta
         self._step_env = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))
+        self._donate = donate
         self._init_jit = jax.jit(self._init)
         self._chunk_jit = jax.jit(self._run_chunk, donate_argnums=(0,) if donate else ())
+
+    # --- sharding (data parallel over lanes) ---------------------------------------------------
+    def state_shardings(self, state: TrainState):
+        """Shardings of a TrainState on ``self.mesh``: the lane axis of the env lanes, their
+        observations and running returns is split over the mesh's ``data`` axis; parameters,
+        optimizer, policy-lag buffer, beta controller, RNG and counters are replicated. XLA's
+        SPMD partitioner then averages the gradients across devices (the losses are means over
+        lanes), so no hand-written all-reduce is needed."""
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        lane = NamedSharding(self.mesh, PartitionSpec("data"))
+        rep = NamedSharding(self.mesh, PartitionSpec())
+        sh = jax.tree.map(lambda _: rep, state)
+        return sh.replace(env_state=jax.tree.map(lambda _: lane, state.env_state), obs=lane, ep_return=lane)
+
+    def shard(self, state: TrainState) -> TrainState:
+        """Place a (fresh or restored) state on the mesh; a no-op without a mesh."""
+        if self.mesh is None:
+            return state
+        sh = self.state_shardings(state)
+        self._ensure_sharded_chunk(sh)
+        return jax.device_put(state, sh)
+
+    def _ensure_sharded_chunk(self, sh):
+        if self._chunk_jit_sharded is None:
+            from jax.sharding import NamedSharding, PartitionSpec
+
+            rep = NamedSharding(self.mesh, PartitionSpec())
+            self._chunk_jit_sharded = jax.jit(
+                self._run_chunk, in_shardings=(sh, rep, rep), out_shardings=(sh, rep),
+                donate_argnums=(0,) if self._donate else ())
+
+    _chunk_jit_sharded = None
 
     # --- public API ----------------------------------------------------------------------------
     def init(self, key) -> TrainState:
@@ -493,7 +535,16 @@ class Trainer:
         key = _to_key_data(key)
         key, k_par = jax.random.split(key)
         params = self._init_params(k_par)
-        return self._init_jit(key, params, self.env_params)
+        if self.mesh is None:
+            return self._init_jit(key, params, self.env_params)
+        # built directly on the mesh (works across processes after jax.distributed.initialize:
+        # every process runs the same program; host-side inputs are identical replicas)
+        params = jax.tree.map(np.asarray, params)
+        abstract = jax.eval_shape(self._init, key, params, self.env_params)
+        sh = self.state_shardings(abstract)
+        self._ensure_sharded_chunk(sh)
+        init = jax.jit(self._init, out_shardings=sh)
+        return init(np.asarray(key), params, self.env_params)
 
     def _init_params(self, key):
         """Same values as ``init_agent_params`` (one key per copy, stacked), but built one copy at a
@@ -519,6 +570,8 @@ class Trainer:
 
     def run_chunk(self, state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         """Run ``updates_per_chunk`` updates; returns the new state and the chunk's metrics."""
+        if self.mesh is not None:
+            return self._chunk_jit_sharded(state, self.env_params, self.demo_buffer)
         return self._chunk_jit(state, self.env_params, self.demo_buffer)
 
     # --- pieces --------------------------------------------------------------------------------
@@ -788,11 +841,24 @@ class Trainer:
         return state, metrics
 
 
-def make_train(config: TrainConfig, demo_buffer: DemoBuffer | None = None, *, donate: bool = False) -> Trainer:
+def make_mesh(num_devices: int | None = None):
+    """A 1-D ``Mesh`` with axis ``data`` over the first ``num_devices`` devices (all by default,
+    across every process after ``jax.distributed.initialize``)."""
+    from jax.sharding import Mesh
+
+    devices = jax.devices()
+    n = len(devices) if num_devices is None else int(num_devices)
+    if not 1 <= n <= len(devices):
+        raise ValueError(f"asked for {n} devices, {len(devices)} available ({devices[0].platform})")
+    return Mesh(np.array(devices[:n]), ("data",))
+
+
+def make_train(config: TrainConfig, demo_buffer: DemoBuffer | None = None, *, donate: bool = False,
+               mesh=None) -> Trainer:
     """Validate ``config`` and build the jitted :class:`Trainer` (nothing is compiled yet).
 
     ``demo_buffer`` is required for ``dcdac`` and ``bc`` (``ValueError`` otherwise) and ignored
     by ``impala`` / ``ippo``. ``donate=True`` donates the input state's buffers to
     ``run_chunk`` (saves memory on accelerators; the passed-in state is then invalid).
     """
-    return Trainer(config, demo_buffer, donate=donate)
+    return Trainer(config, demo_buffer, donate=donate, mesh=mesh)

@@ -1,0 +1,53 @@
+"""Data-parallel training over several (forced host) devices matches the single-device run."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+SCRIPT = textwrap.dedent("""
+    import os, sys, json
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=%(n)d"
+    import jax, numpy as np
+    from dcdac_jax.learn.trainer import TrainConfig, make_train, make_mesh
+    cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=10**6, num_lanes=16, rollout_len=4,
+                      num_workers=4, policy_lag=2, hidden=(16,), updates_per_chunk=2)
+    assert len(jax.devices()) == %(n)d
+    out = {}
+    for name, mesh in (("single", None), ("sharded", make_mesh(%(n)d))):
+        tr = make_train(cfg, mesh=mesh)
+        s = tr.init(jax.random.key(3))
+        if mesh is not None:
+            assert len(s.obs.sharding.device_set) == %(n)d, s.obs.sharding
+            assert s.params["params"]["policy"]["kernel"].sharding.is_fully_replicated
+        ms = []
+        for _ in range(2):
+            s, m = tr.run_chunk(s)
+            ms.append({k: np.asarray(v).tolist() for k, v in m.items() if np.ndim(v) == 0})
+        out[name] = dict(metrics=ms, params=[np.asarray(x).ravel()[:50].tolist() for x in jax.tree.leaves(s.params)],
+                         obs=np.asarray(s.obs).ravel()[:200].tolist())
+    print("RESULT" + json.dumps(out))
+""")
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_sharded_matches_single_device(n):
+    env = dict(os.environ)
+    env.pop("XLA_FLAGS", None)
+    r = subprocess.run([sys.executable, "-c", SCRIPT % dict(n=n)], capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    import json
+
+    import numpy as np
+
+    out = json.loads(r.stdout.split("RESULT", 1)[1])
+    a, b = out["single"], out["sharded"]
+    for ma, mb in zip(a["metrics"], b["metrics"]):
+        assert ma["env_steps"] == mb["env_steps"] and ma["update"] == mb["update"]
+        assert ma["episodes"] == mb["episodes"] and ma["goals"] == mb["goals"]
+        np.testing.assert_allclose(ma["loss_total"], mb["loss_total"], rtol=1e-4, atol=1e-5)
+    for pa, pb in zip(a["params"], b["params"]):
+        np.testing.assert_allclose(pa, pb, rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(a["obs"], b["obs"], atol=1e-5)
