@@ -116,11 +116,29 @@ def cmd_bench(args):
                     "--out", args.out])
 
 
+def start_jax(args):
+    """Before JAX starts: split the CPU into host devices, join a multi-process run."""
+    import os
+
+    if getattr(args, "host_devices", None):
+        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f]
+        os.environ["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={args.host_devices}"])
+    if getattr(args, "coordinator", None) or os.environ.get("DCDAC_DISTRIBUTED"):
+        import jax
+
+        if getattr(args, "host_devices", None) or jax.default_backend() == "cpu":
+            jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        # explicit flags, else JAX's own detection (SLURM, Open MPI, TPU pods, ...)
+        jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                                   process_id=args.process_id)
+
+
 def cmd_train(args):
+    start_jax(args)
     from dcdac_jax.train import config_from_args, run_training
 
     config, out_dir, resume = config_from_args(args)
-    run_training(config, out_dir, resume=resume, demo_path=args.demos, progress=not args.quiet)
+    run_training(config, out_dir, resume=resume, demo_path=args.demos, progress=not args.quiet, devices=args.devices)
 
 
 def build_parser():
@@ -142,6 +160,11 @@ def build_parser():
     t.add_argument("--beta0", type=float, default=None)
     t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")
     t.add_argument("--quiet", action="store_true")
+    t.add_argument("--devices", type=int, default=None, help="shard lanes over N devices (default: all)")
+    t.add_argument("--host-devices", type=int, default=None, help="CPU: split the CPU into N devices (one per core)")
+    t.add_argument("--coordinator", default=None, help="multi-host: coordinator address host:port (process 0)")
+    t.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
+    t.add_argument("--process-id", type=int, default=None, help="multi-host: this process's id")
     t.set_defaults(fn=cmd_train)
 
     e = sub.add_parser("eval", help="evaluate a policy over N episodes")

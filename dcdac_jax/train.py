@@ -174,22 +174,45 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
 
 
 def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_path=None, progress: bool = True,
-                 checkpoint_every: int = 1, log=None):
-    """Train to ``config.env_steps``; returns (final TrainState, list of metric rows)."""
+                 checkpoint_every: int = 1, log=None, devices: int | None = None):
+    """Train to ``config.env_steps``; returns (final TrainState, list of metric rows).
+
+    ``devices``: shard lanes over this many devices (all of them, across every process after
+    ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
+    ``config.json``, ``metrics.csv`` and ``curves.png``; every process takes part in checkpoints.
+    """
+    from dcdac_jax.learn.trainer import make_mesh
+
     config.validate()
     out_dir = Path(out_dir)
+    lead = jax.process_index() == 0
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
+    if not lead:
+        log, progress = (lambda *a: None), False
+    n_dev = len(jax.devices()) if devices is None else devices
+    mesh = make_mesh(n_dev) if n_dev > 1 else None
+    if mesh is not None and config.num_lanes % n_dev:
+        raise ValueError(f"num_lanes={config.num_lanes} is not divisible by the {n_dev} devices")
     cfg_path = out_dir / "config.json"
     if not resume and cfg_path.exists():
         raise ValueError(f"{out_dir} already holds a run (config.json); use --resume {out_dir} or another --out")
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
+    if not resume and lead:
         tmp = cfg_path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(config.to_dict(), indent=2))
         os.replace(tmp, cfg_path)
 
+    if demo_path is None and not lead:  # each process builds the same dataset (same key)
+        demo_path = out_dir / f"demos.p{jax.process_index()}.npz"
+        if needs_demos(config) and not demo_path.exists():
+            from dcdac_jax.demo.collect import collect_to_file
+
+            collect_to_file(config.make_env(), DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
     demos = prepare_demos(config, out_dir, demo_path, log) if needs_demos(config) else None
-    trainer = make_train(config, demos)
+    trainer = make_train(config, demos, mesh=mesh)
+    if mesh is not None:
+        log(f"data parallel over {n_dev} devices ({jax.process_count()} process(es)): "
+            f"{config.num_lanes // n_dev} lanes per device")
     state = trainer.init(jax.random.key(config.seed))
     ckpt = _Checkpoints(out_dir / "checkpoints")
     csv_path = out_dir / "metrics.csv"
@@ -197,7 +220,7 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     start_chunk = 0
     if resume and ckpt.latest() is not None:
         start_chunk = int(ckpt.latest())
-        state = ckpt.restore(start_chunk, state)
+        state = trainer.shard(ckpt.restore(start_chunk, state))  # any device count: restore, re-shard
         rows = rows[:start_chunk]
         log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")
     elif resume:
@@ -223,7 +246,8 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
         rows.append(row)
         if fields is None or any(k not in fields for k in row):
             fields = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
-        _write_csv(csv_path, rows, fields)
+        if lead:
+            _write_csv(csv_path, rows, fields)
         if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
             ckpt.save(chunk + 1, state)
         if progress:
@@ -235,7 +259,8 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
             sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")
-    plot_curves(csv_path, out_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}")
+    if lead:
+        plot_curves(csv_path, out_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}")
     wall = time.perf_counter() - t_start
     log(f"done: {out_dir} ({wall:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
     return state, rows
