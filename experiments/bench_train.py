@@ -1,0 +1,138 @@
+"""Training throughput of the full loop (rollout + learner + policy lag + beta), compile apart.
+
+For each scenario and device count, prints env-steps/s of ``Trainer.run_chunk``, the network's
+FLOPs per env step (acting forward + learner forward/backward + demonstration batch, analytic
+from the layer sizes), the achieved network GFLOP/s and its fraction of a measured f32 matmul
+peak (a 2048 x 2048 ``jnp.dot``) on the same machine, and XLA's own FLOP estimate of the whole
+compiled chunk. Each device count runs in its own process (``--host-devices`` splits the CPU
+into one device per core before JAX starts). JSON to ``--out``.
+
+    python experiments/bench_train.py                               # 2v2 and 4v5, 1 and 2 host devices
+    python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
+    """Multiply-adds x 2 of the MLP per env step: acting (1 forward per agent-step), learning
+    (forward + backward ~ 3 forwards on the T+1 observations), demonstrations (3 forwards on
+    ``demo_batch`` rows per update, dcdac/bc only)."""
+    sizes = [obs_dim, *cfg.hidden]
+    fwd = sum(2 * a * b for a, b in zip(sizes[:-1], sizes[1:])) + 2 * sizes[-1] * (12 + 1)
+    per_agent_step = fwd * (1 + 3 * (cfg.rollout_len + 1) / cfg.rollout_len)
+    demo = 3 * fwd * cfg.demo_batch / cfg.steps_per_update if cfg.algo in ("dcdac", "bc") else 0.0
+    return num_agents * (per_agent_step + demo)
+
+
+def matmul_peak_gflops(n: int = 2048, repeats: int = 5) -> float:
+    import jax
+    import jax.numpy as jnp
+
+    a = jax.random.normal(jax.random.key(0), (n, n), jnp.float32)
+    f = jax.jit(lambda x: x @ x)
+    f(a).block_until_ready()
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f(a).block_until_ready()
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best / 1e9
+
+
+def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
+    import jax
+
+    from dcdac_jax.demo.collect import collect_demos
+    from dcdac_jax.demo.dataset import DemoBuffer
+    from dcdac_jax.learn.trainer import TrainConfig, make_mesh, make_train
+
+    cfg = TrainConfig(scenario=scenario, algo=algo)
+    env = cfg.make_env()
+    demo = None
+    if cfg.uses_demo:
+        arrays, _, _ = collect_demos(env, 200, jax.random.key(0), lanes=64)
+        import jax.numpy as jnp
+
+        n = arrays["obs"].shape[0] * arrays["obs"].shape[1]
+        demo = DemoBuffer(obs=jnp.asarray(arrays["obs"].reshape(n, *arrays["obs"].shape[2:])),
+                          action=jnp.asarray(arrays["action"].reshape(n, -1)),
+                          ret=jnp.asarray(arrays["reward"].reshape(n, -1)), complete=jnp.ones((n,), bool))
+    mesh = make_mesh(devices) if devices > 1 else None
+    tr = make_train(cfg, demo, mesh=mesh)
+    state = tr.init(jax.random.key(0))
+    t0 = time.perf_counter()
+    state, m = tr.run_chunk(state)
+    jax.block_until_ready(m)
+    first = time.perf_counter() - t0
+    xla_flops = float("nan")
+    try:
+        fn = tr._chunk_jit_sharded if mesh is not None else tr._chunk_jit
+        cost = fn.lower(state, tr.env_params, tr.demo_buffer).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        xla_flops = float(cost.get("flops", float("nan")))
+    except Exception:  # cost analysis is best effort
+        pass
+    t0 = time.perf_counter()
+    for _ in range(chunks):
+        state, m = tr.run_chunk(state)
+    jax.block_until_ready(m)
+    run = time.perf_counter() - t0
+    steps = chunks * cfg.steps_per_update * cfg.updates_per_chunk
+    sps = steps / run
+    flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
+    peak = matmul_peak_gflops()
+    return dict(scenario=scenario, algo=algo, devices=devices, lanes=cfg.num_lanes, rollout_len=cfg.rollout_len,
+                hidden=list(cfg.hidden), first_chunk_incl_compile_s=round(first, 2), run_s=round(run, 3),
+                env_steps=steps, env_steps_per_s=round(sps), net_flops_per_env_step=round(flops),
+                net_gflops_per_s=round(flops * sps / 1e9, 3), matmul_peak_gflops_per_device=round(peak, 1),
+                net_fraction_of_peak=round(flops * sps / 1e9 / (peak * devices), 4),
+                xla_flops_per_env_step=round(xla_flops / (steps / chunks)) if xla_flops == xla_flops else None,
+                device=str(jax.devices()[0].platform))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
+    ap.add_argument("--devices", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--algo", default="dcdac")
+    ap.add_argument("--chunks", type=int, default=3)
+    ap.add_argument("--out", default="experiments/results/bench_train.json")
+    ap.add_argument("--worker", nargs=3, metavar=("SCENARIO", "ALGO", "DEVICES"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        print("RESULT" + json.dumps(worker(args.worker[0], args.worker[1], int(args.worker[2]), args.chunks)))
+        return
+    rows = []
+    for scenario in args.scenarios:
+        for n in args.devices:
+            env = dict(os.environ)
+            flags = [f for f in env.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f]
+            env["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={n}"])
+            r = subprocess.run([sys.executable, __file__, "--worker", scenario, args.algo, str(n), "--chunks",
+                                str(args.chunks)], capture_output=True, text=True, env=env)
+            if r.returncode != 0:
+                print(r.stderr[-2000:], file=sys.stderr)
+                continue
+            row = json.loads(r.stdout.split("RESULT", 1)[1])
+            rows.append(row)
+            print(f"{scenario} {args.algo} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
+                  f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
+                  f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
+                  f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
+                  f"matmul peak per device", flush=True)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(dict(cpu_count=os.cpu_count(), results=rows), indent=2))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
