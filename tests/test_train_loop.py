@@ -1,0 +1,51 @@
+"""Host loop: run directory contents, atomic checkpoints, resume equals an uninterrupted run."""
+
+import csv
+import json
+import shutil
+
+import pytest
+
+from dcdac_jax.learn.trainer import TrainConfig
+from dcdac_jax.train import run_training
+
+CFG = TrainConfig(scenario="1v1", algo="impala", env_steps=3 * 2 * 16 * 4, num_lanes=16, rollout_len=4,
+                  num_workers=2, policy_lag=2, hidden=(16,), updates_per_chunk=2)
+VOLATILE = {"sps", "wall_s"}  # timing columns
+
+
+def rows(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in VOLATILE} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "full"
+    run_training(CFG, out, progress=False, log=lambda *a: None)
+    return out
+
+
+def test_run_directory(full_run):
+    assert json.loads((full_run / "config.json").read_text()) == CFG.to_dict()
+    r = rows(full_run / "metrics.csv")
+    assert len(r) == 3
+    for col in ("env_steps", "iteration", "goal_rate", "beta", "episodes"):
+        assert col in r[0]
+    assert [int(x["env_steps"]) for x in r] == [128, 256, 384]
+    assert float(r[-1]["iteration"]) == pytest.approx(384 / 3000)
+    assert (full_run / "curves.png").stat().st_size > 0
+    assert sorted(p.name for p in (full_run / "checkpoints").iterdir() if p.name.isdigit()) == ["2", "3"]
+
+
+def test_resume_after_a_kill_equals_uninterrupted(full_run, tmp_path):
+    killed = tmp_path / "killed"
+    shutil.copytree(full_run, killed)
+    shutil.rmtree(killed / "checkpoints" / "3")  # the process died before chunk 3 was saved
+    run_training(CFG, killed, resume=True, progress=False, log=lambda *a: None)
+    assert rows(killed / "metrics.csv") == rows(full_run / "metrics.csv")
+
+
+def test_refuses_to_overwrite_a_run(full_run):
+    with pytest.raises(ValueError, match="already holds a run"):
+        run_training(CFG, full_run, progress=False, log=lambda *a: None)
