@@ -90,11 +90,14 @@ def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
     sps = steps / run
     flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
     peak = matmul_peak_gflops()
+    cpu = jax.devices()[0].platform == "cpu"
     return dict(scenario=scenario, algo=algo, devices=devices, lanes=cfg.num_lanes, rollout_len=cfg.rollout_len,
                 hidden=list(cfg.hidden), first_chunk_incl_compile_s=round(first, 2), run_s=round(run, 3),
                 env_steps=steps, env_steps_per_s=round(sps), net_flops_per_env_step=round(flops),
                 net_gflops_per_s=round(flops * sps / 1e9, 3), matmul_peak_gflops_per_device=round(peak, 1),
-                net_fraction_of_peak=round(flops * sps / 1e9 / (peak * devices), 4),
+                # host devices share the CPU's cores (and the matmul below already uses all of them):
+                # the peak is the machine's; accelerators each have their own
+                net_fraction_of_peak=round(flops * sps / 1e9 / (peak * (1 if cpu else devices)), 4),
                 xla_flops_per_env_step=round(xla_flops / (steps / chunks)) if xla_flops == xla_flops else None,
                 device=str(jax.devices()[0].platform))
 
@@ -128,7 +131,7 @@ def main(argv=None):
                   f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
                   f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
                   f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
-                  f"matmul peak per device", flush=True)
+                  f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})", flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(dict(cpu_count=os.cpu_count(), results=rows), indent=2))
     print(f"wrote {args.out}")
