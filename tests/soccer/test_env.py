@@ -10,21 +10,10 @@ import pytest
 
 from dcdac_jax.soccer import GOAL, IN_PLAY, OUT_OF_TIME, SCENARIOS, Env, deterministic, make_env
 from dcdac_jax.soccer.params import START_OFFSETS
-from dcdac_jax.soccer.reward import shaping_features
-
-_STEP = jax.jit(Env.step, static_argnums=0)  # jax shares this compile with the other soccer test files
+from simtools import RESET, STEP, canon, place
 
 
-def canon(tree):
-    """Leaves as plain (not weakly typed) arrays: one compile per scenario, whatever built the state."""
-    return jax.tree.map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
 
-
-def STEP(env, key, state, actions, params):
-    return _STEP(env, key, canon(state), actions, params)
-
-
-RESET = jax.jit(Env.reset, static_argnums=0)
 ENV2 = make_env("2v2")  # static argument: always the default env, params passed explicitly
 ENV1 = make_env("1v0")
 P2 = ENV2.default_params
@@ -35,20 +24,6 @@ FAR2 = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]]
 D = 85.91  # max HFO distance: proximity = 1 - 2 d / D
 
 
-def place(env, params, ball, ball_vel=(0.0, 0.0), players=None, vel=None, body=None, **fields):
-    """A state with the given placement; referee and reward memory made consistent with it."""
-    _, s = RESET(env, jax.random.PRNGKey(0), params)
-    n = env.num_players
-    ball = jnp.asarray(ball, jnp.float32)
-    s = s.replace(
-        ball_pos=ball, prev_ball_pos=ball, ball_vel=jnp.asarray(ball_vel, jnp.float32),
-        player_pos=jnp.asarray(players, jnp.float32) if players is not None else s.player_pos,
-        player_vel=jnp.asarray(vel, jnp.float32) if vel is not None else jnp.zeros((n, 2)),
-        player_body=jnp.asarray(body, jnp.float32) if body is not None else jnp.zeros((n,)),
-        **fields,
-    )
-    prox, kick, bg = shaping_features(s, params, env.scenario)
-    return s.replace(prev_ball_prox=prox, prev_kickable=kick, prev_ball_goal=bg)
 
 
 def random_actions(key, n):

@@ -8,24 +8,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.soccer import Env, EnvState, deterministic, make_env
+from dcdac_jax.soccer import EnvState, deterministic, make_env
 from dcdac_jax.soccer.observe import observe
+from simtools import RESET, STEP
 
-_STEP = jax.jit(Env.step, static_argnums=0)  # jax shares this compile with the other soccer test files
-RESET = jax.jit(Env.reset, static_argnums=0)
 OBSERVE = jax.jit(observe, static_argnums=2)
 VOBSERVE = jax.jit(jax.vmap(observe, in_axes=(0, None, None)), static_argnums=2)
 D = 85.91
 SCEN = {"1v0": (1, 0), "1v1": (1, 1), "2v2": (2, 2), "2v5": (2, 5), "4v5": (4, 5)}
 
-
-
-def canon(tree):
-    return jax.tree.map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
-
-
-def STEP(env, key, state, actions, params):
-    return _STEP(env, key, canon(state), actions, params)
 
 
 # ----------------------------------------------------------------------------- size

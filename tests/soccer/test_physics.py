@@ -12,27 +12,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.soccer import Env, EnvParams, EnvState, deterministic, make_env
+from dcdac_jax.soccer import EnvParams, EnvState, deterministic, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer.state import zeros_like_players
+from simtools import RESET, STEP
 
 P = EnvParams()  # rcssserver defaults
 DP = deterministic(P)
 DEG = math.pi / 180.0
-_STEP = jax.jit(Env.step, static_argnums=0)  # jax shares this compile with the other soccer test files
-
-
-def canon(tree):
-    """Leaves as plain (not weakly typed) arrays: one compile per scenario, whatever built the state."""
-    return jax.tree.map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
-
-
-def STEP(env, key, state, actions, params):
-    return _STEP(env, key, canon(state), actions, params)
 
 
 SIM = jax.jit(ph.simulate)
-RESET = jax.jit(Env.reset, static_argnums=0)
 
 
 def f32(x):

@@ -11,25 +11,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.soccer import (CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME, Env, deterministic,
+from dcdac_jax.soccer import (CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME, deterministic,
                               make_env)
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.referee import analyse, crossed_goal
-from dcdac_jax.soccer.reward import shaping_features
-
-_STEP = jax.jit(Env.step, static_argnums=0)  # jax shares this compile with the other soccer test files
+from simtools import STEP, place
 
 
-def canon(tree):
-    """Leaves as plain (not weakly typed) arrays: one compile per scenario, whatever built the state."""
-    return jax.tree.map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
 
-
-def STEP(env, key, state, actions, params):
-    return _STEP(env, key, canon(state), actions, params)
-
-
-RESET = jax.jit(Env.reset, static_argnums=0)
 ANALYSE = jax.jit(analyse, static_argnums=2)
 OBSERVE = jax.jit(observe, static_argnums=2)
 
@@ -43,20 +32,6 @@ IDLE1 = jnp.array([11], jnp.int32)
 FAR2 = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]]
 
 
-def place(env, params, ball, ball_vel=(0.0, 0.0), players=None, vel=None, body=None, **fields):
-    """A state with the given placement; referee and reward memory made consistent with it."""
-    _, s = RESET(env, jax.random.PRNGKey(0), params)
-    n = env.num_players
-    ball = jnp.asarray(ball, jnp.float32)
-    s = s.replace(
-        ball_pos=ball, prev_ball_pos=ball, ball_vel=jnp.asarray(ball_vel, jnp.float32),
-        player_pos=jnp.asarray(players, jnp.float32) if players is not None else s.player_pos,
-        player_vel=jnp.asarray(vel, jnp.float32) if vel is not None else jnp.zeros((n, 2)),
-        player_body=jnp.asarray(body, jnp.float32) if body is not None else jnp.zeros((n,)),
-        **fields,
-    )
-    prox, kick, bg = shaping_features(s, params, env.scenario)
-    return s.replace(prev_ball_prox=prox, prev_kickable=kick, prev_ball_goal=bg)
 
 
 def run_until_done(env, params, s, actions, max_steps, key=0):

@@ -7,28 +7,19 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.soccer import Env, deterministic, make_env
+from dcdac_jax.soccer import deterministic, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer import skills as sk
 from dcdac_jax.soccer.defense import goalie_position, shot_on_goal
 from dcdac_jax.soccer.reward import shaping_features
+from simtools import RESET, STEP
 
 P = deterministic(make_env("2v2").default_params)
 DEG = math.pi / 180.0
-_STEP = jax.jit(Env.step, static_argnums=0)  # jax shares this compile with the other soccer test files
-RESET = jax.jit(Env.reset, static_argnums=0)
 ENV2 = make_env("2v2")
 INTERCEPT = jax.jit(sk.intercept)
 INTERCEPT_ALL = jax.jit(sk.intercept_all)
 SHOT_TARGET = jax.jit(sk.shot_target)
-
-
-def canon(tree):
-    return jax.tree.map(lambda x: jnp.array(x, dtype=jnp.asarray(x).dtype), tree)
-
-
-def STEP(env, key, state, actions, params):
-    return _STEP(env, key, canon(state), actions, params)
 
 
 def f(*x):
