@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 SCRIPT = textwrap.dedent("""
@@ -51,3 +52,45 @@ def test_sharded_matches_single_device(n):
     for pa, pb in zip(a["params"], b["params"]):
         np.testing.assert_allclose(pa, pb, rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(a["obs"], b["obs"], atol=1e-5)
+
+
+RESUME = textwrap.dedent("""
+    import os, sys
+    os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    import jax
+    from dcdac_jax.learn.trainer import TrainConfig
+    from dcdac_jax.train import run_training
+    out, devices, chunks, resume = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+    cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=chunks * 2 * 16 * 4, num_lanes=16, rollout_len=4,
+                      num_workers=2, hidden=(16,), updates_per_chunk=2)
+    run_training(cfg, out, resume=resume, devices=devices, progress=False, log=lambda *a: None)
+""")
+
+
+def test_checkpoint_restores_on_another_device_count(tmp_path):
+    """Saved from a 2-device run, continued on 1 device: same metrics as a 1-device run."""
+    import csv
+
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+
+    def run(out, devices, chunks, resume):
+        r = subprocess.run([sys.executable, "-c", RESUME, str(out), str(devices), str(chunks), "1" if resume else "0"],
+                           capture_output=True, text=True, env=env, timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+        with open(out / "metrics.csv") as f:
+            return [{k: v for k, v in row.items() if k not in ("sps", "wall_s")} for row in csv.DictReader(f)]
+
+    moved, ref = tmp_path / "moved", tmp_path / "ref"
+    run(moved, 2, 2, False)
+    # extending a run: --resume with a larger budget goes through config_from_args; here, directly
+    import json
+
+    cfg = json.loads((moved / "config.json").read_text())
+    cfg["env_steps"] = 3 * 2 * 16 * 4
+    (moved / "config.json").write_text(json.dumps(cfg))
+    a = run(moved, 1, 3, True)
+    b = run(ref, 1, 3, False)
+    assert len(a) == len(b) == 3
+    for ra, rb in zip(a, b):
+        assert ra["env_steps"] == rb["env_steps"] and ra["episodes"] == rb["episodes"] and ra["goals"] == rb["goals"]
+        np.testing.assert_allclose(float(ra["loss_total"]), float(rb["loss_total"]), rtol=1e-4, atol=1e-6)
