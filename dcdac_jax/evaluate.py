@@ -118,8 +118,10 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
              params=None, max_rounds: int = 100, progress: Callable | None = None) -> EvalResult:
     """Run rounds of ``lanes`` x ``max_trial_time`` steps until ``episodes`` episodes ended.
 
-    Every lane starts fresh each round, so no episode is counted half-way; the first
-    ``episodes`` ended episodes (in time order) are counted.
+    Every lane starts fresh each round. To avoid a length bias (taking the first N episodes to
+    end over-samples short ones), each round keeps the first ``j`` episodes of *every* lane,
+    ``j`` = the fewest any lane finished in that round (at least 1: an episode lasts at most
+    ``max_trial_time`` cycles); the episodes of one lane are independent draws.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -129,14 +131,15 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
     outcomes, lengths, faults, agent_steps = [], [], 0, 0
     for r in range(max_rounds):
         out = run(jax.random.fold_in(key, r))
-        oc = np.asarray(out["outcome"])
+        oc = np.asarray(out["outcome"])  # [T, L]
         ln = np.asarray(out["length"])
         ended = oc > 0
-        order = np.argsort(np.where(ended, np.arange(oc.shape[0])[:, None], np.iinfo(np.int64).max), axis=None, kind="stable")
-        flat = ended.reshape(-1)
-        sel = order[flat[order]]
-        outcomes.append(oc.reshape(-1)[sel])
-        lengths.append(ln.reshape(-1)[sel])
+        j = int(ended.sum(axis=0).min())
+        rank = np.cumsum(ended, axis=0)  # episode number (1-based) at each step, per lane
+        keep = ended & (rank <= j)
+        # lane-major, then time order within a lane
+        outcomes.append(oc.T[keep.T])
+        lengths.append(ln.T[keep.T])
         faults += int(np.asarray(out["kick_fault"]).sum())
         agent_steps += int(np.asarray(out["kick_fault"]).size)
         done = sum(len(o) for o in outcomes)
