@@ -173,7 +173,10 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     fig.tight_layout()
     fig.savefig(out / f"{exp}.png", dpi=120)
     plt.close(fig)
-    lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations ({iterations * STEPS_PER_ITERATION:,} env steps)",
+    first_run = next(Path(r["run_dir"]) for k, v in results.items() if k != "demonstrator" for r in v)
+    steps_run = json.loads((first_run / "config.json").read_text())["env_steps"]  # whole chunks
+    lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
+             f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
              "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed |",
              "| --- | --- | --- | --- | --- |"]
     for name, n, tm, ts, em, es, ne in table:
