@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import math
 import os
 import sys
 import time
@@ -71,9 +70,8 @@ def needs_demos(config) -> bool:
 def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
     """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer."""
     from dcdac_jax.demo.dataset import load_dataset, make_demo_buffer
-    from dcdac_jax.soccer import make_env
 
-    env = make_env(config.scenario, **dict(config.env_overrides or {}))
+    env = config.make_env()
     if demo_path is None:
         demo_path = out_dir / "demos.npz"
         if not demo_path.exists():

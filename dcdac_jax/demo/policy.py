@@ -18,13 +18,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax
 import jax.numpy as jnp
 
 from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.actions import AUTOPASS, GO_TO_BALL, MOVE, SHOOT, attack_context
 from dcdac_jax.soccer.params import unit
-from dcdac_jax.soccer.physics import dot, length
+from dcdac_jax.soccer.physics import length
 
 
 @dataclasses.dataclass(frozen=True)

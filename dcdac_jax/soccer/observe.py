@@ -19,12 +19,10 @@ Layout (indices for one attacker, its own frame = the offense frame, angles rela
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.soccer.params import EnvParams, Scenario
-from dcdac_jax.soccer.physics import length
 
 
 def landmarks(params: EnvParams):

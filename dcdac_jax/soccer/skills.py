@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.soccer.params import EnvParams, unit
-from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, angle_of, dot, kick_efficiency, length, norm_angle
+from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, angle_of, dot, kick_efficiency, length, norm_angle
 
 PI = math.pi
 INTERCEPT_HORIZON = 30  # cycles of the ball path searched by ``intercept`` (0.94**30 = 0.16)
