@@ -20,10 +20,12 @@ import time
 from pathlib import Path
 
 
-def _set_host_devices(n: int):
-    flag = f"--xla_force_host_platform_device_count={n}"
-    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
-    os.environ["XLA_FLAGS"] = " ".join(flags + [flag])
+def with_host_devices(env: dict, n: int) -> dict:
+    """``env`` (an environment mapping, changed in place and returned) with XLA_FLAGS asking the
+    CPU backend for ``n`` host devices; must be in effect before JAX starts its backend."""
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
+    env["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={n}"])
+    return env
 
 
 def make_runner(env, lanes: int, steps: int, sharding):
@@ -87,7 +89,7 @@ def bench_env_main(argv=None):
                     help="CPU only: split the CPU into this many devices (default: one per core)")
     ap.add_argument("--out", default="experiments/results/bench_env.json")
     args = ap.parse_args(argv)
-    _set_host_devices(args.host_devices or os.cpu_count() or 1)
+    with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
     import jax
 
     rows = []

@@ -121,8 +121,9 @@ def start_jax(args):
     import os
 
     if getattr(args, "host_devices", None):
-        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f]
-        os.environ["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={args.host_devices}"])
+        from dcdac_jax.bench import with_host_devices
+
+        with_host_devices(os.environ, args.host_devices)
     if getattr(args, "coordinator", None) or os.environ.get("DCDAC_DISTRIBUTED"):
         import jax
 

@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from dcdac_jax.bench import with_host_devices
+
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
     """Multiply-adds x 2 of the MLP per env step: acting (1 forward per agent-step), learning
@@ -117,9 +119,7 @@ def main(argv=None):
     rows = []
     for scenario in args.scenarios:
         for n in args.devices:
-            env = dict(os.environ)
-            flags = [f for f in env.get("XLA_FLAGS", "").split() if "host_platform_device_count" not in f]
-            env["XLA_FLAGS"] = " ".join(flags + [f"--xla_force_host_platform_device_count={n}"])
+            env = with_host_devices(dict(os.environ), n)
             r = subprocess.run([sys.executable, __file__, "--worker", scenario, args.algo, str(n), "--chunks",
                                 str(args.chunks)], capture_output=True, text=True, env=env)
             if r.returncode != 0:
