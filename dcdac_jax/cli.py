@@ -88,19 +88,7 @@ def cmd_render(args):
     from dcdac_jax.soccer import render
 
     env = make_env(args.scenario)
-    if args.policy == "random":
-        policy = render.random_policy(env.num_agents)
-    elif args.policy == "scripted":
-        from dcdac_jax.demo import scripted_actions
-
-        policy = lambda key, state: scripted_actions(key, state, env.default_params, env)  # noqa: E731
-    else:
-        from dcdac_jax.train import load_policy
-
-        pol = load_policy(Path(args.policy), env)
-        from dcdac_jax.soccer.observe import observe
-
-        policy = lambda key, state: pol(key, state, observe(state, env.default_params, env.scenario))  # noqa: E731
+    policy, _ = _policy(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
     render.plot_episode(ep, args.out)
     print(f"wrote {args.out}: {env.name} {args.policy}, {ep.outcome_name} after {ep.length} cycles")
@@ -160,6 +148,8 @@ def build_parser():
     t.add_argument("--beta", default=None, help="beta schedule: plateau (default), fixed, smooth, linear")
     t.add_argument("--beta0", type=float, default=None)
     t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)")
     t.add_argument("--quiet", action="store_true")
     t.add_argument("--devices", type=int, default=None, help="shard lanes over N devices (default: all)")
     t.add_argument("--host-devices", type=int, default=None, help="CPU: split the CPU into N devices (one per core)")

@@ -54,7 +54,10 @@ def scripted_policy(env: Env, params):
 
 
 def random_policy(env: Env):
-    return lambda key, state, obs: jax.random.randint(key, (env.num_agents,), 0, env.num_actions)
+    """Uniformly random high-level actions (:func:`dcdac_jax.soccer.render.random_policy`)."""
+    from dcdac_jax.soccer.render import random_policy as uniform
+
+    return uniform(env.num_agents)
 
 
 def network_policy(net, net_params, greedy: bool = False):

@@ -58,9 +58,37 @@ def config_from_args(args):
         beta = dataclasses.replace(beta, **({"schedule": args.beta} if args.beta else {}),
                                    **({"beta0": args.beta0} if args.beta0 is not None else {}))
         config = dataclasses.replace(config, beta=beta)
+    config = apply_overrides(config, getattr(args, "set", None) or [])
     config.validate()
     out = Path(args.out) if args.out else Path("runs") / f"{config.scenario}-{config.algo}-s{config.seed}"
     return config, out, False
+
+
+def apply_overrides(config: TrainConfig, pairs) -> TrainConfig:
+    """``["c_e=0.03", "beta.patience=20", "hidden=[64,64]"]`` -> a new config (``dcdac train --set``).
+
+    Keys are :class:`TrainConfig` fields (``beta.<field>`` for :class:`BetaConfig`,
+    ``env_overrides.<field>`` for ``EnvParams``); values are JSON (a bare word is a string).
+    """
+    d = config.to_dict()
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, e.g. --set c_e=0.03")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        head, _, sub = key.partition(".")
+        if head not in d:
+            raise ValueError(f"--set {pair!r}: TrainConfig has no field {head!r}; fields: {sorted(d)}")
+        if sub:
+            if not isinstance(d[head], dict):
+                raise ValueError(f"--set {pair!r}: {head!r} has no sub-fields")
+            d[head] = {**d[head], sub: value}
+        else:
+            d[head] = value
+    return TrainConfig.from_dict(d)
 
 
 def needs_demos(config) -> bool:

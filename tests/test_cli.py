@@ -66,3 +66,30 @@ def test_step_keeps_state_types(name):
     s1 = jax.jit(env.step)(jax.random.key(1), s0, jax.numpy.zeros(env.num_agents, jax.numpy.int32))[1]
     for a, b in zip(jax.tree.leaves(s0), jax.tree.leaves(s1)):
         assert (a.shape, a.dtype, a.weak_type) == (b.shape, b.dtype, b.weak_type)
+
+
+def test_train_set_overrides_reach_the_config():
+    from dcdac_jax.cli import build_parser
+    from dcdac_jax.train import config_from_args
+
+    args = build_parser().parse_args(["train", "--scenario", "1v0", "--set", "c_e=0.03", "--set", "hidden=[64, 32]",
+                                      "--set", "beta.patience=7", "--set", "demo_advantage=clipped_positive",
+                                      "--set", "env_overrides.ball_decay=0.9"])
+    config, _, resume = config_from_args(args)
+    assert not resume
+    assert config.c_e == 0.03 and config.hidden == (64, 32) and config.beta.patience == 7
+    assert config.beta.schedule == "plateau"  # the other beta fields are kept
+    assert config.demo_advantage == "clipped_positive" and config.env_overrides == {"ball_decay": 0.9}
+
+
+@pytest.mark.parametrize("pair, msg", [
+    ("c_e", "expected KEY=VALUE"),
+    ("no_such_field=1", "has no field 'no_such_field'"),
+    ("c_e.x=1", "has no sub-fields"),
+    ("beta.nope=1", "unknown beta key"),
+    ("beta.beta0=1.5", "beta0 must be in [0, 1]"),
+])
+def test_train_bad_set_gives_message(pair, msg):
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--scenario", "1v0", "--set", pair, "--out", "unused-run-dir"])
+    assert msg in str(e.value)

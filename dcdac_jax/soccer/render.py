@@ -46,8 +46,9 @@ from dcdac_jax.soccer.referee import OUTCOME_NAMES  # noqa: E402
 MAX_RENDER_STEPS = 500
 """Hard cap on the cycles ``rollout_episode`` runs (HFO's default trial length)."""
 
-Policy = Callable[[jax.Array, object], jax.Array]
-"""``policy(key, state) -> int32 [num_agents]`` high-level actions for one lane."""
+Policy = Callable[[jax.Array, object, jax.Array], jax.Array]
+"""``policy(key, state, obs) -> int32 [num_agents]`` high-level actions for one lane (``obs``
+``[num_agents, obs_dim]``); the same signature as :mod:`dcdac_jax.evaluate`'s policies."""
 
 # pitch geometry not in EnvParams (rcssserver field constants)
 _GOAL_DEPTH = 2.44
@@ -98,10 +99,10 @@ class Episode:
 
 
 def random_policy(num_agents: int) -> Policy:
-    """Uniformly random high-level actions: ``policy(key, state) -> int32 [num_agents]``."""
+    """Uniformly random high-level actions: ``policy(key, state, obs) -> int32 [num_agents]``."""
 
-    def policy(key, state):
-        del state
+    def policy(key, state, obs):
+        del state, obs
         return jax.random.randint(key, (num_agents,), 0, NUM_ACTIONS, dtype=jnp.int32)
 
     return jax.jit(policy)
@@ -111,12 +112,12 @@ def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = N
     """Scripted attackers: GO_TO_BALL (10) unless the ball is kickable, then SHOOT (11).
 
     Kickable means attacker-to-ball distance <= ``kickable_area`` (default
-    ``EnvParams().kickable_area`` = 1.085 m). ``policy(key, state) -> int32 [num_agents]``.
+    ``EnvParams().kickable_area`` = 1.085 m). ``policy(key, state, obs) -> int32 [num_agents]``.
     """
     reach = float(EnvParams().kickable_area if kickable_area is None else kickable_area)
 
-    def policy(key, state):
-        del key
+    def policy(key, state, obs):
+        del key, obs
         dist = jnp.linalg.norm(state.player_pos[:num_agents] - state.ball_pos[None, :], axis=-1)
         return jnp.where(dist <= reach, SHOOT, GO_TO_BALL).astype(jnp.int32)
 
@@ -168,8 +169,8 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
 
     Args:
       env: the scenario's ``Env``.
-      policy: ``policy(key, state) -> int32 [env.num_agents]`` (Python callable or jitted), called
-        on the state before each step, e.g. ``random_policy(env.num_agents)``.
+      policy: ``policy(key, state, obs) -> int32 [env.num_agents]`` (Python callable or jitted),
+        called on the state and observations before each step, e.g. ``random_policy(env.num_agents)``.
       key: PRNG key for the reset, the policy and the environment noise.
       params: ``EnvParams`` (default ``env.default_params``).
       max_steps: stop after this many cycles even if the episode has not ended (default and cap:
@@ -186,16 +187,16 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
     step = _recording_step(env)
 
     key, k_reset = jax.random.split(key)
-    _, state = env.reset(k_reset, params)
+    obs, state = env.reset(k_reset, params)
     balls, players, bodies, actions_l, rewards_l = [], [], [], [], []
     outcome, exact, final = 0, True, None
     for _ in range(max_steps):
         key, k_pol, k_step = jax.random.split(key, 3)
-        actions = jnp.asarray(policy(k_pol, state), jnp.int32).reshape(a)
+        actions = jnp.asarray(policy(k_pol, state, obs), jnp.int32).reshape(a)
         balls.append(np.asarray(state.ball_pos))
         players.append(np.asarray(state.player_pos))
         bodies.append(np.asarray(state.player_body))
-        (_, nxt, reward, term, trunc, info), pre_reset, mismatch = step(k_step, state, actions, params)
+        (obs, nxt, reward, term, trunc, info), pre_reset, mismatch = step(k_step, state, actions, params)
         actions_l.append(np.asarray(actions))
         rewards_l.append(np.asarray(reward))
         done = bool(term) or bool(trunc)
