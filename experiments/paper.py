@@ -41,13 +41,18 @@ PAPER = {  # what the paper reports (SPEC section 4, Table 2)
     "fig7": dict(scenario="2v5", iterations=2000),
 }
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
+# DCDAC with the paper's settings where our defaults depart from them (lr 6e-4, A = G - V on the
+# demonstrations, plateau patience 10 chunks); ``dcdac-fixed`` keeps beta = 0.1 for good.
+PAPER_HYPERPARAMETERS = dict(algo="dcdac", lr=6e-4, demo_advantage="return_minus_value",
+                             beta=BetaConfig(schedule="plateau", beta0=0.1, patience=10))
 
 
 def methods(exp: str) -> dict[str, dict]:
     """method name -> TrainConfig overrides."""
     if exp in ("fig5", "fig6"):
         return {"dcdac": dict(algo="dcdac"), "impala": dict(algo="impala"), "bc": dict(algo="bc"),
-                "ippo": dict(algo="ippo")}
+                "ippo": dict(algo="ippo"), "dcdac-paper": PAPER_HYPERPARAMETERS,
+                "dcdac-fixed": dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=0.1))}
     fixed = lambda b: dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=b))  # noqa: E731
     return {
         "beta=0": dict(algo="impala"), "beta=0.1": fixed(0.1), "beta=0.2": fixed(0.2), "beta=0.5": fixed(0.5),
@@ -61,7 +66,7 @@ def slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "=.-" else "_" for c in name).strip("_")
 
 
-def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, log=print):
+def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_only=False, log=print):
     from dcdac_jax.demo.collect import collect_to_file
     from dcdac_jax.evaluate import evaluate, scripted_policy
     from dcdac_jax.soccer import make_env
@@ -81,17 +86,20 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, log=pri
         demo_eval.write_text(json.dumps(res.as_row(), indent=2))
     results["demonstrator"] = json.loads(demo_eval.read_text())
     env_steps = iterations * STEPS_PER_ITERATION
-    for name, over in methods(exp).items():
-        if only and name not in only:
-            continue
-        for seed in seeds:
+    # seed-major: every method's seed 0 first, so a partial sweep still compares all methods
+    for seed in seeds:
+        for name, over in methods(exp).items():
+            if only and name not in only:
+                continue
             run_dir = out / "runs" / f"{slug(name)}-s{seed}"
             base = TrainConfig(scenario=spec["scenario"], seed=seed, env_steps=env_steps)
             cfg = dataclasses.replace(base, **over)
-            # round the budget to whole chunks
+            # round the budget up to whole chunks (at least the paper budget)
             chunk = cfg.steps_per_update * cfg.updates_per_chunk
-            cfg = dataclasses.replace(cfg, env_steps=max(chunk, (env_steps // chunk) * chunk)).validate()
+            cfg = dataclasses.replace(cfg, env_steps=-(-env_steps // chunk) * chunk).validate()
             done_marker = run_dir / "eval.json"
+            if report_only and not done_marker.exists():
+                continue
             if not done_marker.exists():
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
@@ -198,6 +206,7 @@ def main(argv=None):
     ap.add_argument("--eval-episodes", type=int, default=None)
     ap.add_argument("--only", nargs="*", default=None, help="run only these methods")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--report-only", action="store_true", help="write the outputs from the finished runs; train nothing")
     args = ap.parse_args(argv)
     if args.exp == "table2":
         lines = ["| scenario | demonstrator (ours) | DCDAC (ours) | demonstrator (paper) | DCDAC (paper) |", "| --- | --- | --- | --- | --- |"]
@@ -216,7 +225,7 @@ def main(argv=None):
     seeds = range(args.seeds or (2 if args.quick else 3))
     eval_episodes = args.eval_episodes or (300 if args.quick else 2000)
     out = Path(args.out or f"experiments/results/{args.exp}{'-quick' if args.quick else ''}")
-    results = run_all(args.exp, out, seeds, iterations, eval_episodes, only=args.only)
+    results = run_all(args.exp, out, seeds, iterations, eval_episodes, only=args.only, report_only=args.report_only)
     write_outputs(args.exp, out, results, iterations, " quick" if args.quick else "")
 
 

@@ -73,13 +73,13 @@ def test_train_set_overrides_reach_the_config():
     from dcdac_jax.train import config_from_args
 
     args = build_parser().parse_args(["train", "--scenario", "1v0", "--set", "c_e=0.03", "--set", "hidden=[64, 32]",
-                                      "--set", "beta.patience=7", "--set", "demo_advantage=clipped_positive",
+                                      "--set", "beta.patience=7", "--set", "demo_advantage=return_minus_value",
                                       "--set", "env_overrides.ball_decay=0.9"])
     config, _, resume = config_from_args(args)
     assert not resume
     assert config.c_e == 0.03 and config.hidden == (64, 32) and config.beta.patience == 7
     assert config.beta.schedule == "plateau"  # the other beta fields are kept
-    assert config.demo_advantage == "clipped_positive" and config.env_overrides == {"ball_decay": 0.9}
+    assert config.demo_advantage == "return_minus_value" and config.env_overrides == {"ball_decay": 0.9}
 
 
 @pytest.mark.parametrize("pair, msg", [

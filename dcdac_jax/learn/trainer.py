@@ -94,6 +94,10 @@ __all__ = [
 ALGOS = ("dcdac", "impala", "bc", "ippo")
 DEMO_MODES = ("weight", "sample")
 NUM_OUTCOMES = 5  # IN_PLAY, GOAL, CAPTURED_BY_DEFENSE, OUT_OF_BOUNDS, OUT_OF_TIME
+# Default departures from the paper, measured on 2v2 over 6M steps (experiments/results/tune/2v2):
+# the paper settings (lr 6e-4, A = G - V, patience 10) reach 0.330; clipped A and patience 30
+# with lr 1e-3 reach 0.512, with lr 2e-3 0.597 (the demonstrator: 0.482). See README "Training".
+DEFAULT_PATIENCE = 30
 
 sg = jax.lax.stop_gradient
 
@@ -125,12 +129,15 @@ class TrainConfig:
         num_workers: ``W``; lanes are split into ``W`` contiguous blocks of ``L / W``.
         policy_lag: ``K`` snapshots; worker ``w`` acts with the snapshot ``w % K`` updates old.
         hidden: torso widths.
-        lr, max_grad_norm: Adam learning rate, global-norm gradient clipping.
+        lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
+            global-norm gradient clipping.
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs, V-trace truncations.
-        beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1).
+        beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1,
+            patience :data:`DEFAULT_PATIENCE` = 30 chunks = 1.2M env steps).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
-        demo_advantage: ``"return_minus_value"`` (paper) or ``"clipped_positive"``.
+        demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``) or
+            ``"return_minus_value"`` (paper, eq. 4 as written).
         share_params: one network shared by all attackers instead of independent learners.
         updates_per_chunk: updates fused in one compiled :meth:`Trainer.run_chunk` call.
         ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO only (minibatches split lanes).
@@ -146,17 +153,17 @@ class TrainConfig:
     num_workers: int = 4
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
-    lr: float = 6e-4
+    lr: float = 2e-3
     max_grad_norm: float = 40.0
     gamma: float = 0.99
     c_v: float = 0.5
     c_e: float = 0.01
     rho_bar: float = 1.0
     c_bar: float = 1.0
-    beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
+    beta: BetaConfig = dataclasses.field(default_factory=lambda: BetaConfig(patience=DEFAULT_PATIENCE))
     demo_mode: str = "weight"
     demo_batch: int = 256
-    demo_advantage: str = "return_minus_value"
+    demo_advantage: str = "clipped_positive"
     share_params: bool = False
     updates_per_chunk: int = 10
     ppo_epochs: int = 4

@@ -6,7 +6,6 @@ are module-scoped fixtures shared between tests, and the validate() tests never 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import jax
@@ -204,7 +203,7 @@ def test_chunk_runs(trainers, name):
     if name == "impala_sync":
         assert float(m2["beta"]) == 0.0 and float(m2["loss_demo"]) == 0.0
     if name == "dcdac_lag3":
-        assert abs(float(m1["beta"]) - 0.1) < 1e-6  # plateau: patience 10 not reached in 2 updates
+        assert abs(float(m1["beta"]) - 0.1) < 1e-6  # plateau: patience 30 not reached in 2 chunks
     if name == "bc":
         assert float(m2["loss_demo"]) == float(m2["loss_total"]) > 0
     if name == "dcdac_pw_sample":
