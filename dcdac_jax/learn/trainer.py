@@ -436,6 +436,20 @@ def _bootstrapped_rewards(cfg: TrainConfig, traj: Trajectory, v_final: jax.Array
     return rewards, discounts
 
 
+def final_values(net: ActorCritic, params, traj: Trajectory) -> jax.Array:
+    """``V(final_obs)`` ``[T, L, A]`` (stop-gradient) for :func:`_bootstrapped_rewards`.
+
+    Only truncated steps read it, and a 16-step trajectory rarely holds one (2v2 episodes last
+    ~75 of the 500 allowed cycles), so the forward pass runs under ``lax.cond`` only when some
+    step is truncated and is zeros otherwise: one network forward saved per update.
+    """
+    def run():
+        return sg(apply_agents(net, params, traj.final_obs)[1])
+
+    return jax.lax.cond(jnp.any(traj.truncated & ~traj.terminated), run,
+                        lambda: jnp.zeros(traj.reward.shape, jnp.float32))
+
+
 def vtrace_targets(cfg: TrainConfig, net: ActorCritic, params, traj: Trajectory):
     """V-trace of the current ``params`` on a trajectory (no gradient).
 
@@ -444,8 +458,7 @@ def vtrace_targets(cfg: TrainConfig, net: ActorCritic, params, traj: Trajectory)
     obs_all = jnp.concatenate([traj.obs, traj.last_obs[None]], axis=0)
     logits_all, values_all = apply_agents(net, params, obs_all)
     logp, _ = log_prob_entropy(logits_all[:-1], traj.action)
-    _, v_final = apply_agents(net, params, traj.final_obs)
-    rewards, discounts = _bootstrapped_rewards(cfg, traj, v_final)
+    rewards, discounts = _bootstrapped_rewards(cfg, traj, final_values(net, params, traj))
     log_rhos = logp - traj.logp_mu
     out = vtrace(log_rhos, discounts, rewards, values_all[:-1], values_all[-1],
                  cfg.rho_bar, cfg.c_bar, cfg.rho_bar)
@@ -676,8 +689,7 @@ class Trainer:
 
     def _learn_vtrace(self, state: TrainState, traj: Trajectory, demo, w_demo, w_lane):
         cfg = self.config
-        _, v_final = apply_agents(self.net, state.params, traj.final_obs)
-        rewards, discounts = _bootstrapped_rewards(cfg, traj, sg(v_final))
+        rewards, discounts = _bootstrapped_rewards(cfg, traj, final_values(self.net, state.params, traj))
         obs_all = jnp.concatenate([traj.obs, traj.last_obs[None]], axis=0)
         use_demo = demo is not None
 
@@ -731,9 +743,8 @@ class Trainer:
 
     def _learn_ppo(self, state: TrainState, traj: Trajectory, key):
         cfg = self.config
-        _, v_final = apply_agents(self.net, state.params, traj.final_obs)
         _, v_last = apply_agents(self.net, state.params, traj.last_obs)
-        rewards, discounts = _bootstrapped_rewards(cfg, traj, sg(v_final))
+        rewards, discounts = _bootstrapped_rewards(cfg, traj, final_values(self.net, state.params, traj))
         adv, ret = L.gae(rewards, traj.value_mu, v_last, discounts, cfg.gae_lambda)
         M = cfg.ppo_minibatches
         Lm = cfg.num_lanes // M

@@ -301,6 +301,17 @@ def test_truncation_bootstraps_final_obs(trainers):
     np.testing.assert_allclose(np.asarray(vs[1, 1]), 0.0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(vs[0, 0]), np.asarray(cfg.gamma**2 * v_final[1, 0]), rtol=1e-5, atol=1e-6)
 
+    # final_obs only matters at truncated steps: with none, NaN final observations change nothing
+    def targets(final_obs):
+        traj = Trajectory(obs=obs, action=action, logp_mu=jnp.zeros((T, Lanes, A)), value_mu=jnp.zeros((T, Lanes, A)),
+                          reward=jnp.ones((T, Lanes, A)), terminated=term, truncated=jnp.zeros((T, Lanes), bool),
+                          final_obs=final_obs, last_obs=last)
+        return vtrace_targets(cfg, net, params, traj)[0].vs
+
+    vs_nan = jax.jit(targets)(jnp.full_like(final, jnp.nan))
+    assert np.all(np.isfinite(np.asarray(vs_nan)))
+    np.testing.assert_array_equal(np.asarray(vs_nan), np.asarray(jax.jit(targets)(final)))
+
 
 def test_determinism_and_pure_pytree(trainers):
     tr = trainers("dcdac_lag3")
