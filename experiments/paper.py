@@ -6,6 +6,12 @@ and Table 2 (demonstrator vs DCDAC), each with several seeds.
     python experiments/paper.py fig6 [--quick]          # 4v5, paper size 5,000 iterations
     python experiments/paper.py fig7 [--quick]          # 2v5, beta in {0, .1, .2, .5}, plateau, smooth, sample
     python experiments/paper.py table2                  # from the fig5 / fig6 results present
+    python experiments/paper.py fig5 --only dcdac ippo --seeds 1   # a subset: methods, seeds 0..N-1
+    python experiments/paper.py fig5 --report-only      # tables and plot from the finished runs
+
+Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo``, plus two DCDAC
+variants that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V,
+plateau patience 10) and ``dcdac-fixed`` (beta = 0.1 for good).
 
 Writes under ``--out`` (default ``experiments/results/<exp>[-quick]``): ``runs/<method>-s<seed>/``
 (each a normal ``dcdac train`` run directory, resumable: re-running the command continues
