@@ -215,7 +215,8 @@ def main(argv=None):
     ap.add_argument("--report-only", action="store_true", help="write the outputs from the finished runs; train nothing")
     args = ap.parse_args(argv)
     if args.exp == "table2":
-        lines = ["| scenario | demonstrator (ours) | DCDAC (ours) | demonstrator (paper) | DCDAC (paper) |", "| --- | --- | --- | --- | --- |"]
+        lines = ["| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
+                 "| --- | --- | --- | --- | --- | --- |"]
         for exp in ("fig5", "fig6"):
             for suffix in ("", "-quick"):
                 p = Path("experiments/results") / f"{exp}{suffix}" / "results.json"
@@ -223,7 +224,7 @@ def main(argv=None):
                     r = json.loads(p.read_text())
                     d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
                     lines.append(f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
-                                 f"{d.mean():.3f} +- {d.std():.3f} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
+                                 f"{d.mean():.3f} +- {d.std():.3f} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         return
