@@ -96,12 +96,17 @@ def needs_demos(config) -> bool:
 
 
 def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
-    """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer."""
+    """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer.
+
+    In a multi-process run every process other than 0 collects its own identical copy (same key)
+    into ``out_dir/demos.p<process>.npz``, so no process reads a file another is writing.
+    """
     from dcdac_jax.demo.dataset import load_dataset, make_demo_buffer
 
     env = config.make_env()
     if demo_path is None:
-        demo_path = out_dir / "demos.npz"
+        i = jax.process_index()
+        demo_path = out_dir / ("demos.npz" if i == 0 else f"demos.p{i}.npz")
         if not demo_path.exists():
             from dcdac_jax.demo.collect import collect_to_file
 
@@ -144,6 +149,16 @@ def _scalar_metrics(metrics) -> dict:
             for i, x in enumerate(a.reshape(-1)):
                 row[f"{k}_{i}"] = x.item()
     return row
+
+
+def final_goal_rate(rows, frac: float = 0.1) -> float:
+    """Mean training goal rate over the last ``frac`` of a run's metric rows (CSV strings or
+    floats; chunks with no ended episode, NaN, are skipped); NaN when there is none."""
+    g = [float(r["goal_rate"]) for r in rows if str(r.get("goal_rate", "")) not in ("", "nan")]
+    if not g:
+        return float("nan")
+    k = max(1, int(len(g) * frac))
+    return sum(g[-k:]) / k
 
 
 def _read_csv(path: Path):
@@ -207,7 +222,7 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
     ``config.json``, ``metrics.csv`` and ``curves.png``; every process takes part in checkpoints.
     """
-    from dcdac_jax.learn.trainer import make_mesh
+    from dcdac_jax.learn.trainer import check_fits_devices, make_mesh
 
     config.validate()
     out_dir = Path(out_dir)
@@ -217,8 +232,8 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
         log, progress = (lambda *a: None), False
     n_dev = len(jax.devices()) if devices is None else devices
     mesh = make_mesh(n_dev) if n_dev > 1 else None
-    if mesh is not None and config.num_lanes % n_dev:
-        raise ValueError(f"num_lanes={config.num_lanes} is not divisible by the {n_dev} devices")
+    if mesh is not None:
+        check_fits_devices(config, n_dev)  # before any demonstration collection or compile
     cfg_path = out_dir / "config.json"
     if not resume and cfg_path.exists():
         raise ValueError(f"{out_dir} already holds a run (config.json); use --resume {out_dir} or another --out")
@@ -228,12 +243,6 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
         tmp.write_text(json.dumps(config.to_dict(), indent=2))
         os.replace(tmp, cfg_path)
 
-    if demo_path is None and not lead:  # each process builds the same dataset (same key)
-        demo_path = out_dir / f"demos.p{jax.process_index()}.npz"
-        if needs_demos(config) and not demo_path.exists():
-            from dcdac_jax.demo.collect import collect_to_file
-
-            collect_to_file(config.make_env(), DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
     demos = prepare_demos(config, out_dir, demo_path, log) if needs_demos(config) else None
     trainer = make_train(config, demos, mesh=mesh)
     if mesh is not None:

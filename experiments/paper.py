@@ -39,7 +39,7 @@ import numpy as np
 
 from dcdac_jax.learn.beta import BetaConfig
 from dcdac_jax.learn.trainer import TrainConfig
-from dcdac_jax.train import STEPS_PER_ITERATION, _read_csv, run_training
+from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, needs_demos, run_training
 
 PAPER = {  # what the paper reports (SPEC section 4, Table 2)
     "fig5": dict(scenario="2v2", iterations=2000, demonstrator=0.52, dcdac=0.63),
@@ -84,7 +84,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     demos = out / "demos.npz"
     if not demos.exists():
         log(f"collecting demonstrations for {spec['scenario']} -> {demos}")
-        collect_to_file(env, 1000, demos, jax.random.key(12345))
+        collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
     results = {}
     demo_eval = out / "demonstrator.json"
     if not demo_eval.exists():
@@ -110,7 +110,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
                 run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
-                             demo_path=demos if cfg.algo in ("dcdac", "bc") else None, progress=sys.stderr.isatty())
+                             demo_path=demos if needs_demos(cfg) else None, progress=sys.stderr.isatty())
                 wall = time.perf_counter() - t0
                 res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed),
                                name=f"{name} s{seed}")
@@ -130,15 +130,6 @@ def collect_metrics(out: Path):
             x["method"], x["seed"] = method, seed
         rows += r
     return rows
-
-
-def _final_window(rows, frac=0.1):
-    """Mean training goal rate over the last ``frac`` of a run's rows."""
-    g = [float(r["goal_rate"]) for r in rows if r["goal_rate"] not in ("", "nan")]
-    if not g:
-        return float("nan")
-    k = max(1, int(len(g) * frac))
-    return float(np.mean(g[-k:]))
 
 
 def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
@@ -162,7 +153,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
             r, _ = _read_csv(Path(res["run_dir"]) / "metrics.csv")
             it = np.array([float(x["iteration"]) for x in r])
             g = np.array([float(x["goal_rate"]) if x["goal_rate"] not in ("", "nan") else np.nan for x in r])
-            curves.append((it, g, _final_window(r)))
+            curves.append((it, g, final_goal_rate(r)))
         n = min(len(c[0]) for c in curves)
         it = curves[0][0][:n]
         G = np.stack([c[1][:n] for c in curves])

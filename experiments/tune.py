@@ -21,7 +21,7 @@ from pathlib import Path
 import jax
 
 from dcdac_jax.learn.trainer import TrainConfig
-from dcdac_jax.train import apply_overrides, needs_demos, run_training
+from dcdac_jax.train import DEMO_EPISODES, apply_overrides, final_goal_rate, needs_demos, run_training
 
 
 def main(argv=None):
@@ -45,7 +45,7 @@ def main(argv=None):
     demos = root / "demos.npz"
     if needs_demos(cfg) and not demos.exists():
         root.mkdir(parents=True, exist_ok=True)
-        collect_to_file(env, 1000, demos, jax.random.key(12345))
+        collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
     t0 = time.perf_counter()
     _, rows = run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
                            demo_path=demos if needs_demos(cfg) else None, progress=sys.stderr.isatty())
@@ -53,9 +53,7 @@ def main(argv=None):
     res = evaluate(env, load_policy(run_dir, env), args.eval_episodes, jax.random.key(1000 + cfg.seed), name=args.name)
     row = res.as_row() | {"train_wall_s": wall, "overrides": args.set}
     (run_dir / "eval.json").write_text(json.dumps(row, indent=2))
-    g = [float(r["goal_rate"]) for r in rows if str(r.get("goal_rate")) not in ("", "nan")]
-    k = max(1, len(g) // 10)
-    train_final = sum(g[-k:]) / k if g else float("nan")
+    train_final = final_goal_rate(rows)
     line = (f"| {args.name} | `{' '.join(args.set) or '(defaults)'}` | {res.goal_rate:.3f} "
             f"({res.ci95[0]:.3f}-{res.ci95[1]:.3f}) | {train_final:.3f} | {wall:.0f} s |\n")
     summary = root / "summary.md"

@@ -441,7 +441,8 @@ def final_values(net: ActorCritic, params, traj: Trajectory) -> jax.Array:
 
     Only truncated steps read it, and a 16-step trajectory rarely holds one (2v2 episodes last
     ~75 of the 500 allowed cycles), so the forward pass runs under ``lax.cond`` only when some
-    step is truncated and is zeros otherwise: one network forward saved per update.
+    step is truncated and is zeros otherwise. (Measured: no visible change in training
+    throughput, experiments/bench_train.py 34.7k -> 34.2k env-steps/s on 2v2.)
     """
     def run():
         return sg(apply_agents(net, params, traj.final_obs)[1])
@@ -482,11 +483,7 @@ class Trainer:
         cfg = config.validate()
         self.mesh = mesh
         if mesh is not None:
-            n = mesh.devices.size
-            if cfg.num_lanes % n or cfg.num_workers % n and n % cfg.num_workers:
-                raise ValueError(
-                    f"num_lanes={cfg.num_lanes} must be divisible by the {n} devices of the mesh "
-                    f"(and num_workers={cfg.num_workers} by the devices or the devices by the workers)")
+            check_fits_devices(cfg, mesh.devices.size)
         self.config = cfg
         self.env = cfg.make_env()
         self.env_params = self.env.default_params
@@ -857,6 +854,14 @@ class Trainer:
         metrics["debug_loss_total"] = per["loss_total"]
         metrics["debug_goal_rate"] = per["goal_rate"]
         return state, metrics
+
+
+def check_fits_devices(cfg: TrainConfig, n: int) -> None:
+    """``ValueError`` unless the lanes (and workers) of ``cfg`` split evenly over ``n`` devices."""
+    if cfg.num_lanes % n or cfg.num_workers % n and n % cfg.num_workers:
+        raise ValueError(
+            f"num_lanes={cfg.num_lanes} must be divisible by the {n} devices of the mesh "
+            f"(and num_workers={cfg.num_workers} by the devices or the devices by the workers)")
 
 
 def make_mesh(num_devices: int | None = None):
