@@ -54,8 +54,8 @@ def scripted_policy(env: Env, params):
 
 
 def random_policy(env: Env):
-    """Uniformly random high-level actions (:func:`dcdac_jax.soccer.render.random_policy`)."""
-    from dcdac_jax.soccer.render import random_policy as uniform
+    """Uniformly random high-level actions (:func:`dcdac_jax.soccer.actions.random_policy`)."""
+    from dcdac_jax.soccer.actions import random_policy as uniform
 
     return uniform(env.num_agents)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 
 from dcdac_jax.soccer import skills
@@ -114,3 +115,14 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     pick = lambda x: jnp.take_along_axis(x, opt[None, :], axis=0)[0]
     kick_fault = ((k == AUTOPASS) | (k == SHOOT)) & (opt == 6)
     return Command(pick(kinds).astype(jnp.int32), pick(powers), pick(dirs)), kick_fault
+
+
+def random_policy(num_agents: int):
+    """Uniformly random high-level actions: ``policy(key, state, obs) -> int32 [num_agents]``
+    (the policy signature of :mod:`dcdac_jax.evaluate` and :mod:`dcdac_jax.soccer.render`)."""
+
+    def policy(key, state, obs):
+        del state, obs
+        return jax.random.randint(key, (num_agents,), 0, NUM_ACTIONS, dtype=jnp.int32)
+
+    return jax.jit(policy)

@@ -37,7 +37,8 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Arc, Rectangle  # noqa: E402
 
 from dcdac_jax.soccer import skills  # noqa: E402
-from dcdac_jax.soccer.actions import GO_TO_BALL, NUM_ACTIONS, SHOOT, attack_context, attacker_commands  # noqa: E402
+from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT, attack_context, attacker_commands  # noqa: E402
+from dcdac_jax.soccer.actions import random_policy  # noqa: E402,F401  (re-exported: render.random_policy)
 from dcdac_jax.soccer.defense import defense_commands  # noqa: E402
 from dcdac_jax.soccer.params import EnvParams  # noqa: E402
 from dcdac_jax.soccer.physics import concat_commands, simulate  # noqa: E402
@@ -96,16 +97,6 @@ class Episode:
     @property
     def num_players(self) -> int:
         return self.num_offense + self.num_defense
-
-
-def random_policy(num_agents: int) -> Policy:
-    """Uniformly random high-level actions: ``policy(key, state, obs) -> int32 [num_agents]``."""
-
-    def policy(key, state, obs):
-        del state, obs
-        return jax.random.randint(key, (num_agents,), 0, NUM_ACTIONS, dtype=jnp.int32)
-
-    return jax.jit(policy)
 
 
 def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = None) -> Policy:
