@@ -38,7 +38,7 @@ import jax
 import numpy as np
 
 from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.trainer import TrainConfig
+from dcdac_jax.learn.trainer import DEFAULT_PATIENCE, TrainConfig
 from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, needs_demos, run_training
 
 PAPER = {  # what the paper reports (SPEC section 4, Table 2)
@@ -62,9 +62,10 @@ def methods(exp: str) -> dict[str, dict]:
     fixed = lambda b: dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=b))  # noqa: E731
     return {
         "beta=0": dict(algo="impala"), "beta=0.1": fixed(0.1), "beta=0.2": fixed(0.2), "beta=0.5": fixed(0.5),
-        "adaptive (plateau)": dict(algo="dcdac", beta=BetaConfig(schedule="plateau", beta0=0.1)),
-        "smooth": dict(algo="dcdac", beta=BetaConfig(schedule="smooth", beta0=0.1)),
-        "plateau, sample": dict(algo="dcdac", demo_mode="sample", beta=BetaConfig(schedule="plateau", beta0=0.1)),
+        "adaptive (plateau)": dict(algo="dcdac", beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)),
+        "smooth": dict(algo="dcdac", beta=BetaConfig(schedule="smooth", beta0=0.1, patience=DEFAULT_PATIENCE)),
+        "plateau, sample": dict(algo="dcdac", demo_mode="sample",
+                                beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)),
     }
 
 

@@ -36,11 +36,14 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _run(nproc):
+def _start(nproc):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     port = str(_free_port())
-    procs = [subprocess.Popen([sys.executable, "-c", WORKER, str(i), port, str(nproc)], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True, env=env) for i in range(nproc)]
+    return [subprocess.Popen([sys.executable, "-c", WORKER, str(i), port, str(nproc)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=env) for i in range(nproc)]
+
+
+def _collect(procs):
     outs = []
     try:
         for p in procs:
@@ -54,8 +57,13 @@ def _run(nproc):
 
 
 def test_two_process_run_matches_single_process():
-    two = _run(2)
-    one = _run(1)
+    # all three interpreters at once: their (mostly single-threaded) compiles overlap on 2 cores
+    two_procs, one_procs = _start(2), _start(1)
+    try:
+        two, one = _collect(two_procs), _collect(one_procs)
+    finally:
+        for p in two_procs + one_procs:
+            p.kill()
     assert two["env_steps"] == one["env_steps"] == 256 and two["update"] == one["update"] == 4
     for k in ("loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho"):
         np.testing.assert_allclose(two[k], one[k], rtol=1e-4, atol=1e-6, err_msg=k)

@@ -33,7 +33,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("n", [2, 4])
+@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow)])  # 4: ~40 s more, same code path
 def test_sharded_matches_single_device(n):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)
@@ -60,10 +60,11 @@ RESUME = textwrap.dedent("""
     import jax
     from dcdac_jax.learn.trainer import TrainConfig
     from dcdac_jax.train import run_training
-    out, devices, chunks, resume = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
-    cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=chunks * 2 * 16 * 4, num_lanes=16, rollout_len=4,
-                      num_workers=2, hidden=(16,), updates_per_chunk=2)
-    run_training(cfg, out, resume=resume, devices=devices, progress=False, log=lambda *a: None)
+    for job in sys.argv[1:]:  # OUT,DEVICES,CHUNKS,RESUME: several runs share one interpreter start
+        out, devices, chunks, resume = job.split(",")
+        cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=int(chunks) * 2 * 16 * 4, num_lanes=16,
+                          rollout_len=4, num_workers=2, hidden=(16,), updates_per_chunk=2)
+        run_training(cfg, out, resume=resume == "1", devices=int(devices), progress=False, log=lambda *a: None)
 """)
 
 
@@ -73,23 +74,26 @@ def test_checkpoint_restores_on_another_device_count(tmp_path):
 
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
 
-    def run(out, devices, chunks, resume):
-        r = subprocess.run([sys.executable, "-c", RESUME, str(out), str(devices), str(chunks), "1" if resume else "0"],
-                           capture_output=True, text=True, env=env, timeout=600)
+    def run(*jobs):
+        specs = [f"{out},{devices},{chunks},{int(resume)}" for out, devices, chunks, resume in jobs]
+        r = subprocess.run([sys.executable, "-c", RESUME, *specs], capture_output=True, text=True, env=env, timeout=600)
         assert r.returncode == 0, r.stderr[-3000:]
+
+    def metrics(out):
         with open(out / "metrics.csv") as f:
             return [{k: v for k, v in row.items() if k not in ("sps", "wall_s")} for row in csv.DictReader(f)]
 
     moved, ref = tmp_path / "moved", tmp_path / "ref"
-    run(moved, 2, 2, False)
+    assert "," not in str(tmp_path)
+    run((moved, 2, 2, False))
     # extending a run: --resume with a larger budget goes through config_from_args; here, directly
     import json
 
     cfg = json.loads((moved / "config.json").read_text())
     cfg["env_steps"] = 3 * 2 * 16 * 4
     (moved / "config.json").write_text(json.dumps(cfg))
-    a = run(moved, 1, 3, True)
-    b = run(ref, 1, 3, False)
+    run((moved, 1, 3, True), (ref, 1, 3, False))
+    a, b = metrics(moved), metrics(ref)
     assert len(a) == len(b) == 3
     for ra, rb in zip(a, b):
         assert ra["env_steps"] == rb["env_steps"] and ra["episodes"] == rb["episodes"] and ra["goals"] == rb["goals"]
