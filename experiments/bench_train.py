@@ -50,24 +50,30 @@ def matmul_peak_gflops(n: int = 2048, repeats: int = 5) -> float:
     return 2 * n**3 / best / 1e9
 
 
-def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
+def small_demo_buffer(env, episodes: int = 200):
+    """A demonstration buffer from ``episodes`` scripted episodes (throughput only: the rewards
+    stand in for the returns)."""
     import jax
+    import jax.numpy as jnp
 
     from dcdac_jax.demo.collect import collect_demos
     from dcdac_jax.demo.dataset import DemoBuffer
+
+    arrays, _, _ = collect_demos(env, episodes, jax.random.key(0), lanes=64)
+    n = arrays["obs"].shape[0] * arrays["obs"].shape[1]
+    return DemoBuffer(obs=jnp.asarray(arrays["obs"].reshape(n, *arrays["obs"].shape[2:])),
+                      action=jnp.asarray(arrays["action"].reshape(n, -1)),
+                      ret=jnp.asarray(arrays["reward"].reshape(n, -1)), complete=jnp.ones((n,), bool))
+
+
+def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
+    import jax
+
     from dcdac_jax.learn.trainer import TrainConfig, make_mesh, make_train
 
     cfg = TrainConfig(scenario=scenario, algo=algo)
     env = cfg.make_env()
-    demo = None
-    if cfg.uses_demo:
-        arrays, _, _ = collect_demos(env, 200, jax.random.key(0), lanes=64)
-        import jax.numpy as jnp
-
-        n = arrays["obs"].shape[0] * arrays["obs"].shape[1]
-        demo = DemoBuffer(obs=jnp.asarray(arrays["obs"].reshape(n, *arrays["obs"].shape[2:])),
-                          action=jnp.asarray(arrays["action"].reshape(n, -1)),
-                          ret=jnp.asarray(arrays["reward"].reshape(n, -1)), complete=jnp.ones((n,), bool))
+    demo = small_demo_buffer(env) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None
     tr = make_train(cfg, demo, mesh=mesh)
     state = tr.init(jax.random.key(0))
