@@ -122,6 +122,18 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     return results
 
 
+SMOOTH_CHUNKS = 5  # the plotted curves: trailing mean over this many chunks (40,960 env steps each)
+
+
+def smooth(x: np.ndarray, k: int) -> np.ndarray:
+    """Trailing mean over the last ``k`` entries (fewer at the start); NaNs are skipped."""
+    out = np.empty_like(x, dtype=float)
+    for i in range(len(x)):
+        w = x[max(0, i - k + 1): i + 1]
+        out[i] = np.nanmean(w) if np.any(~np.isnan(w)) else np.nan
+    return out
+
+
 def collect_metrics(out: Path):
     rows = []
     for run_dir in sorted((out / "runs").glob("*-s*")):
@@ -147,7 +159,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
             w.writeheader()
             w.writerows(rows)
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    table = []
+    table, top, seed_counts = [], 0.0, set()
     for name in [m for m in methods(exp) if m in results]:
         curves = []
         for res in results[name]:
@@ -157,11 +169,13 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
             curves.append((it, g, final_goal_rate(r)))
         n = min(len(c[0]) for c in curves)
         it = curves[0][0][:n]
-        G = np.stack([c[1][:n] for c in curves])
+        G = np.stack([smooth(c[1][:n], SMOOTH_CHUNKS) for c in curves])
         mean = np.nanmean(G, axis=0)
-        line, = ax.plot(it, mean, label=name)
+        seed_counts.add(len(curves))
+        line, = ax.plot(it, mean, label=f"{name} ({len(curves)} seeds)" if len(curves) > 1 else name)
         if len(curves) > 1:
             ax.fill_between(it, np.nanmin(G, axis=0), np.nanmax(G, axis=0), color=line.get_color(), alpha=0.2)
+        top = max(top, float(np.nanmax(G)))
         ev = np.array([r["goal_rate"] for r in results[name]])
         tr = np.array([c[2] for c in curves])
         table.append((name, len(ev), tr.mean(), tr.std(), ev.mean(), ev.std(),
@@ -169,12 +183,14 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     demo = results["demonstrator"]
     ax.axhline(demo["goal_rate"], color="k", ls="--", label=f"demonstrator ({demo['goal_rate']:.2f})")
     ax.set_xlabel("iterations (3,000 env steps)")
-    ax.set_ylabel("goal rate (training)")
-    ax.set_ylim(0, 1)
+    ax.set_ylabel(f"goal rate (training, mean of {SMOOTH_CHUNKS} chunks)")
+    top = max(top, demo["goal_rate"])
+    ax.set_ylim(0, min(1.0, max(0.2, np.ceil(top * 1.15 * 10) / 10)))  # rates of 2v5 / 4v5 are small
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({len(results[next(iter(k for k in results if k != 'demonstrator'))])} seeds)"
-                 f"{title_suffix}")
+    lo_n, hi_n = min(seed_counts), max(seed_counts)
+    seeds = f"{lo_n} seed{'s' * (lo_n > 1)}" if lo_n == hi_n else f"{lo_n}-{hi_n} seeds"
+    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({seeds}; band: min-max over seeds){title_suffix}")
     fig.tight_layout()
     fig.savefig(out / f"{exp}.png", dpi=120)
     plt.close(fig)
