@@ -83,7 +83,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     env = make_env(spec["scenario"])
     out.mkdir(parents=True, exist_ok=True)
     demos = out / "demos.npz"
-    if not demos.exists():
+    if not demos.exists() and not report_only:
         log(f"collecting demonstrations for {spec['scenario']} -> {demos}")
         collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
     results = {}
@@ -94,7 +94,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     results["demonstrator"] = json.loads(demo_eval.read_text())
     env_steps = iterations * STEPS_PER_ITERATION
     # seed-major: every method's seed 0 first, so a partial sweep still compares all methods
-    for seed in seeds:
+    for seed in [] if report_only else seeds:
         for name, over in methods(exp).items():
             if only and name not in only:
                 continue
@@ -105,8 +105,6 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
             chunk = cfg.steps_per_update * cfg.updates_per_chunk
             cfg = dataclasses.replace(cfg, env_steps=-(-env_steps // chunk) * chunk).validate()
             done_marker = run_dir / "eval.json"
-            if report_only and not done_marker.exists():
-                continue
             if not done_marker.exists():
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
@@ -118,7 +116,12 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 row = res.as_row()
                 row["train_wall_s"] = wall
                 done_marker.write_text(json.dumps(row, indent=2))
-            results.setdefault(name, []).append(json.loads(done_marker.read_text()) | {"run_dir": str(run_dir)})
+    # the report covers every finished run on disk (all methods and seeds, whatever --only / --seeds
+    # trained this time)
+    for name in methods(exp):
+        for done_marker in sorted((out / "runs").glob(f"{slug(name)}-s*/eval.json"),
+                                  key=lambda p: int(p.parent.name.rsplit("-s", 1)[1])):
+            results.setdefault(name, []).append(json.loads(done_marker.read_text()) | {"run_dir": str(done_marker.parent)})
     return results
 
 
@@ -134,15 +137,26 @@ def smooth(x: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def collect_metrics(out: Path):
-    rows = []
-    for run_dir in sorted((out / "runs").glob("*-s*")):
-        method, seed = run_dir.name.rsplit("-s", 1)
-        r, _ = _read_csv(run_dir / "metrics.csv")
-        for x in r:
-            x["method"], x["seed"] = method, seed
-        rows += r
-    return rows
+def collect_metrics(results) -> tuple[list[dict], list[str]]:
+    """Every finished run's metric rows, tagged with ``method`` and ``seed``; the fields are the
+    union over runs (algorithms log different metrics), ``method`` and ``seed`` first."""
+    rows, fields = [], {"method": None, "seed": None}
+    for name, runs in results.items():
+        if name == "demonstrator":
+            continue
+        for res in runs:
+            run_dir = Path(res["run_dir"])
+            r, f = _read_csv(run_dir / "metrics.csv")
+            seed = run_dir.name.rsplit("-s", 1)[1]
+            rows += [x | {"method": name, "seed": seed} for x in r]
+            fields.update(dict.fromkeys(f or []))
+    return rows, list(fields)
+
+
+def std(x) -> float:
+    """Sample standard deviation over seeds (ddof = 1); 0 for a single seed."""
+    x = np.asarray(x, float)
+    return float(x.std(ddof=1)) if len(x) > 1 else 0.0
 
 
 def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
@@ -151,9 +165,8 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = collect_metrics(out)
+    rows, fields = collect_metrics(results)
     if rows:
-        fields = ["method", "seed"] + [k for k in rows[0] if k not in ("method", "seed")]
         with (out / "metrics.csv").open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
             w.writeheader()
@@ -178,8 +191,10 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
         top = max(top, float(np.nanmax(G)))
         ev = np.array([r["goal_rate"] for r in results[name]])
         tr = np.array([c[2] for c in curves])
-        table.append((name, len(ev), tr.mean(), tr.std(), ev.mean(), ev.std(),
-                      int(np.mean([r["episodes"] for r in results[name]]))))
+        per_seed = ", ".join(f"{r['goal_rate']:.3f}" + (f" ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" if "ci95_low" in r else "")
+                             for r in results[name])
+        table.append((name, len(ev), tr.mean(), std(tr), ev.mean(), std(ev),
+                      int(np.mean([r["episodes"] for r in results[name]])), per_seed))
     demo = results["demonstrator"]
     ax.axhline(demo["goal_rate"], color="k", ls="--", label=f"demonstrator ({demo['goal_rate']:.2f})")
     ax.set_xlabel("iterations (3,000 env steps)")
@@ -198,12 +213,16 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     steps_run = json.loads((first_run / "config.json").read_text())["env_steps"]  # whole chunks
     lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
              f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
-             "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed |",
-             "| --- | --- | --- | --- | --- |"]
-    for name, n, tm, ts, em, es, ne in table:
-        lines.append(f"| {name} | {n} | {tm:.3f} +- {ts:.3f} | {em:.3f} +- {es:.3f} | {ne} |")
+             "", "Mean +- sample std (ddof 1) over seeds; training goal rate: the last 10% of chunks; "
+             "evaluated: the final policy (actions sampled from it) over fresh episodes.",
+             "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed "
+             "| evaluated, per seed (95% CI) |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for name, n, tm, ts, em, es, ne, per_seed in table:
+        pm = (lambda m, sd: f"{m:.3f} +- {sd:.3f}") if n > 1 else (lambda m, sd: f"{m:.3f}")
+        lines.append(f"| {name} | {n} | {pm(tm, ts)} | {pm(em, es)} | {ne} | {per_seed} |")
     lo, hi = demo["ci95_low"], demo["ci95_high"]
-    lines.append(f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} |")
+    lines.append(f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} | - |")
     if "demonstrator" in PAPER[exp]:
         lines += ["", f"Paper (Table 2): demonstrator {PAPER[exp]['demonstrator']:.3f}, DCDAC {PAPER[exp]['dcdac']:.3f}."]
     (out / "results.md").write_text("\n".join(lines) + "\n")
@@ -232,7 +251,7 @@ def main(argv=None):
                     r = json.loads(p.read_text())
                     d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
                     lines.append(f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
-                                 f"{d.mean():.3f} +- {d.std():.3f} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
+                                 f"{d.mean():.3f}{f' +- {std(d):.3f}' if len(d) > 1 else ''} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         return
