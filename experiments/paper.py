@@ -213,6 +213,9 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     steps_run = json.loads((first_run / "config.json").read_text())["env_steps"]  # whole chunks
     lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
              f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
+             "", f"Reproduce: `python experiments/paper.py {exp}{' --quick' if title_suffix.strip() == 'quick' else ''}` "
+             "(trains whatever is missing, then rewrites this table, the figure and metrics.csv; "
+             "`--only METHOD ... --seeds N` for a subset, `--report-only` to train nothing).",
              "", "Mean +- sample std (ddof 1) over seeds; training goal rate: the last 10% of chunks; "
              "evaluated: the final policy (actions sampled from it) over fresh episodes.",
              "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed "
