@@ -1,11 +1,12 @@
 """Does vmapping seeds into one compiled program pay? Env-steps/s of S independent training runs
-(different seeds) stepped by one ``jit(vmap(chunk))``, against S = 1.
+(different seeds) stepped by one ``jit(vmap(chunk))``, against one seed's plain chunk (what
+``paper.py`` runs, seed after seed).
 
 For each S, the S seeds' ``TrainState`` s are stacked on a leading axis and one program runs a
 chunk of every seed at once (the learner, V-trace, beta controller and policy lag of each seed
 stay separate: ``vmap`` over the whole state). Prints total env-steps/s over all seeds (first
-chunk, incl. compile, reported apart) and writes JSON to ``--out``. If the total does not grow
-with S, running the seeds one after another costs nothing and is what ``paper.py`` does.
+chunk, incl. compile, reported apart) and writes JSON to ``--out`` with each row's speed-up over
+the plain chunk. Below 1, running the seeds one after another (as ``paper.py`` does) is faster.
 
     python experiments/bench_seeds.py                       # 2v2 dcdac, S = 1, 2, 4
     python experiments/bench_seeds.py --scenario 4v5 --seeds 1 2
@@ -24,17 +25,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_train import small_demo_buffer  # noqa: E402
 
 
-def measure(scenario: str, algo: str, num_seeds: int, chunks: int) -> dict:
+def measure(tr, num_seeds: int, chunks: int) -> dict:
+    """``num_seeds`` = 0: the plain (un-vmapped) ``Trainer.run_chunk`` of one seed, what
+    ``paper.py`` runs seed after seed; otherwise ``jit(vmap(chunk))`` over that many seeds."""
     import jax
 
-    from dcdac_jax.learn.trainer import TrainConfig, make_train
-
-    cfg = TrainConfig(scenario=scenario, algo=algo)
-    env = cfg.make_env()
-    tr = make_train(cfg, small_demo_buffer(env) if cfg.uses_demo else None)
-    states = [tr.init(jax.random.key(s)) for s in range(num_seeds)]
-    state = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)
-    chunk = jax.jit(jax.vmap(tr._run_chunk, in_axes=(0, None, None)))
+    cfg = tr.config
+    if num_seeds == 0:
+        state = tr.init(jax.random.key(0))
+        chunk = jax.jit(tr._run_chunk)
+    else:
+        states = [tr.init(jax.random.key(s)) for s in range(num_seeds)]
+        state = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)
+        chunk = jax.jit(jax.vmap(tr._run_chunk, in_axes=(0, None, None)))
     t0 = time.perf_counter()
     state, m = chunk(state, tr.env_params, tr.demo_buffer)
     jax.block_until_ready(m)
@@ -44,8 +47,9 @@ def measure(scenario: str, algo: str, num_seeds: int, chunks: int) -> dict:
         state, m = chunk(state, tr.env_params, tr.demo_buffer)
     jax.block_until_ready(m)
     run = time.perf_counter() - t0
-    steps = num_seeds * chunks * cfg.steps_per_update * cfg.updates_per_chunk
-    return dict(scenario=scenario, algo=algo, seeds=num_seeds, lanes_per_seed=cfg.num_lanes,
+    steps = max(1, num_seeds) * chunks * cfg.steps_per_update * cfg.updates_per_chunk
+    return dict(scenario=cfg.scenario, algo=cfg.algo, seeds=max(1, num_seeds), vmapped=num_seeds > 0,
+                lanes_per_seed=cfg.num_lanes,
                 first_chunk_incl_compile_s=round(first, 2), run_s=round(run, 3), env_steps=steps,
                 env_steps_per_s=round(steps / run), device=jax.devices()[0].platform)
 
@@ -60,14 +64,19 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if min(args.seeds) < 1 or args.chunks < 1:
         ap.error("--seeds and --chunks must be >= 1")
+    from dcdac_jax.learn.trainer import TrainConfig, make_train
+
+    cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
+    tr = make_train(cfg, small_demo_buffer(cfg.make_env()) if cfg.uses_demo else None)
     rows = []
-    for s in args.seeds:
-        row = measure(args.scenario, args.algo, s, args.chunks)
+    for s in [0] + args.seeds:
+        row = measure(tr, s, args.chunks)
         rows.append(row)
-        print(f"{args.scenario} {args.algo} seeds={s} vmapped: {row['env_steps_per_s']:>8,d} env-steps/s in all "
-              f"({row['env_steps_per_s'] / s:,.0f} per seed; first chunk incl. compile "
+        what = f"seeds={s} vmapped" if s else "1 seed, plain run_chunk"
+        print(f"{args.scenario} {args.algo} {what}: {row['env_steps_per_s']:>8,d} env-steps/s in all "
+              f"({row['env_steps_per_s'] / row['seeds']:,.0f} per seed; first chunk incl. compile "
               f"{row['first_chunk_incl_compile_s']:.1f} s)", flush=True)
-    base = rows[0]["env_steps_per_s"] / rows[0]["seeds"]
+    base = rows[0]["env_steps_per_s"]  # seeds one after another with the plain chunk
     for r in rows:
         r["speedup_vs_sequential"] = round(r["env_steps_per_s"] / base, 3)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
