@@ -40,12 +40,12 @@ def measure(tr, num_seeds: int, chunks: int) -> dict:
         chunk = jax.jit(jax.vmap(tr._run_chunk, in_axes=(0, None, None)))
     t0 = time.perf_counter()
     state, m = chunk(state, tr.env_params, tr.demo_buffer)
-    jax.block_until_ready(m)
+    jax.block_until_ready((state, m))
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
     for _ in range(chunks):
         state, m = chunk(state, tr.env_params, tr.demo_buffer)
-    jax.block_until_ready(m)
+    jax.block_until_ready((state, m))
     run = time.perf_counter() - t0
     steps = max(1, num_seeds) * chunks * cfg.steps_per_update * cfg.updates_per_chunk
     return dict(scenario=cfg.scenario, algo=cfg.algo, seeds=max(1, num_seeds), vmapped=num_seeds > 0,

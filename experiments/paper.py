@@ -15,10 +15,14 @@ plateau patience 10) and ``dcdac-fixed`` (beta = 0.1 for good).
 
 Writes under ``--out`` (default ``experiments/results/<exp>[-quick]``): ``runs/<method>-s<seed>/``
 (each a normal ``dcdac train`` run directory, resumable: re-running the command continues
-unfinished runs), ``metrics.csv`` (all runs, with ``method`` and ``seed`` columns), ``<exp>.png``
-(goal rate against iterations, mean with a min-max band over seeds, the demonstrator as a
-horizontal line), ``results.md`` (final goal rates, mean +- std over seeds, training window and
-evaluation over ``--eval-episodes``) and ``results.json``.
+unfinished runs), ``metrics.csv`` (every finished run, with ``method`` and ``seed`` columns),
+``<exp>.png`` (training goal rate against iterations, 5-chunk trailing mean, mean with a min-max
+band over seeds, the demonstrator as a horizontal line), ``results.md`` (final goal rates, mean
++- sample std over seeds, each seed's evaluation over ``--eval-episodes`` with its 95% interval;
+methods with no finished run listed as "not run") and ``results.json``. The reports cover every
+finished run under ``runs/`` whose ``config.json`` is what this script would train now (others are
+named and left out), whatever ``--only`` / ``--seeds`` trained this time; ``--report-only``
+trains nothing (it evaluates the demonstrator only if ``demonstrator.json`` is missing).
 
 Seeds run one after another: on 2 CPU cores one run already keeps both cores busy with its 256
 lanes, so vmapping seeds into one program does not pay here (it would on an accelerator).
@@ -30,6 +34,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -92,20 +97,18 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
         res = evaluate(env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted")
         demo_eval.write_text(json.dumps(res.as_row(), indent=2))
     results["demonstrator"] = json.loads(demo_eval.read_text())
-    env_steps = iterations * STEPS_PER_ITERATION
     # seed-major: every method's seed 0 first, so a partial sweep still compares all methods
     for seed in [] if report_only else seeds:
-        for name, over in methods(exp).items():
+        for name in methods(exp):
             if only and name not in only:
                 continue
             run_dir = out / "runs" / f"{slug(name)}-s{seed}"
-            base = TrainConfig(scenario=spec["scenario"], seed=seed, env_steps=env_steps)
-            cfg = dataclasses.replace(base, **over)
-            # round the budget up to whole chunks (at least the paper budget)
-            chunk = cfg.steps_per_update * cfg.updates_per_chunk
-            cfg = dataclasses.replace(cfg, env_steps=-(-env_steps // chunk) * chunk).validate()
+            cfg = run_config(exp, name, seed, iterations)
             done_marker = run_dir / "eval.json"
             if not done_marker.exists():
+                if (run_dir / "config.json").exists() and (diff := config_diff(run_dir, cfg)):
+                    raise SystemExit(f"{run_dir} was started with another configuration ({diff}); "
+                                     "remove it or pass another --out")
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
                 run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
@@ -117,12 +120,37 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 row["train_wall_s"] = wall
                 done_marker.write_text(json.dumps(row, indent=2))
     # the report covers every finished run on disk (all methods and seeds, whatever --only / --seeds
-    # trained this time)
+    # trained this time) whose config.json is the one this script would train now
     for name in methods(exp):
-        for done_marker in sorted((out / "runs").glob(f"{slug(name)}-s*/eval.json"),
-                                  key=lambda p: int(p.parent.name.rsplit("-s", 1)[1])):
-            results.setdefault(name, []).append(json.loads(done_marker.read_text()) | {"run_dir": str(done_marker.parent)})
+        found = []
+        for run_dir in (out / "runs").glob(f"{slug(name)}-s*"):
+            m = re.fullmatch(re.escape(slug(name)) + r"-s(\d+)", run_dir.name)
+            if not m or not (run_dir / "eval.json").exists():
+                continue
+            if diff := config_diff(run_dir, run_config(exp, name, int(m.group(1)), iterations)):
+                log(f"left out of the report: {run_dir} (trained with another configuration: {diff})")
+                continue
+            found.append((int(m.group(1)), run_dir))
+        for _, run_dir in sorted(found):
+            results.setdefault(name, []).append(json.loads((run_dir / "eval.json").read_text()) | {"run_dir": str(run_dir)})
     return results
+
+
+def run_config(exp: str, name: str, seed: int, iterations: int) -> TrainConfig:
+    """The TrainConfig of one run: the method's overrides on the experiment's scenario, the
+    budget rounded up to whole chunks (at least ``iterations`` x 3,000 env steps)."""
+    env_steps = iterations * STEPS_PER_ITERATION
+    cfg = dataclasses.replace(TrainConfig(scenario=PAPER[exp]["scenario"], seed=seed, env_steps=env_steps),
+                              **methods(exp)[name])
+    chunk = cfg.steps_per_update * cfg.updates_per_chunk
+    return dataclasses.replace(cfg, env_steps=-(-env_steps // chunk) * chunk).validate()
+
+
+def config_diff(run_dir: Path, expected: TrainConfig) -> str:
+    """Fields in which ``run_dir/config.json`` differs from ``expected`` ("" when none)."""
+    saved = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    return ", ".join(f"{f.name}={getattr(saved, f.name)!r}, expected {getattr(expected, f.name)!r}"
+                     for f in dataclasses.fields(TrainConfig) if getattr(saved, f.name) != getattr(expected, f.name))
 
 
 SMOOTH_CHUNKS = 5  # the plotted curves: trailing mean over this many chunks (40,960 env steps each)
@@ -165,6 +193,8 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if not any(k != "demonstrator" for k in results):
+        raise SystemExit(f"{out}: no finished runs to report (train them first: python experiments/paper.py {exp})")
     rows, fields = collect_metrics(results)
     if rows:
         with (out / "metrics.csv").open("w", newline="") as f:
@@ -205,7 +235,8 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     ax.legend(fontsize=8)
     lo_n, hi_n = min(seed_counts), max(seed_counts)
     seeds = f"{lo_n} seed{'s' * (lo_n > 1)}" if lo_n == hi_n else f"{lo_n}-{hi_n} seeds"
-    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({seeds}; band: min-max over seeds){title_suffix}")
+    band = "; band: min-max over seeds of the smoothed curves" if hi_n > 1 else ""
+    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({seeds}{band}){title_suffix}", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / f"{exp}.png", dpi=120)
     plt.close(fig)
@@ -224,6 +255,8 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     for name, n, tm, ts, em, es, ne, per_seed in table:
         pm = (lambda m, sd: f"{m:.3f} +- {sd:.3f}") if n > 1 else (lambda m, sd: f"{m:.3f}")
         lines.append(f"| {name} | {n} | {pm(tm, ts)} | {pm(em, es)} | {ne} | {per_seed} |")
+    for name in [m for m in methods(exp) if m not in results]:
+        lines.append(f"| {name} | 0 | not run | not run | - | - |")
     lo, hi = demo["ci95_low"], demo["ci95_high"]
     lines.append(f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} | - |")
     if "demonstrator" in PAPER[exp]:

@@ -51,6 +51,7 @@ def _collect(procs):
     finally:
         for p in procs:
             p.kill()
+            p.wait()
     for p, (o, e) in zip(procs, outs):
         assert p.returncode == 0, e[-3000:]
     return json.loads(outs[0][0].split("RESULT", 1)[1])
@@ -64,6 +65,7 @@ def test_two_process_run_matches_single_process():
     finally:
         for p in two_procs + one_procs:
             p.kill()
+            p.wait()
     assert two["env_steps"] == one["env_steps"] == 256 and two["update"] == one["update"] == 4
     for k in ("loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho"):
         np.testing.assert_allclose(two[k], one[k], rtol=1e-4, atol=1e-6, err_msg=k)
