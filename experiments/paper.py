@@ -25,7 +25,8 @@ named and left out), whatever ``--only`` / ``--seeds`` trained this time; ``--re
 trains nothing (it evaluates the demonstrator only if ``demonstrator.json`` is missing).
 
 Seeds run one after another: on 2 CPU cores one run already keeps both cores busy with its 256
-lanes, so vmapping seeds into one program does not pay here (it would on an accelerator).
+lanes, and vmapping seeds into one program does not pay (``experiments/bench_seeds.py``: 2 / 4
+vmapped 2v2 seeds give 0.94 / 0.96 of the sequential env-steps/s); on an accelerator it would.
 """
 
 from __future__ import annotations
