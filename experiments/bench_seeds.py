@@ -33,7 +33,7 @@ def measure(tr, num_seeds: int, chunks: int) -> dict:
     cfg = tr.config
     if num_seeds == 0:
         state = tr.init(jax.random.key(0))
-        chunk = jax.jit(tr._run_chunk)
+        chunk = tr._chunk_jit  # what Trainer.run_chunk calls without a mesh
     else:
         states = [tr.init(jax.random.key(s)) for s in range(num_seeds)]
         state = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)

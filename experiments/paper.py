@@ -132,8 +132,9 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 log(f"left out of the report: {run_dir} (trained with another configuration: {diff})")
                 continue
             found.append((int(m.group(1)), run_dir))
-        for _, run_dir in sorted(found):
-            results.setdefault(name, []).append(json.loads((run_dir / "eval.json").read_text()) | {"run_dir": str(run_dir)})
+        for seed, run_dir in sorted(found):
+            results.setdefault(name, []).append(json.loads((run_dir / "eval.json").read_text())
+                                                | {"run_dir": str(run_dir), "seed": seed})
     return results
 
 
@@ -166,20 +167,26 @@ def smooth(x: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
-def collect_metrics(results) -> tuple[list[dict], list[str]]:
-    """Every finished run's metric rows, tagged with ``method`` and ``seed``; the fields are the
-    union over runs (algorithms log different metrics), ``method`` and ``seed`` first."""
-    rows, fields = [], {"method": None, "seed": None}
+def collect_metrics(results) -> tuple[dict[str, list[dict]], list[dict], list[str]]:
+    """Every finished run's metric rows: per run directory, and all of them tagged with
+    ``method`` and ``seed`` with the union of the runs' fields (algorithms log different
+    metrics), ``method`` and ``seed`` first."""
+    per_run, rows, fields = {}, [], {"method": None, "seed": None}
     for name, runs in results.items():
         if name == "demonstrator":
             continue
         for res in runs:
-            run_dir = Path(res["run_dir"])
-            r, f = _read_csv(run_dir / "metrics.csv")
-            seed = run_dir.name.rsplit("-s", 1)[1]
-            rows += [x | {"method": name, "seed": seed} for x in r]
+            r, f = _read_csv(Path(res["run_dir"]) / "metrics.csv")
+            per_run[res["run_dir"]] = r
+            rows += [x | {"method": name, "seed": res["seed"]} for x in r]
             fields.update(dict.fromkeys(f or []))
-    return rows, list(fields)
+    return per_run, rows, list(fields)
+
+
+def mean_std(x) -> str:
+    """``"mean +- sample std"`` over seeds, or the value alone for one seed."""
+    x = np.asarray(x, float)
+    return f"{x.mean():.3f} +- {std(x):.3f}" if len(x) > 1 else f"{x.mean():.3f}"
 
 
 def std(x) -> float:
@@ -188,7 +195,7 @@ def std(x) -> float:
     return float(x.std(ddof=1)) if len(x) > 1 else 0.0
 
 
-def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
+def write_outputs(exp, out: Path, results, iterations, quick: bool = False):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,7 +203,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
 
     if not any(k != "demonstrator" for k in results):
         raise SystemExit(f"{out}: no finished runs to report (train them first: python experiments/paper.py {exp})")
-    rows, fields = collect_metrics(results)
+    per_run, rows, fields = collect_metrics(results)
     if rows:
         with (out / "metrics.csv").open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
@@ -207,7 +214,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     for name in [m for m in methods(exp) if m in results]:
         curves = []
         for res in results[name]:
-            r, _ = _read_csv(Path(res["run_dir"]) / "metrics.csv")
+            r = per_run[res["run_dir"]]
             it = np.array([float(x["iteration"]) for x in r])
             g = np.array([float(x["goal_rate"]) if x["goal_rate"] not in ("", "nan") else np.nan for x in r])
             curves.append((it, g, final_goal_rate(r)))
@@ -224,7 +231,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
         tr = np.array([c[2] for c in curves])
         per_seed = ", ".join(f"{r['goal_rate']:.3f}" + (f" ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" if "ci95_low" in r else "")
                              for r in results[name])
-        table.append((name, len(ev), tr.mean(), std(tr), ev.mean(), std(ev),
+        table.append((name, len(ev), mean_std(tr), mean_std(ev),
                       int(np.mean([r["episodes"] for r in results[name]])), per_seed))
     demo = results["demonstrator"]
     ax.axhline(demo["goal_rate"], color="k", ls="--", label=f"demonstrator ({demo['goal_rate']:.2f})")
@@ -237,7 +244,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     lo_n, hi_n = min(seed_counts), max(seed_counts)
     seeds = f"{lo_n} seed{'s' * (lo_n > 1)}" if lo_n == hi_n else f"{lo_n}-{hi_n} seeds"
     band = "; band: min-max over seeds of the smoothed curves" if hi_n > 1 else ""
-    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({seeds}{band}){title_suffix}", fontsize=10)
+    ax.set_title(f"{exp}: {PAPER[exp]['scenario']} ({seeds}{band}){' quick' if quick else ''}", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / f"{exp}.png", dpi=120)
     plt.close(fig)
@@ -245,7 +252,7 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
     steps_run = json.loads((first_run / "config.json").read_text())["env_steps"]  # whole chunks
     lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
              f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
-             "", f"Reproduce: `python experiments/paper.py {exp}{' --quick' if title_suffix.strip() == 'quick' else ''}` "
+             "", f"Reproduce: `python experiments/paper.py {exp}{' --quick' if quick else ''}` "
              "(trains whatever is missing, then rewrites this table, the figure and metrics.csv; "
              "`--only METHOD ... --seeds N` for a subset, `--report-only` to train nothing).",
              "", "Mean +- sample std (ddof 1) over seeds; training goal rate: the last 10% of chunks; "
@@ -253,9 +260,8 @@ def write_outputs(exp, out: Path, results, iterations, title_suffix=""):
              "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed "
              "| evaluated, per seed (95% CI) |",
              "| --- | --- | --- | --- | --- | --- |"]
-    for name, n, tm, ts, em, es, ne, per_seed in table:
-        pm = (lambda m, sd: f"{m:.3f} +- {sd:.3f}") if n > 1 else (lambda m, sd: f"{m:.3f}")
-        lines.append(f"| {name} | {n} | {pm(tm, ts)} | {pm(em, es)} | {ne} | {per_seed} |")
+    for name, n, train_rate, eval_rate, ne, per_seed in table:
+        lines.append(f"| {name} | {n} | {train_rate} | {eval_rate} | {ne} | {per_seed} |")
     for name in [m for m in methods(exp) if m not in results]:
         lines.append(f"| {name} | 0 | not run | not run | - | - |")
     lo, hi = demo["ci95_low"], demo["ci95_high"]
@@ -288,7 +294,7 @@ def main(argv=None):
                     r = json.loads(p.read_text())
                     d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
                     lines.append(f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
-                                 f"{d.mean():.3f}{f' +- {std(d):.3f}' if len(d) > 1 else ''} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
+                                 f"{mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         return
@@ -297,7 +303,7 @@ def main(argv=None):
     eval_episodes = args.eval_episodes or (300 if args.quick else 2000)
     out = Path(args.out or f"experiments/results/{args.exp}{'-quick' if args.quick else ''}")
     results = run_all(args.exp, out, seeds, iterations, eval_episodes, only=args.only, report_only=args.report_only)
-    write_outputs(args.exp, out, results, iterations, " quick" if args.quick else "")
+    write_outputs(args.exp, out, results, iterations, quick=args.quick)
 
 
 if __name__ == "__main__":
