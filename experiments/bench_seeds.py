@@ -67,7 +67,7 @@ def main(argv=None):
     from dcdac_jax.learn.trainer import TrainConfig, make_train
 
     cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
-    tr = make_train(cfg, small_demo_buffer(cfg.make_env()) if cfg.uses_demo else None)
+    tr = make_train(cfg, small_demo_buffer(cfg.make_env(), cfg.gamma) if cfg.uses_demo else None)
     rows = []
     for s in [0] + args.seeds:
         row = measure(tr, s, args.chunks)

@@ -50,20 +50,17 @@ def matmul_peak_gflops(n: int = 2048, repeats: int = 5) -> float:
     return 2 * n**3 / best / 1e9
 
 
-def small_demo_buffer(env, episodes: int = 200):
-    """A demonstration buffer from ``episodes`` scripted episodes (throughput only: the rewards
-    stand in for the returns)."""
+def small_demo_buffer(env, gamma: float, episodes: int = 200):
+    """A demonstration buffer from ``episodes`` scripted episodes, built in memory the way
+    training builds it from a file (``make_demo_buffer``: discounted returns, unfinished trailing
+    episodes dropped)."""
     import jax
-    import jax.numpy as jnp
 
     from dcdac_jax.demo.collect import collect_demos
-    from dcdac_jax.demo.dataset import DemoBuffer
+    from dcdac_jax.demo.dataset import DemoDataset, make_demo_buffer
 
-    arrays, _, _ = collect_demos(env, episodes, jax.random.key(0), lanes=64)
-    n = arrays["obs"].shape[0] * arrays["obs"].shape[1]
-    return DemoBuffer(obs=jnp.asarray(arrays["obs"].reshape(n, *arrays["obs"].shape[2:])),
-                      action=jnp.asarray(arrays["action"].reshape(n, -1)),
-                      ret=jnp.asarray(arrays["reward"].reshape(n, -1)), complete=jnp.ones((n,), bool))
+    arrays, meta, _ = collect_demos(env, episodes, jax.random.key(0), lanes=64)
+    return make_demo_buffer(DemoDataset(**arrays, meta=meta), gamma)
 
 
 def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
@@ -73,7 +70,7 @@ def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
 
     cfg = TrainConfig(scenario=scenario, algo=algo)
     env = cfg.make_env()
-    demo = small_demo_buffer(env) if cfg.uses_demo else None
+    demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None
     tr = make_train(cfg, demo, mesh=mesh)
     state = tr.init(jax.random.key(0))
