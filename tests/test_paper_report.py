@@ -72,7 +72,7 @@ def test_report_gathers_every_finished_run(tmp_path):
     # last 10% of 10 chunks = the last chunk
     assert "| dcdac-paper | 1 | 1.000 | 0.250 | 2000 | 0.250 (0.230-0.270) |" in md  # one seed: no spread
     for name in ("impala", "bc", "ippo", "dcdac-fixed"):
-        assert f"| {name} | 0 | not run | not run | - | - |" in md in md
+        assert f"| {name} | 0 | not run | not run | - | - |" in md
     assert "0.500 (95% CI 0.480-0.520)" in md
     with (out / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
