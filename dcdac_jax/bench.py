@@ -1,4 +1,4 @@
-"""Environment throughput: random attacker actions + scripted defense, jit(vmap(step)) in lax.scan.
+"""Environment throughput: random attacker actions + scripted defense, ``rollout`` (scan of vmapped steps).
 
 Prints compile time and steady-state env-steps/s (lane-steps per second) for each scenario and
 lane count, and writes them to JSON. Lanes are sharded over all local devices with a
@@ -28,31 +28,53 @@ def with_host_devices(env: dict, n: int) -> dict:
     return env
 
 
-def make_runner(env, lanes: int, steps: int, sharding):
+def cpu_model() -> str:
+    """The CPU's model name (``lscpu``'s "Model name", read from /proc/cpuinfo), for every figure."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def random_batched_policy(env):
+    """Uniform random actions for every lane from one key (a batched policy of ``rollout``)."""
+    import jax
+
+    def policy(key, env_state, obs):
+        return jax.random.randint(key, obs.shape[:2], 0, env.num_actions), {}
+
+    return policy
+
+
+def make_runner(env, steps: int, sharding):
+    """jit: ``(key, env_state, obs) -> (env_state, obs, episodes ended)`` over ``steps`` cycles of
+    :func:`dcdac_jax.rollout.rollout` with random attackers (lanes sharded by ``sharding``)."""
     import jax
     import jax.numpy as jnp
 
+    from dcdac_jax.rollout import rollout
+
     params = env.default_params
-    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    policy = random_batched_policy(env)
 
-    def run(keys, state):
-        def body(carry, _):
-            state, keys = carry
-            k = jax.vmap(lambda k: jax.random.split(k, 3))(keys)
-            actions = jax.vmap(lambda k: jax.random.randint(k, (env.num_agents,), 0, env.num_actions))(k[:, 1])
-            _, state, reward, term, trunc, _ = vstep(k[:, 2], state, actions, params)
-            return (state, k[:, 0]), jnp.sum(term | trunc)
+    def run(key, state, obs):
+        (state, obs), tr = rollout(env, policy, params, state, obs, key, steps)
+        return state, obs, jnp.sum(tr.terminated | tr.truncated)
 
-        (state, keys), ends = jax.lax.scan(body, (state, keys), None, length=steps)
-        return state, keys, jnp.sum(ends)
+    from jax.sharding import NamedSharding, PartitionSpec
 
-    return jax.jit(run, in_shardings=(sharding, sharding), out_shardings=(sharding, sharding, None))
+    rep = NamedSharding(sharding.mesh, PartitionSpec())
+    return jax.jit(run, in_shardings=(rep, sharding, sharding), out_shardings=(sharding, sharding, rep))
 
 
 def bench(name: str, lanes: int, steps: int, repeats: int = 3) -> dict:
     import jax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+    from dcdac_jax.rollout import reset_lanes
     from dcdac_jax.soccer import make_env
 
     env = make_env(name)
@@ -60,19 +82,20 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3) -> dict:
     n_dev = len(devices) if lanes % len(devices) == 0 else 1
     mesh = Mesh(devices[:n_dev], ("data",))
     sharding = NamedSharding(mesh, PartitionSpec("data"))
-    keys = jax.random.split(jax.random.key(0), lanes)
-    _, state = jax.vmap(env.reset, in_axes=(0, None))(keys, env.default_params)
-    keys, state = jax.device_put((keys, state), sharding)
-    run = make_runner(env, lanes, steps, sharding)
+    obs, state = reset_lanes(env, jax.random.key(0), lanes)
+    state, obs = jax.device_put((state, obs), sharding)
+    key = jax.random.key(1)
+    run = make_runner(env, steps, sharding)
     t0 = time.perf_counter()
-    compiled = run.lower(keys, state).compile()
+    compiled = run.lower(key, state, obs).compile()
     compile_s = time.perf_counter() - t0
-    state, keys, ends = compiled(keys, state)  # warm-up
+    state, obs, ends = compiled(key, state, obs)  # warm-up
     jax.block_until_ready(state)
     best = float("inf")
-    for _ in range(repeats):
+    for i in range(repeats):
+        key = jax.random.fold_in(key, i)
         t0 = time.perf_counter()
-        state, keys, ends = compiled(keys, state)
+        state, obs, ends = compiled(key, state, obs)
         jax.block_until_ready(state)
         best = min(best, time.perf_counter() - t0)
     sps = lanes * steps / best
@@ -100,7 +123,7 @@ def bench_env_main(argv=None):
             rows.append(row)
             print(f"{name:4s} lanes={lanes:5d} devices={row['devices']}  compile {row['compile_s']:6.2f} s  "
                   f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s", flush=True)
-    out = dict(device=str(jax.devices()[0]), num_devices=len(jax.devices()), backend=jax.default_backend(),
+    out = dict(cpu=cpu_model(), device=str(jax.devices()[0]), num_devices=len(jax.devices()), backend=jax.default_backend(),
                jax=jax.__version__, cpu_count=os.cpu_count(), machine=platform.machine(), results=rows)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))

@@ -15,7 +15,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dcdac_jax.soccer import OUTCOME_NAMES, Env
+from dcdac_jax.demo.policy import scripted_actions
+from dcdac_jax.learn.networks import apply_agents
+from dcdac_jax.rollout import lane_policy, reset_lanes, rollout
+from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
+from dcdac_jax.soccer.actions import random_policy as uniform_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,21 +52,18 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def scripted_policy(env: Env, params):
-    from dcdac_jax.demo import scripted_actions
-
+    """The scripted demonstrator as a one-lane policy."""
     return lambda key, state, obs: scripted_actions(key, state, params, env)
 
 
 def random_policy(env: Env):
     """Uniformly random high-level actions (:func:`dcdac_jax.soccer.actions.random_policy`)."""
-    from dcdac_jax.soccer.actions import random_policy as uniform
-
-    return uniform(env.num_agents)
+    return uniform_policy(env.num_agents)
 
 
 def network_policy(net, net_params, greedy: bool = False):
-    """Policy from agent-stacked ActorCritic parameters (``dcdac_jax.learn.networks``)."""
-    from dcdac_jax.learn.networks import apply_agents
+    """One-lane policy from agent-stacked ActorCritic parameters (``dcdac_jax.learn.networks``):
+    actions sampled from the logits, or their argmax with ``greedy``."""
 
     def policy(key, state, obs):
         logits, _ = apply_agents(net, net_params, obs)
@@ -73,46 +74,17 @@ def network_policy(net, net_params, greedy: bool = False):
     return policy
 
 
-def make_rollout_chunk(env: Env, policy: Callable, lanes: int, steps: int, params=None):
-    """jit: (key, carry) -> (carry, per-step dict), carry = (obs [L, A, D], state [L]).
-
-    Per-step dict: outcome [T, L], length [T, L], kick_fault [T, L, A], obs [T, L, A, D] (before
-    acting), action [T, L, A], reward [T, L, A], terminated [T, L], truncated [T, L].
-    Lanes continue across calls (auto-reset), so repeated calls form one long rollout.
-    """
+def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, params=None):
+    """jit: ``key -> (outcome, episode_length, kick_fault)`` ``[T, L(, A)]`` of ``steps`` cycles of
+    ``lanes`` freshly reset lanes (the environment parameters are compile-time constants)."""
     params = env.default_params if params is None else params
-    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
-    vpol = jax.vmap(policy)
-
-    def run(key, carry):
-        def body(carry, k):
-            obs, state = carry
-            ka, ks = jax.random.split(k)
-            action = vpol(jax.random.split(ka, lanes), state, obs).astype(jnp.int32)
-            nobs, state, reward, term, trunc, info = vstep(jax.random.split(ks, lanes), state, action, params)
-            out = dict(outcome=info["outcome"], length=info["episode_length"], kick_fault=info["kick_fault"],
-                       obs=obs, action=action, reward=reward, terminated=term, truncated=trunc)
-            return (nobs, state), out
-
-        return jax.lax.scan(body, carry, jax.random.split(key, steps))
-
-    return jax.jit(run)
-
-
-def reset_lanes(env: Env, key, lanes: int, params=None):
-    params = env.default_params if params is None else params
-    return jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(jax.random.split(key, lanes), params)
-
-
-def make_rollout(env: Env, policy: Callable, lanes: int, steps: int, params=None):
-    """jit: (key) -> per-step dict of ``make_rollout_chunk`` from freshly reset lanes."""
-    params = env.default_params if params is None else params
-    chunk = make_rollout_chunk(env, policy, lanes, steps, params)
+    batched = lane_policy(policy, lanes)
 
     def run(key):
         k0, k1 = jax.random.split(key)
-        carry = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(k0, lanes), params)
-        return chunk(k1, carry)[1]
+        obs, state = reset_lanes(env, k0, lanes, params)
+        _, tr = rollout(env, batched, params, state, obs, k1, steps)
+        return tr.outcome, tr.episode_length, tr.kick_fault
 
     return jax.jit(run)
 
@@ -130,12 +102,10 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     params = env.default_params if params is None else params
     steps = int(params.max_trial_time)
-    run = make_rollout(env, policy, lanes, steps, params)
+    run = make_episode_rounds(env, policy, lanes, steps, params)
     outcomes, lengths, faults, agent_steps = [], [], 0, 0
     for r in range(max_rounds):
-        out = run(jax.random.fold_in(key, r))
-        oc = np.asarray(out["outcome"])  # [T, L]
-        ln = np.asarray(out["length"])
+        oc, ln, kf = jax.device_get(run(jax.random.fold_in(key, r)))  # [T, L], [T, L], [T, L, A]
         ended = oc > 0
         j = int(ended.sum(axis=0).min())
         rank = np.cumsum(ended, axis=0)  # episode number (1-based) at each step, per lane
@@ -143,8 +113,8 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
         # lane-major, then time order within a lane
         outcomes.append(oc.T[keep.T])
         lengths.append(ln.T[keep.T])
-        faults += int(np.asarray(out["kick_fault"]).sum())
-        agent_steps += int(np.asarray(out["kick_fault"]).size)
+        faults += int(np.count_nonzero(kf))
+        agent_steps += int(kf.size)
         done = sum(len(o) for o in outcomes)
         if progress is not None:
             progress(min(done, episodes), episodes)
@@ -152,12 +122,12 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
             break
     oc = np.concatenate(outcomes)[:episodes]
     ln = np.concatenate(lengths)[:episodes]
-    counts = np.bincount(oc, minlength=len(OUTCOME_NAMES))
+    counts = np.bincount(oc, minlength=NUM_OUTCOMES)
     n = int(len(oc))
-    goals = int(counts[1])
+    goals = int(counts[GOAL])
     return EvalResult(
         scenario=env.name, policy=name, episodes=n,
-        outcomes={OUTCOME_NAMES[i]: int(counts[i]) for i in range(1, len(OUTCOME_NAMES))},
+        outcomes={OUTCOME_NAMES[i]: int(counts[i]) for i in range(1, NUM_OUTCOMES)},
         goal_rate=goals / max(n, 1), ci95=wilson_interval(goals, n), mean_length=float(ln.mean()) if n else float("nan"),
         kick_fault_rate=faults / max(agent_steps, 1),
     )

@@ -1,8 +1,9 @@
-"""``make_train`` and the chunked host loop of ``dcdac train``.
+"""The chunked host loop of ``dcdac train``.
 
-The trainer core (``dcdac_jax.learn.trainer``) compiles one chunk = ``updates_per_chunk``
-updates (rollout + learner + policy-lag push + beta controller) into one program. This module
-runs chunks, shows progress, appends ``metrics.csv``, writes ``config.json``, atomic orbax
+The learner (``dcdac_jax.learn.trainer.make_train``) gives one chunk = ``updates_per_chunk``
+updates (rollout + learner + policy-lag push + beta controller) as a pure function; this module
+jits it (sharded over devices when there are several), runs chunks, shows progress, appends
+``metrics.csv``, writes ``config.json``, atomic orbax
 checkpoints of the whole ``TrainState`` (params, optimizer, beta controller, RNG, policy-lag
 buffer, env lanes) and ``curves.png``. A killed run continues with ``--resume DIR``: metrics
 rows past the last checkpoint are dropped and recomputed, so the resumed CSV equals an
@@ -22,9 +23,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from dcdac_jax.learn.trainer import TrainConfig, make_train
+from dcdac_jax.learn.config import TrainConfig, apply_overrides
+from dcdac_jax.learn.demo_buffer import make_demo_buffer
+from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
+from dcdac_jax.learn.networks import ActorCritic
+from dcdac_jax.learn.trainer import abstract_state, make_train
 
-STEPS_PER_ITERATION = 3000  # the paper's iteration unit (SPEC section 0)
+STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time
 CSV_FIRST = ["env_steps", "iteration", "goal_rate", "beta", "episodes", "sps"]
 DEMO_EPISODES = 1000  # episodes collected when no --demos file is given
 
@@ -64,44 +69,13 @@ def config_from_args(args):
     return config, out, False
 
 
-def apply_overrides(config: TrainConfig, pairs) -> TrainConfig:
-    """``["c_e=0.03", "beta.patience=20", "hidden=[64,64]"]`` -> a new config (``dcdac train --set``).
-
-    Keys are :class:`TrainConfig` fields (``beta.<field>`` for :class:`BetaConfig`,
-    ``env_overrides.<field>`` for ``EnvParams``); values are JSON (a bare word is a string).
-    """
-    d = config.to_dict()
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, e.g. --set c_e=0.03")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        head, _, sub = key.partition(".")
-        if head not in d:
-            raise ValueError(f"--set {pair!r}: TrainConfig has no field {head!r}; fields: {sorted(d)}")
-        if sub:
-            if not isinstance(d[head], dict):
-                raise ValueError(f"--set {pair!r}: {head!r} has no sub-fields")
-            d[head] = {**d[head], sub: value}
-        else:
-            d[head] = value
-    return TrainConfig.from_dict(d)
-
-
-def needs_demos(config) -> bool:
-    return config.algo in ("dcdac", "bc")
-
-
 def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
     """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer.
 
     In a multi-process run every process other than 0 collects its own identical copy (same key)
     into ``out_dir/demos.p<process>.npz``, so no process reads a file another is writing.
     """
-    from dcdac_jax.demo.dataset import load_dataset, make_demo_buffer
+    from dcdac_jax.demo.dataset import load_dataset
 
     env = config.make_env()
     if demo_path is None:
@@ -115,7 +89,7 @@ def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
             log(f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
                 f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)")
     ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
-    return make_demo_buffer(ds, config.gamma)
+    return make_demo_buffer(ds.transitions, config.gamma)
 
 
 class _Checkpoints:
@@ -135,7 +109,15 @@ class _Checkpoints:
         self.mgr.wait_until_finished()
 
     def restore(self, step: int, like):
-        abstract = jax.tree.map(self._ocp.utils.to_shape_dtype_struct, like)
+        """The checkpoint of ``step`` restored into the shapes, dtypes and shardings of ``like``
+        (arrays or ``ShapeDtypeStruct``; no sharding means the first local device)."""
+        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+        def target(x):
+            sharding = getattr(x, "sharding", None) or device
+            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+        abstract = jax.tree.map(target, like)
         return self.mgr.restore(step, args=self._ocp.args.StandardRestore(abstract))
 
 
@@ -222,8 +204,6 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
     ``config.json``, ``metrics.csv`` and ``curves.png``; every process takes part in checkpoints.
     """
-    from dcdac_jax.learn.trainer import check_fits_devices, make_mesh
-
     config.validate()
     out_dir = Path(out_dir)
     lead = jax.process_index() == 0
@@ -243,19 +223,22 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
         tmp.write_text(json.dumps(config.to_dict(), indent=2))
         os.replace(tmp, cfg_path)
 
-    demos = prepare_demos(config, out_dir, demo_path, log) if needs_demos(config) else None
-    trainer = make_train(config, demos, mesh=mesh)
+    demos = prepare_demos(config, out_dir, demo_path, log) if config.uses_demo else None
+    learner = make_train(config, demos)
     if mesh is not None:
         log(f"data parallel over {n_dev} devices ({jax.process_count()} process(es)): "
             f"{config.num_lanes // n_dev} lanes per device")
-    state = trainer.init(jax.random.key(config.seed))
+        state = init_on_mesh(learner, jax.random.key(config.seed), mesh)
+    else:
+        state = learner.init(jax.random.key(config.seed))
+    update_chunk = jit_update_chunk(learner, mesh, state)
     ckpt = _Checkpoints(out_dir / "checkpoints")
     csv_path = out_dir / "metrics.csv"
     rows, fields = _read_csv(csv_path)
     start_chunk = 0
     if resume and ckpt.latest() is not None:
         start_chunk = int(ckpt.latest())
-        state = trainer.shard(ckpt.restore(start_chunk, state))  # any device count: restore, re-shard
+        state = ckpt.restore(start_chunk, state)  # any device count: restored onto the state's shardings
         rows = rows[:start_chunk]
         log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")
     elif resume:
@@ -265,7 +248,7 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     t0 = time.perf_counter()
     compile_s = None
     for chunk in range(start_chunk, total):
-        state, metrics = trainer.run_chunk(state)
+        state, metrics = update_chunk(state, learner.inputs)
         metrics = jax.device_get(metrics)
         now = time.perf_counter()
         dt = now - t0
@@ -302,19 +285,17 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
 
 
 def load_policy(run_dir: Path, env, greedy: bool = False):
-    """Policy ``(key, state, obs) -> actions`` from a run's latest checkpoint."""
+    """One-lane policy ``(key, state, obs) -> actions`` from a run's latest checkpoint."""
     from dcdac_jax.evaluate import network_policy
 
     config = TrainConfig.from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
     if config.scenario != env.name:
         raise ValueError(f"run {run_dir} trained on {config.scenario}, not {env.name}")
-    # the TrainState layout does not depend on the demonstrations: restore through an impala twin
-    like_cfg = dataclasses.replace(config, algo="impala") if needs_demos(config) else config
-    trainer = make_train(like_cfg, None)
-    like = trainer.init(jax.random.key(0))
     ckpt = _Checkpoints(Path(run_dir) / "checkpoints")
     step = ckpt.latest()
     if step is None:
         raise FileNotFoundError(f"run {run_dir} has no checkpoint yet")
+    like = abstract_state(config)  # the TrainState layout does not depend on the demonstrations
     state = ckpt.restore(step, like)
-    return network_policy(trainer.net, state.params, greedy=greedy)
+    net = ActorCritic(hidden=tuple(config.hidden), num_actions=env.num_actions)
+    return network_policy(net, state.params, greedy=greedy)

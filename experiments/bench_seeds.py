@@ -25,26 +25,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_train import small_demo_buffer  # noqa: E402
 
 
-def measure(tr, num_seeds: int, chunks: int) -> dict:
-    """``num_seeds`` = 0: the plain (un-vmapped) ``Trainer.run_chunk`` of one seed, what
-    ``paper.py`` runs seed after seed; otherwise ``jit(vmap(chunk))`` over that many seeds."""
+def measure(learner, num_seeds: int, chunks: int) -> dict:
+    """``num_seeds`` = 0: the plain ``jit(update_chunk)`` of one seed, what ``paper.py`` runs seed
+    after seed; otherwise ``jit(vmap(update_chunk))`` over that many seeds."""
     import jax
 
-    cfg = tr.config
+    cfg = learner.config
     if num_seeds == 0:
-        state = tr.init(jax.random.key(0))
-        chunk = tr._chunk_jit  # what Trainer.run_chunk calls without a mesh
+        state = learner.init(jax.random.key(0))
+        chunk = jax.jit(learner.update_chunk)
     else:
-        states = [tr.init(jax.random.key(s)) for s in range(num_seeds)]
+        states = [learner.init(jax.random.key(s)) for s in range(num_seeds)]
         state = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *states)
-        chunk = jax.jit(jax.vmap(tr._run_chunk, in_axes=(0, None, None)))
+        chunk = jax.jit(jax.vmap(learner.update_chunk, in_axes=(0, None)))
     t0 = time.perf_counter()
-    state, m = chunk(state, tr.env_params, tr.demo_buffer)
+    state, m = chunk(state, learner.inputs)
     jax.block_until_ready((state, m))
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
     for _ in range(chunks):
-        state, m = chunk(state, tr.env_params, tr.demo_buffer)
+        state, m = chunk(state, learner.inputs)
     jax.block_until_ready((state, m))
     run = time.perf_counter() - t0
     steps = max(1, num_seeds) * chunks * cfg.steps_per_update * cfg.updates_per_chunk
@@ -64,15 +64,16 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if min(args.seeds) < 1 or args.chunks < 1:
         ap.error("--seeds and --chunks must be >= 1")
-    from dcdac_jax.learn.trainer import TrainConfig, make_train
+    from dcdac_jax.bench import cpu_model
+    from dcdac_jax.learn import TrainConfig, make_train
 
     cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
-    tr = make_train(cfg, small_demo_buffer(cfg.make_env(), cfg.gamma) if cfg.uses_demo else None)
+    learner = make_train(cfg, small_demo_buffer(cfg.make_env(), cfg.gamma) if cfg.uses_demo else None)
     rows = []
     for s in [0] + args.seeds:
-        row = measure(tr, s, args.chunks)
+        row = measure(learner, s, args.chunks)
         rows.append(row)
-        what = f"seeds={s} vmapped" if s else "1 seed, plain run_chunk"
+        what = f"seeds={s} vmapped" if s else "1 seed, plain update_chunk"
         print(f"{args.scenario} {args.algo} {what}: {row['env_steps_per_s']:>8,d} env-steps/s in all "
               f"({row['env_steps_per_s'] / row['seeds']:,.0f} per seed; first chunk incl. compile "
               f"{row['first_chunk_incl_compile_s']:.1f} s)", flush=True)
@@ -80,7 +81,7 @@ def main(argv=None):
     for r in rows:
         r["speedup_vs_sequential"] = round(r["env_steps_per_s"] / base, 3)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(cpu_count=os.cpu_count(), results=rows), indent=2))
+    Path(args.out).write_text(json.dumps(dict(cpu=cpu_model(), cpu_count=os.cpu_count(), results=rows), indent=2))
     print(f"wrote {args.out}")
 
 

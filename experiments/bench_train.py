@@ -1,6 +1,6 @@
 """Training throughput of the full loop (rollout + learner + policy lag + beta), compile apart.
 
-For each scenario and device count, prints env-steps/s of ``Trainer.run_chunk``, the network's
+For each scenario and device count, prints env-steps/s of the jitted ``update_chunk``, the network's
 FLOPs per env step (acting forward + learner forward/backward + demonstration batch, analytic
 from the layer sizes), the achieved network GFLOP/s and its fraction of a measured f32 matmul
 peak (a 2048 x 2048 ``jnp.dot``) on the same machine, and XLA's own FLOP estimate of the whole
@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from dcdac_jax.bench import with_host_devices
+from dcdac_jax.bench import cpu_model, with_host_devices
 
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
@@ -57,38 +57,39 @@ def small_demo_buffer(env, gamma: float, episodes: int = 200):
     import jax
 
     from dcdac_jax.demo.collect import collect_demos
-    from dcdac_jax.demo.dataset import DemoDataset, make_demo_buffer
+    from dcdac_jax.learn.demo_buffer import make_demo_buffer
 
-    arrays, meta, _ = collect_demos(env, episodes, jax.random.key(0), lanes=64)
-    return make_demo_buffer(DemoDataset(**arrays, meta=meta), gamma)
+    transitions, _, _ = collect_demos(env, episodes, jax.random.key(0), lanes=64)
+    return make_demo_buffer(transitions, gamma)
 
 
 def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
     import jax
 
-    from dcdac_jax.learn.trainer import TrainConfig, make_mesh, make_train
+    from dcdac_jax.learn import TrainConfig, make_train
+    from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
 
     cfg = TrainConfig(scenario=scenario, algo=algo)
     env = cfg.make_env()
     demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None
-    tr = make_train(cfg, demo, mesh=mesh)
-    state = tr.init(jax.random.key(0))
+    learner = make_train(cfg, demo)
+    state = learner.init(jax.random.key(0)) if mesh is None else init_on_mesh(learner, jax.random.key(0), mesh)
+    chunk = jit_update_chunk(learner, mesh, state)
     t0 = time.perf_counter()
-    state, m = tr.run_chunk(state)
+    state, m = chunk(state, learner.inputs)
     jax.block_until_ready(m)
     first = time.perf_counter() - t0
     xla_flops = float("nan")
     try:
-        fn = tr._chunk_jit_sharded if mesh is not None else tr._chunk_jit
-        cost = fn.lower(state, tr.env_params, tr.demo_buffer).compile().cost_analysis()
+        cost = chunk.lower(state, learner.inputs).compile().cost_analysis()
         cost = cost[0] if isinstance(cost, (list, tuple)) else cost
         xla_flops = float(cost.get("flops", float("nan")))
     except Exception:  # cost analysis is best effort
         pass
     t0 = time.perf_counter()
     for _ in range(chunks):
-        state, m = tr.run_chunk(state)
+        state, m = chunk(state, learner.inputs)
     jax.block_until_ready(m)
     run = time.perf_counter() - t0
     steps = chunks * cfg.steps_per_update * cfg.updates_per_chunk
@@ -136,7 +137,7 @@ def main(argv=None):
                   f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
                   f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})", flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(cpu_count=os.cpu_count(), results=rows), indent=2))
+    Path(args.out).write_text(json.dumps(dict(cpu=cpu_model(), cpu_count=os.cpu_count(), results=rows), indent=2))
     print(f"wrote {args.out}")
 
 

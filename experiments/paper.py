@@ -1,4 +1,4 @@
-"""The paper's experiments (SPEC section 4): Fig. 5 (2v2), Fig. 6 (4v5), Fig. 7 (2v5 beta ablation)
+"""The paper's experiments: Fig. 5 (2v2), Fig. 6 (4v5), Fig. 7 (2v5 beta ablation)
 and Table 2 (demonstrator vs DCDAC), each with several seeds.
 
     python experiments/paper.py fig5 --quick            # minutes on 2 CPU cores
@@ -44,10 +44,11 @@ import jax
 import numpy as np
 
 from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.trainer import DEFAULT_PATIENCE, TrainConfig
-from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, needs_demos, run_training
+from dcdac_jax.learn.beta import DEFAULT_PATIENCE
+from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, run_training
 
-PAPER = {  # what the paper reports (SPEC section 4, Table 2)
+PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
     "fig5": dict(scenario="2v2", iterations=2000, demonstrator=0.52, dcdac=0.63),
     "fig6": dict(scenario="4v5", iterations=5000, demonstrator=0.205, dcdac=0.35),
     "fig7": dict(scenario="2v5", iterations=2000),
@@ -113,7 +114,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
                 run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
-                             demo_path=demos if needs_demos(cfg) else None, progress=sys.stderr.isatty())
+                             demo_path=demos if cfg.uses_demo else None, progress=sys.stderr.isatty())
                 wall = time.perf_counter() - t0
                 res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed),
                                name=f"{name} s{seed}")

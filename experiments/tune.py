@@ -20,8 +20,9 @@ from pathlib import Path
 
 import jax
 
-from dcdac_jax.learn.trainer import TrainConfig
-from dcdac_jax.train import DEMO_EPISODES, apply_overrides, final_goal_rate, needs_demos, run_training
+from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.learn.config import apply_overrides
+from dcdac_jax.train import DEMO_EPISODES, final_goal_rate, run_training
 
 
 def main(argv=None):
@@ -43,12 +44,12 @@ def main(argv=None):
     cfg = apply_overrides(TrainConfig(scenario=args.scenario, env_steps=args.env_steps), args.set).validate()
     env = cfg.make_env()
     demos = root / "demos.npz"
-    if needs_demos(cfg) and not demos.exists():
+    if cfg.uses_demo and not demos.exists():
         root.mkdir(parents=True, exist_ok=True)
         collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
     t0 = time.perf_counter()
     _, rows = run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
-                           demo_path=demos if needs_demos(cfg) else None, progress=sys.stderr.isatty())
+                           demo_path=demos if cfg.uses_demo else None, progress=sys.stderr.isatty())
     wall = time.perf_counter() - t0
     res = evaluate(env, load_policy(run_dir, env), args.eval_episodes, jax.random.key(1000 + cfg.seed), name=args.name)
     row = res.as_row() | {"train_wall_s": wall, "overrides": args.set}

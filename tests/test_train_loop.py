@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from dcdac_jax.learn.trainer import TrainConfig
+from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.train import run_training
 
 CFG = TrainConfig(scenario="1v1", algo="impala", env_steps=3 * 2 * 16 * 4, num_lanes=16, rollout_len=4,

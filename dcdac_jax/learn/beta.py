@@ -1,4 +1,4 @@
-"""The adaptive demonstration weight beta (paper section 3, SPEC section 3).
+"""The adaptive demonstration weight beta (paper section 3).
 
 A small controller, jittable end to end, that watches the training goal rate once per
 *reporting window* and sets the weight ``beta`` of the demonstration loss in eq. (7).
@@ -28,10 +28,8 @@ Schedules (``BetaConfig.schedule``):
 * ``"linear"``: ``beta = beta0 * max(0, 1 - steps / horizon)``, i.e. beta0 -> 0 linearly over
   ``horizon`` controller updates, regardless of the goal rate.
 
-With ``per_worker=True`` every field has shape ``[W]`` and each worker runs its own controller
-on its own goal rate ``[W]`` (a scalar goal rate is broadcast); otherwise the fields are scalars
-and the goal rate must be a scalar (aggregate goals / episodes over workers first, e.g. with
-:func:`goal_rate_from_counts`).
+The state is scalars and the goal rate a scalar (aggregate goals / episodes over workers first,
+e.g. with :func:`goal_rate_from_counts`).
 """
 
 from __future__ import annotations
@@ -43,6 +41,9 @@ import jax.numpy as jnp
 from flax import struct
 
 SCHEDULES = ("fixed", "plateau", "smooth", "linear")
+DEFAULT_PATIENCE = 30
+"""Reporting windows without improvement before the plateau switch (the paper's 10 switched
+demonstrations off too early in 2v2; docs/training.md has the measurements)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,23 +53,21 @@ class BetaConfig:
     Attributes:
         schedule: one of ``"fixed"``, ``"plateau"``, ``"smooth"``, ``"linear"``.
         beta0: initial weight, in [0, 1] (paper: 0.1).
-        patience: non-improving updates before the plateau switch (>= 1); ``"smooth"`` starts
-            decaying after ``max(1, patience // 2)``.
+        patience: non-improving updates before the plateau switch (>= 1; default
+            :data:`DEFAULT_PATIENCE`); ``"smooth"`` starts decaying after ``max(1, patience // 2)``.
         min_delta: the least goal-rate gain that counts as an improvement (>= 0).
         decay_rate: ``"smooth"``: factor per non-improving update, in (0, 1].
         floor: ``"smooth"``: beta below this becomes 0 for good (>= 0).
         horizon: ``"linear"``: number of updates to reach 0 (>= 1).
-        per_worker: one controller per worker (fields ``[W]``) instead of one global one.
     """
 
     schedule: str = "plateau"
     beta0: float = 0.1
-    patience: int = 10
+    patience: int = DEFAULT_PATIENCE
     min_delta: float = 0.01
     decay_rate: float = 0.5
     floor: float = 1e-3
     horizon: int = 1000
-    per_worker: bool = False
 
     def __post_init__(self):
         if self.schedule not in SCHEDULES:
@@ -92,7 +91,7 @@ class BetaConfig:
 
 @struct.dataclass
 class BetaState:
-    """Controller state (scalars, or ``[W]`` with ``per_worker``).
+    """Controller state (float32 / int32 scalars).
 
     Attributes:
         beta: current weight of the demonstration loss (float32).
@@ -107,9 +106,9 @@ class BetaState:
     steps: jax.Array
 
 
-def beta_init(cfg: BetaConfig, num_workers: int = 1) -> BetaState:
-    """Initial state: ``beta = beta0``, ``best = -inf``, counters 0 (shape ``[W]`` if per_worker)."""
-    shape = (num_workers,) if cfg.per_worker else ()
+def beta_init(cfg: BetaConfig) -> BetaState:
+    """Initial state: ``beta = beta0``, ``best = -inf``, counters 0."""
+    shape = ()
     return BetaState(
         beta=jnp.full(shape, cfg.beta0, jnp.float32),
         best=jnp.full(shape, -jnp.inf, jnp.float32),
@@ -124,19 +123,17 @@ def beta_update(cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float)
     Args:
         cfg: static configuration (pass it as a static argument under ``jit``).
         state: current :class:`BetaState`.
-        goal_rate: goals / episodes over the window; scalar, or ``[W]`` with ``per_worker``.
+        goal_rate: goals / episodes over the window (scalar).
             NaN (no episode ended) leaves ``best`` / ``since_best`` / beta unchanged.
 
     Returns:
         The new :class:`BetaState`.
     """
     g = jnp.asarray(goal_rate, jnp.float32)
-    if cfg.per_worker:
-        g = jnp.broadcast_to(g, state.beta.shape)
-    elif g.ndim != 0:
+    if g.ndim != 0:
         raise ValueError(
-            f"beta_update: per_worker=False expects a scalar goal rate, got shape {g.shape}; "
-            "aggregate over workers first or set BetaConfig(per_worker=True)"
+            f"beta_update: expects a scalar goal rate, got shape {g.shape}; aggregate over "
+            "workers first (goal_rate_from_counts of the summed counts)"
         )
 
     valid = jnp.isfinite(g)

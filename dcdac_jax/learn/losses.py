@@ -1,6 +1,6 @@
 """Pure loss functions of the DCDAC learner and its baselines.
 
-Equation numbers refer to the DCDAC paper (section 3, ``/work/shared/paper.txt``).
+Equation numbers refer to the DCDAC paper (section 3).
 
 Conventions:
   * Arrays are time-major ``[T, ...]`` (any trailing batch/agent dims); every loss reduces to a

@@ -1,4 +1,4 @@
-"""Actor-critic network for independent attackers (SPEC section 3).
+"""Actor-critic network for independent attackers.
 
 Each attacker owns a copy of :class:`ActorCritic`. The copies are stored as one params pytree
 whose leaves carry a leading *agent axis* ``[A, ...]`` and the network is ``vmap``-ed over that

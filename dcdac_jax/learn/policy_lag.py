@@ -1,4 +1,4 @@
-"""Ring buffer of the last K parameter snapshots (policy lag, SPEC section 3).
+"""Ring buffer of the last K parameter snapshots (policy lag).
 
 The learner pushes its parameters after every update; worker ``w`` acts with the snapshot
 ``lag_w`` updates old and records its behaviour log-probabilities, so the V-trace ratio

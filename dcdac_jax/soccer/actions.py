@@ -1,4 +1,4 @@
-"""The 12 high-level attacker actions, each executed for one cycle as agent2d would (reference 5).
+"""The 12 high-level attacker actions, each executed for one cycle as agent2d would.
 
 | id  | name        | with the ball in the kickable area        | without it                     |
 |-----|-------------|--------------------------------------------|--------------------------------|

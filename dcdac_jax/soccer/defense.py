@@ -1,4 +1,4 @@
-"""Scripted agent2d-like defense: field defenders and the goalkeeper (reference 6.2-6.5).
+"""Scripted agent2d-like defense: field defenders and the goalkeeper.
 
 Field defenders: with the ball in the kickable area, hold it (a small kick that keeps it at the
 feet, facing away from goal: the HFO referee ends the trial after ``turnover_cycles`` cycles of

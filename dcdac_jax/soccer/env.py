@@ -1,11 +1,11 @@
-"""Half-field offense environment: ``make_env``, ``reset``, ``step`` with auto-reset.
+"""Half-field offense environment: ``make_env``, ``reset``, ``step_env`` and ``step``.
 
 One lane per call; vmap over lanes (``jax.vmap(env.step, in_axes=(0, 0, 0, None))``).
-One ``step`` = one rcssserver cycle: attackers' high-level actions and the scripted defense
+One ``step_env`` = one rcssserver cycle: attackers' high-level actions and the scripted defense
 become low-level commands, physics moves the world, the HFO referee decides, observations and
-rewards are computed, and a finished episode is replaced by a fresh one (the terminal
-observation is kept in ``info["final_obs"]``). rcssserver simulates one more cycle after an
-ending before it resets the field; here the reset is immediate.
+rewards are computed. ``step`` is ``step_env`` plus auto-reset: a finished episode is replaced by
+a fresh one (the terminal observation is kept in ``info["final_obs"]``). rcssserver simulates
+one more cycle after an ending before it resets the field; here the reset is immediate.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands
 from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.observe import observe
-from dcdac_jax.soccer.params import START_OFFSETS, EnvParams, Scenario, deterministic, parse_scenario
+from dcdac_jax.soccer.params import (START_OFFSETS, EnvParams, Scenario, check_env_overrides, deterministic,
+                                     parse_scenario)
 from dcdac_jax.soccer.physics import concat_commands, simulate
 from dcdac_jax.soccer.referee import analyse
 from dcdac_jax.soccer.reward import shaped_reward, shaping_features
@@ -47,7 +48,7 @@ def draw_distinct(u, n: int):
 
 
 def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -> EnvState:
-    """HFO's ``resetField`` (reference 1.4): ball, attackers at shuffled offsets, defense."""
+    """HFO's ``resetField`` (the HFO trainer's episode reset): ball, attackers at shuffled offsets, defense."""
     a, d, p = sc.num_offense, sc.num_defense, sc.num_players
     n_off = len(START_OFFSETS)
     u = jax.random.uniform(key, (2 + 2 * a + 2 * max(d - 1, 0) + p + a,))
@@ -127,33 +128,48 @@ class Env:
             raise TypeError(f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got dtype {actions.dtype}")
         return actions
 
-    def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
-        """-> (obs, state, reward [A], terminated [], truncated [], info).
+    def step_env(self, key, state: EnvState, actions, params: EnvParams | None = None):
+        """One rcssserver cycle without auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
 
-        ``actions`` int32 [A]; values outside [0, 11] are clipped into range. ``info``:
-        ``outcome`` int32 (0 IN_PLAY ... 4 OUT_OF_TIME), ``final_obs`` [A, obs_dim] (the
-        observation before any auto-reset), ``episode_length`` int32 (cycles of the episode that
-        just ended, else the cycles so far), ``kick_fault`` [A] bool (a kick action without the ball).
+        ``actions`` int32 [A]; values outside [0, 11] are clipped into range. After an ending
+        step the returned state and observation are the terminal ones (the episode is not
+        replaced). ``info``: ``outcome`` int32 (0 IN_PLAY ... 4 OUT_OF_TIME),
+        ``episode_length`` int32 (cycles of the episode so far, this step included),
+        ``kick_fault`` [A] bool (a kick action without the ball).
         """
         params = self.default_params if params is None else params
         actions = self._check_actions(actions)
         sc = self.scenario
-        k_phys, k_reset = jax.random.split(key)
         icpt_pts, icpt_cyc = skills.intercept_all(state, params)
         ctx = attack_context(state, icpt_cyc, params, sc)
         att_cmd, kick_fault = attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params, sc)
         def_cmd = defense_commands(state, icpt_pts, icpt_cyc, params, sc)
-        nxt = simulate(state, concat_commands(att_cmd, def_cmd), k_phys, params)
+        nxt = simulate(state, concat_commands(att_cmd, def_cmd), key, params)
         nxt = nxt.replace(time=nxt.time + 1)
         nxt, outcome, terminated, truncated = analyse(nxt, params, sc)
         done = terminated | truncated
         reward, nxt = shaped_reward(nxt, outcome, done, params, sc)
         obs = observe(nxt, params, sc)
+        info = {"outcome": outcome, "episode_length": nxt.time, "kick_fault": kick_fault}
+        return obs, nxt, reward, terminated, truncated, info
+
+    def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
+        """:meth:`step_env` plus auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
+
+        A finished episode is replaced by a fresh one (the players keep their body directions
+        and the episode counter advances); ``info`` is that of :meth:`step_env` plus
+        ``final_obs`` [A, obs_dim], the observation before the reset (equal to ``obs`` on steps
+        that did not end an episode).
+        """
+        params = self.default_params if params is None else params
+        sc = self.scenario
+        k_step, k_reset = jax.random.split(key)
+        obs, nxt, reward, terminated, truncated, info = self.step_env(k_step, state, actions, params)
+        done = terminated | truncated
         fresh = reset_state(k_reset, params, sc, body=nxt.player_body, episode=nxt.episode + 1)
         out = jax.tree.map(lambda f, s: jnp.where(done, f, s), fresh, nxt)
         obs_out = jnp.where(done, observe(fresh, params, sc), obs)
-        info = {"outcome": outcome, "final_obs": obs, "episode_length": nxt.time, "kick_fault": kick_fault}
-        return obs_out, out, reward, terminated, truncated, info
+        return obs_out, out, reward, terminated, truncated, {**info, "final_obs": obs}
 
 
 def make_env(name: str = "2v2", *, deterministic_mode: bool = False, **overrides) -> Env:
@@ -164,10 +180,10 @@ def make_env(name: str = "2v2", *, deterministic_mode: bool = False, **overrides
     (HFO's ``--deterministic``).
     """
     sc = parse_scenario(name)
-    fields = {f.name for f in dataclasses.fields(EnvParams)}
-    unknown = sorted(set(overrides) - fields)
-    if unknown:
-        raise TypeError(f"make_env({name!r}): unknown EnvParams field(s) {unknown}; known: {sorted(fields)}")
+    try:
+        check_env_overrides(overrides)
+    except TypeError as e:
+        raise TypeError(f"make_env({name!r}): {e}") from None
     params = EnvParams(**overrides)
     if deterministic_mode:
         params = deterministic(params)

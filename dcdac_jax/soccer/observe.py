@@ -1,4 +1,4 @@
-"""HFO low-level features (``LowLevelFeatureExtractor``, reference 4.1) without the final
+"""HFO low-level features (``LowLevelFeatureExtractor``) without the final
 "last action succeeded" flag: 58 + 9 (T + O) floats per attacker, all in [-1, 1].
 
 Layout (indices for one attacker, its own frame = the offense frame, angles relative to its body):

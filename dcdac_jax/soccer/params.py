@@ -1,7 +1,7 @@
 """Simulator constants (rcssserver 15.2.2 / HFO defaults) and scenario presets.
 
 Every number carries the rcssserver parameter name (``SRV:src/serverparam.cpp``) or the HFO
-flag it comes from; see ``shared/reference/hfo-rcssserver.md`` for sources. Units: metres,
+flag it comes from (``SRV:`` rcssserver sources, ``HFO:`` the HFO sources). Units: metres,
 cycles (100 ms), m/cycle, degrees where rcssserver's protocol uses degrees.
 
 ``EnvParams`` is a pytree (``flax.struct.dataclass``): every field may be changed per call or
@@ -102,6 +102,15 @@ class EnvParams:
     def kickable_area(self):
         """player_size + kickable_margin + ball_size = 1.085."""
         return self.player_size + self.kickable_margin + self.ball_size
+
+
+def check_env_overrides(overrides) -> None:
+    """``TypeError`` naming every key of ``overrides`` that is not an :class:`EnvParams` field
+    (the one check behind ``make_env(**overrides)`` and ``TrainConfig.env_overrides``)."""
+    fields = {f.name for f in dataclasses.fields(EnvParams)}
+    unknown = sorted(set(overrides) - fields)
+    if unknown:
+        raise TypeError(f"unknown EnvParams field(s) {unknown}; known: {sorted(fields)}")
 
 
 def deterministic(params: EnvParams) -> EnvParams:

@@ -1,8 +1,7 @@
 """rcssserver physics for one lane: dash, turn, kick, movement with noise, collisions, stamina.
 
-Sources (``shared/reference/hfo-rcssserver.md`` section 2): ``Player::dash`` (2.4), ``Player::turn``
-(2.5), ``Player::kick`` (2.6), ``MPObject::_inc`` (2.3), ``Stadium::collisions`` (2.7),
-``Player::updateStamina`` (2.8). Angles in radians (rcssserver's protocol uses degrees), y grows
+Sources (rcssserver): ``Player::dash``, ``Player::turn``, ``Player::kick``, ``MPObject::_inc``,
+``Stadium::collisions``, ``Player::updateStamina``. Angles in radians (rcssserver's protocol uses degrees), y grows
 "down" as in rcssserver, so a positive angle turns to the player's right.
 
 A cycle (``simulate``): every player's one command is applied against the state left by the

@@ -1,4 +1,4 @@
-"""HFO referee (``HFORef::analyse``, reference 3.1), evaluated once per cycle after movement.
+"""HFO referee (``HFORef::analyse``), evaluated once per cycle after movement.
 
 Checks, in order, on the state after the cycle: GOAL (the segment prev -> ball crosses
 x = 52.5 + ball_size with |y| <= goal_half_width + goal_post_radius); OUT_OF_BOUNDS (the
@@ -20,6 +20,7 @@ from dcdac_jax.soccer.physics import length
 
 IN_PLAY, GOAL, CAPTURED_BY_DEFENSE, OUT_OF_BOUNDS, OUT_OF_TIME = 0, 1, 2, 3, 4
 OUTCOME_NAMES = ("IN_PLAY", "GOAL", "CAPTURED_BY_DEFENSE", "OUT_OF_BOUNDS", "OUT_OF_TIME")
+NUM_OUTCOMES = len(OUTCOME_NAMES)
 
 
 def crossed_goal(prev, ball, params: EnvParams):

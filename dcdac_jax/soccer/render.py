@@ -1,7 +1,7 @@
 """Episode pictures for the half-field-offense simulator: trajectory PNGs and animated GIFs.
 
 A visualisation tool, not a hot path: ``rollout_episode`` runs one lane with a jitted
-single-lane step in a Python loop over cycles (at most ``MAX_RENDER_STEPS``), ``plot_episode``
+single-lane ``Env.step_env`` (no auto-reset) in a Python loop over cycles (at most ``MAX_RENDER_STEPS``), ``plot_episode``
 draws the whole episode on the half pitch (trajectories fade in from faint at the start to
 strong at the end, like Fig. 4 of the paper) and ``animate_episode`` plays it cycle by cycle
 with short trails.
@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from typing import Callable
 
 import jax
@@ -36,12 +35,9 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Arc, Rectangle  # noqa: E402
 
-from dcdac_jax.soccer import skills  # noqa: E402
-from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT, attack_context, attacker_commands  # noqa: E402
+from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT  # noqa: E402
 from dcdac_jax.soccer.actions import random_policy  # noqa: E402,F401  (re-exported: render.random_policy)
-from dcdac_jax.soccer.defense import defense_commands  # noqa: E402
 from dcdac_jax.soccer.params import EnvParams  # noqa: E402
-from dcdac_jax.soccer.physics import concat_commands, simulate  # noqa: E402
 from dcdac_jax.soccer.referee import OUTCOME_NAMES  # noqa: E402
 
 MAX_RENDER_STEPS = 500
@@ -74,8 +70,6 @@ class Episode:
     Players are ordered attackers (``num_offense``), then the goalkeeper, then the other
     defenders (``num_defense`` counts the goalkeeper). ``outcome`` is the referee's code
     (``OUTCOME_NAMES``; 0 IN_PLAY when the rollout hit ``max_steps`` before the episode ended).
-    ``terminal_exact`` is False only when the pre-reset terminal state could not be recovered
-    and the last frame repeats the last pre-step state (a warning is issued then).
     """
 
     scenario: str
@@ -88,7 +82,6 @@ class Episode:
     length: int
     num_offense: int
     num_defense: int
-    terminal_exact: bool = True
 
     @property
     def outcome_name(self) -> str:
@@ -115,45 +108,6 @@ def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = N
     return jax.jit(policy)
 
 
-_STEP_CACHE: dict = {}
-
-
-def _recording_step(env):
-    """Jitted ``(key, state, actions, params) -> (step outputs, pre-reset positions, mismatch)``.
-
-    ``env.step`` replaces a finished episode by a fresh one, so the terminal positions are gone
-    from its returned state. Alongside the authoritative ``env.step`` this recomputes the
-    cycle's movement (same key split, commands and ``simulate`` as ``Env.step``) to recover the
-    pre-reset ball/player positions and bodies. ``mismatch`` is the largest position difference
-    to ``env.step``'s own state, meaningful on non-terminal steps (there it must be 0; a
-    non-zero value means ``Env.step`` changed and the recomputation is stale).
-    """
-    key_ = env.scenario
-    if key_ in _STEP_CACHE:
-        return _STEP_CACHE[key_]
-    sc = env.scenario
-
-    def step(key, state, actions, params):
-        out = env.step(key, state, actions, params)
-        k_phys, _ = jax.random.split(key)
-        acts = jnp.asarray(actions)
-        icpt_pts, icpt_cyc = skills.intercept_all(state, params)
-        ctx = attack_context(state, icpt_cyc, params, sc)
-        att_cmd, _ = attacker_commands(state, acts, icpt_pts, icpt_cyc, ctx, params, sc)
-        def_cmd = defense_commands(state, icpt_pts, icpt_cyc, params, sc)
-        nxt = simulate(state, concat_commands(att_cmd, def_cmd), k_phys, params)
-        new_state = out[1]
-        mismatch = jnp.maximum(
-            jnp.max(jnp.abs(nxt.ball_pos - new_state.ball_pos)),
-            jnp.max(jnp.abs(nxt.player_pos - new_state.player_pos)),
-        )
-        return out, (nxt.ball_pos, nxt.player_pos, nxt.player_body), mismatch
-
-    fn = jax.jit(step)
-    _STEP_CACHE[key_] = fn
-    return fn
-
-
 def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
                     max_steps: int | None = None) -> Episode:
     """Run one episode of ``env`` (a ``make_env`` result) from a fresh reset.
@@ -169,44 +123,35 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
 
     Returns an ``Episode`` with T = number of steps run: ``ball`` [T+1, 2], ``players``
     [T+1, P, 2], ``body`` [T+1, P], ``actions`` [T, A], ``rewards`` [T, A]. Stops at the first
-    done (terminated | truncated); the last frame is the terminal state before the auto-reset.
+    done (terminated | truncated); the last frame is the terminal state (``Env.step_env`` does
+    not reset). Each cycle steps with the first half of ``split(k_step)``, as ``Env.step`` does,
+    so the episode is the one the auto-resetting lanes of training and evaluation would play.
     """
     params = env.default_params if params is None else params
     cap = min(int(params.max_trial_time), MAX_RENDER_STEPS)
     max_steps = cap if max_steps is None else max(1, min(int(max_steps), MAX_RENDER_STEPS))
     a = env.num_agents
-    step = _recording_step(env)
+    step = jax.jit(lambda k, s, act, p: env.step_env(jax.random.split(k)[0], s, act, p))
 
     key, k_reset = jax.random.split(key)
     obs, state = env.reset(k_reset, params)
     balls, players, bodies, actions_l, rewards_l = [], [], [], [], []
-    outcome, exact, final = 0, True, None
+    outcome = 0
     for _ in range(max_steps):
         key, k_pol, k_step = jax.random.split(key, 3)
         actions = jnp.asarray(policy(k_pol, state, obs), jnp.int32).reshape(a)
         balls.append(np.asarray(state.ball_pos))
         players.append(np.asarray(state.player_pos))
         bodies.append(np.asarray(state.player_body))
-        (obs, nxt, reward, term, trunc, info), pre_reset, mismatch = step(k_step, state, actions, params)
+        obs, state, reward, term, trunc, info = step(k_step, state, actions, params)
         actions_l.append(np.asarray(actions))
         rewards_l.append(np.asarray(reward))
-        done = bool(term) or bool(trunc)
-        if not done:
-            if float(mismatch) > 1e-5:
-                exact = False  # Env.step changed: recomputed terminal positions not trustworthy
-            state = nxt
-            final = (state.ball_pos, state.player_pos, state.player_body)
-        else:
+        if bool(term) or bool(trunc):
             outcome = int(info["outcome"])
-            final = pre_reset
             break
-    if not exact and outcome != 0:
-        warnings.warn("render.rollout_episode: Env.step no longer matches the terminal-state recomputation; "
-                      "the last frame repeats the last pre-step state", RuntimeWarning, stacklevel=2)
-        final = (balls[-1], players[-1], bodies[-1])
-    balls.append(np.asarray(final[0]))
-    players.append(np.asarray(final[1]))
-    bodies.append(np.asarray(final[2]))
+    balls.append(np.asarray(state.ball_pos))
+    players.append(np.asarray(state.player_pos))
+    bodies.append(np.asarray(state.player_body))
     return Episode(
         scenario=env.name,
         ball=np.stack(balls).astype(np.float32),
@@ -218,7 +163,6 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
         length=len(actions_l),
         num_offense=env.scenario.num_offense,
         num_defense=env.scenario.num_defense,
-        terminal_exact=exact or outcome == 0,
     )
 
 

@@ -1,4 +1,4 @@
-"""Hausknecht & Stone's shaped HFO reward (dqn-hfo ``HFOGameState``, reference 3.3), per attacker.
+"""Hausknecht & Stone's shaped HFO reward (dqn-hfo ``HFOGameState``), per attacker.
 
 Computed in the low-level features' normalised units (distances x 2 / 85.91) as the original:
   r_move = d(ball proximity)            if nobody holds the ball or I hold it

@@ -2,7 +2,7 @@
 
 Each skill is written once here: go to a point (``Body_GoToPoint``), the intercept point on the
 decaying ball path (``Body_Intercept``), kicking the ball to a wanted velocity (one cycle of
-``Body_SmartKick``), the shot course (``ShootGenerator``, reference 5.1), the pass course
+``Body_SmartKick``), the shot course (``ShootGenerator``), the pass course
 (``Bhv_ForcePass``, 5.2), the dribble kick (5.3) and the agent2d formation point (6.3).
 Shapes are per lane; functions broadcast over leading player axes where noted.
 """
@@ -134,7 +134,7 @@ def course_margin(start, targets, speeds, opp_pos, opp_vel, opp_radius, opp_vali
     """Safety of kick courses: min over opponents and path samples of (opponent time - ball time).
 
     start [2]; targets [K, 2]; speeds [K]; opp_pos, opp_vel [O, 2]; opp_radius, opp_valid [O].
-    Returns [K]; positive = no opponent reaches the ball on the way (reference 5.1 step 3, 5.2).
+    Returns [K]; positive = no opponent reaches the ball on the way (agent2d ``ShootGenerator`` / ``StrictCheckPassGenerator`` opponent check).
     Written on x / y components with an explicit [K, S, O] layout (fast on CPU).
     """
     frac = jnp.arange(1, PATH_SAMPLES + 1, dtype=jnp.float32) / PATH_SAMPLES  # [S]
@@ -158,7 +158,7 @@ def opponent_radius(opp_pos, is_goalie, params: EnvParams):
 
 
 def shot_target(ball_pos, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvParams):
-    """Best shot course on the goal mouth (reference 5.1, simplified to one speed, 3.0).
+    """Best shot course on the goal mouth (agent2d ``ShootGenerator``, simplified to one speed, 3.0).
 
     Returns (target [2], margin [], score []): margin > 0 means no defender reaches the ball first.
     Score prefers safe courses, then the side far from the goalie, then central targets.
@@ -192,7 +192,7 @@ def pass_speed(dist, params: EnvParams, end_speed: float = 1.5):
 
 
 def pass_target(ball_pos, mate_pos, mate_vel, mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvParams):
-    """Best direct pass (reference 5.2, direct receive points only).
+    """Best direct pass (agent2d ``StrictCheckPassGenerator``, direct receive points only).
 
     mate_* [T, ...] candidate receivers (self excluded by ``mate_valid``). Returns
     (receiver index [], point [2], speed [], margin [], score []). With no safe lane the best
@@ -246,7 +246,7 @@ def kick_command(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvPara
 
 
 # ----------------------------------------------------------------------------- formation
-# Linear fits of agent2d's normal-formation.conf (reference 6.3), team frame (own goal at -52.5).
+# Linear fits of agent2d's normal-formation.conf, team frame (own goal at -52.5).
 # FORMATION[unum, half, coord] = (const, coef_bx, coef_by); half 0: ball x <= 0, 1: ball x > 0.
 _F = np.zeros((12, 2, 2, 3), np.float32)
 _F[1] = [[[-50.0, 0, 0], [0, 0, 0]], [[-50.0, 0, 0], [0, 0, 0]]]

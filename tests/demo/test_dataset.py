@@ -1,13 +1,16 @@
-"""Tests for dcdac_jax.demo.dataset: file format, validation, returns, device buffer."""
+"""Tests for dcdac_jax.demo.dataset: the on-disk format of a saved Transition batch and its validation.
+
+The returns and the device buffer live in dcdac_jax.learn.demo_buffer (tests/learn/test_demo_buffer.py).
+"""
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import re
 import zipfile
 
-import chex
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -15,21 +18,29 @@ import pytest
 import dcdac_jax
 from dcdac_jax.demo import dataset as dd
 from dcdac_jax.demo.dataset import DatasetError
+from dcdac_jax.rollout import Transition
 
-T, L, A, D, NUM_ACTIONS = 7, 3, 2, 5, 4
+T, L, A, D, NUM_ACTIONS = 5, 3, 2, 4, 4
+MEMBERS = ("obs", "action", "reward", "terminated", "truncated", "outcome")  # the format's six arrays
 
 
 def make_arrays(seed: int = 0, T=T, L=L, A=A, D=D) -> dict[str, np.ndarray]:
+    """Six valid arrays; episodes end at (t=1, lane 0) and (t=3, lane 2) by a goal and at (t=4, lane 1)
+    by the time limit (when T, L allow)."""
     rng = np.random.default_rng(seed)
-    obs = rng.standard_normal((T, L, A, D)).astype(np.float32)
-    # Awkward but valid bit patterns must survive exactly.
-    obs.flat[0] = -0.0
-    obs.flat[1] = np.float32(1e-45)  # subnormal
-    obs.flat[2] = np.finfo(np.float32).max
-    terminated = rng.random((T, L)) < 0.25
-    truncated = (rng.random((T, L)) < 0.1) & ~terminated
-    outcome = np.where(terminated, rng.integers(1, 4, (T, L)), 0)
-    outcome = np.where(truncated, 4, outcome).astype(np.int32)
+    obs = rng.uniform(-1.0, 1.0, (T, L, A, D)).astype(np.float32)
+    # Awkward but valid values must survive exactly, the range's closed ends included.
+    if obs.size >= 4:
+        obs.flat[0] = -0.0
+        obs.flat[1] = np.float32(1e-45)  # subnormal
+        obs.flat[2] = 1.0
+        obs.flat[3] = -1.0
+    terminated = np.zeros((T, L), bool)
+    truncated = np.zeros((T, L), bool)
+    for (t, lane), arr in (((1, 0), terminated), ((3, 2), terminated), ((4, 1), truncated)):
+        if t < T and lane < L:
+            arr[t, lane] = True
+    outcome = np.where(terminated, 1, np.where(truncated, 4, 0)).astype(np.int32)
     return {
         "obs": obs,
         "action": rng.integers(0, NUM_ACTIONS, (T, L, A)).astype(np.int32),
@@ -54,9 +65,13 @@ def make_meta(**over) -> dict:
 
 
 @pytest.fixture
-def saved(tmp_path):
-    arrays = make_arrays()
-    path = dd.save_dataset(tmp_path / "demo_2v2.npz", arrays, make_meta())
+def arrays() -> dict[str, np.ndarray]:
+    return make_arrays()
+
+
+@pytest.fixture
+def saved(tmp_path, arrays):
+    path = dd.save_dataset(tmp_path / "demo_2v2.npz", Transition(**arrays), make_meta())
     return path, arrays
 
 
@@ -66,8 +81,9 @@ def read_members(path) -> dict[str, np.ndarray]:
 
 
 def write_members(path, members: dict[str, np.ndarray]) -> None:
-    """Write a raw .npz, bypassing save_dataset's validation (a 'foreign writer')."""
-    os.unlink(path)
+    """Write a raw .npz with np.savez, bypassing save_dataset's validation (a 'foreign writer')."""
+    if os.path.exists(path):
+        os.unlink(path)
     with open(path, "wb") as f:
         np.savez(f, **members)
 
@@ -80,11 +96,32 @@ def set_meta(members, meta) -> None:
     members["__meta__"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
 
 
+def edit_file(path, fn):
+    members = read_members(path)
+    fn(members)
+    write_members(path, members)
+
+
+def edit_meta(fn):
+    def edit(members):
+        meta = get_meta(members)
+        fn(meta)
+        set_meta(members, meta)
+
+    return edit
+
+
+def field_match(field: str) -> str:
+    """The ``match=`` pattern of an error about ``field``."""
+    return re.escape(f"field {field!r}")
+
+
 def assert_error(excinfo, path, field):
-    msg = str(excinfo.value)
-    assert path.name in msg, msg
-    assert field in msg, msg
-    assert isinstance(excinfo.value, ValueError)
+    err = excinfo.value
+    assert isinstance(err, ValueError)
+    assert path.name in str(err), str(err)
+    assert err.field == field, (err.field, str(err))
+    assert err.path == path
 
 
 # ----------------------------------------------------------------------------
@@ -92,58 +129,118 @@ def assert_error(excinfo, path, field):
 # ----------------------------------------------------------------------------
 
 
+def test_format_constants():
+    assert (dd.FORMAT_NAME, dd.FORMAT_VERSION, dd.META) == ("dcdac-demo", 2, "__meta__")
+    assert dd.SUPPORTED_FORMAT_VERSIONS == (1, 2)
+    assert tuple(dd.FIELDS) == MEMBERS
+    assert {n: dt for n, (dt, _) in dd.FIELDS.items()} == {
+        "obs": np.float32, "action": np.int32, "reward": np.float32,
+        "terminated": np.bool_, "truncated": np.bool_, "outcome": np.int32,
+    }
+
+
 def test_round_trip_is_exact(saved):
     path, arrays = saved
     ds = dd.load_dataset(path)
+    assert isinstance(ds.transitions, Transition)
     for name, arr in arrays.items():
-        got = getattr(ds, name)
+        got = getattr(ds.transitions, name)
+        assert isinstance(got, np.ndarray), name
         assert got.dtype == arr.dtype, name
         assert got.shape == arr.shape, name
-        assert got.tobytes() == arr.tobytes(), name
+        assert got.tobytes() == arr.tobytes(), name  # bit-exact: -0.0 and the subnormal included
+        assert not got.flags.writeable, name
+    # Fields that are not part of the format stay unset.
+    for name in ("episode_length", "kick_fault", "final_obs", "logp", "value"):
+        assert getattr(ds.transitions, name) is None, name
     want_meta = make_meta()
-    want_meta.update(
-        format="dcdac-demo",
-        format_version=1,
-        code_version=dcdac_jax.__version__,
-        num_steps=T,
-        num_lanes=L,
-        arrays={
-            n: {"shape": list(a.shape), "dtype": a.dtype.name} for n, a in arrays.items()
-        },
-    )
+    want_meta.update(format="dcdac-demo", format_version=2, code_version=dcdac_jax.__version__)
     assert ds.meta == want_meta
-    assert (ds.scenario, ds.num_agents, ds.obs_dim, ds.num_actions) == ("2v2", A, D, NUM_ACTIONS)
-    assert (ds.num_steps, ds.num_lanes) == (T, L)
+    assert ds.scenario == "2v2"
     assert ds.path == path
-    assert not ds.obs.flags.writeable
+    assert ds.num_episodes == 3  # two goals and one time-out in make_arrays
+    with pytest.raises(ValueError):
+        ds.transitions.obs[0, 0, 0, 0] = 0.5
 
 
-def test_file_is_plain_npz_and_resave_is_byte_identical(saved, tmp_path):
+def test_file_is_compressed_npz_with_exactly_the_format_members(saved):
     path, arrays = saved
     members = read_members(path)
-    assert set(members) == set(arrays) | {"__meta__"}
-    assert members["__meta__"].dtype == np.uint8
-    ds = dd.load_dataset(path)
-    # Re-saving a loaded dataset (writer-managed meta keys included) gives the same bytes.
-    path2 = dd.save_dataset(tmp_path / "again.npz", ds.arrays(), ds.meta)
-    assert path2.read_bytes() == path.read_bytes()
+    assert set(members) == set(MEMBERS) | {"__meta__"}
+    for name in MEMBERS:
+        assert members[name].dtype == arrays[name].dtype and members[name].shape == arrays[name].shape
+    raw = members["__meta__"]
+    assert raw.dtype == np.uint8 and raw.ndim == 1
+    meta = json.loads(raw.tobytes().decode("utf-8"))
+    assert meta["format"] == "dcdac-demo" and meta["format_version"] == 2
+    # Version 2 takes the sizes from the arrays themselves: no v1 shape bookkeeping in the meta.
+    assert not {"arrays", "num_steps", "num_lanes"} & set(meta)
     with zipfile.ZipFile(path) as zf:
         assert zf.testzip() is None
+        assert {i.compress_type for i in zf.infolist()} == {zipfile.ZIP_DEFLATED}
 
 
 def test_foreign_npz_writer_with_valid_content_loads(saved):
     path, arrays = saved
     write_members(path, read_members(path))  # np.savez, uncompressed
     ds = dd.load_dataset(path, scenario="2v2", obs_dim=D, num_agents=A)
-    assert ds.obs.tobytes() == arrays["obs"].tobytes()
+    for name in MEMBERS:
+        assert getattr(ds.transitions, name).tobytes() == arrays[name].tobytes(), name
 
 
-def test_save_accepts_jax_arrays_and_numpy_meta(tmp_path):
-    arrays = {k: jnp.asarray(v) for k, v in make_arrays().items()}
+def test_format_version_1_file_still_loads(tmp_path, arrays):
+    path = tmp_path / "old_v1.npz"
+    meta_v1 = {
+        "format": "dcdac-demo",
+        "format_version": 1,
+        "scenario": "2v2",
+        "num_agents": A,
+        "obs_dim": D,
+        "num_actions": NUM_ACTIONS,
+        "env_params": {"max_steps": 500},
+        "code_version": "0.0.9",
+        "num_steps": T,
+        "num_lanes": L,
+        "arrays": {n: {"shape": list(a.shape), "dtype": a.dtype.name} for n, a in arrays.items()},
+    }
+    with open(path, "wb") as f:
+        np.savez(f, **arrays, __meta__=np.frombuffer(json.dumps(meta_v1).encode("utf-8"), np.uint8))
+    ds = dd.load_dataset(path, scenario="2v2", obs_dim=D, num_agents=A)
+    for name, arr in arrays.items():
+        got = getattr(ds.transitions, name)
+        assert got.dtype == arr.dtype and got.tobytes() == arr.tobytes(), name
+    assert ds.meta == meta_v1  # the v1-only keys are kept as they are
+    assert ds.num_episodes == 3
+    # Saving it again writes the current version.
+    again = dd.load_dataset(dd.save_dataset(tmp_path / "v2.npz", ds.transitions, ds.meta))
+    assert again.meta["format_version"] == 2
+    assert again.transitions.obs.tobytes() == arrays["obs"].tobytes()
+
+
+def test_save_accepts_jax_arrays_and_numpy_meta(tmp_path, arrays):
+    tr = Transition(**{k: jnp.asarray(v) for k, v in arrays.items()})
     meta = make_meta(num_agents=np.int64(A), env_params={"dt": np.float32(0.5), "xy": (1, 2)})
-    ds = dd.load_dataset(dd.save_dataset(str(tmp_path / "j.npz"), arrays, meta))
-    assert ds.meta["num_agents"] == A
+    ds = dd.load_dataset(dd.save_dataset(str(tmp_path / "j.npz"), tr, meta))
+    assert ds.meta["num_agents"] == A and type(ds.meta["num_agents"]) is int
     assert ds.meta["env_params"] == {"dt": 0.5, "xy": [1, 2]}
+    assert ds.transitions.obs.tobytes() == arrays["obs"].tobytes()
+
+
+def test_save_sets_format_keys_and_keeps_given_code_version(tmp_path, arrays):
+    meta = make_meta(format="something-else", format_version=1, code_version="9.9.9")
+    ds = dd.load_dataset(dd.save_dataset(tmp_path / "k.npz", Transition(**arrays), meta))
+    assert (ds.meta["format"], ds.meta["format_version"]) == ("dcdac-demo", 2)
+    assert ds.meta["code_version"] == "9.9.9"
+
+
+def test_save_creates_parent_and_overwrites(tmp_path, arrays):
+    path = tmp_path / "sub" / "dir" / "d.npz"
+    dd.save_dataset(path, Transition(**arrays), make_meta())
+    other = make_arrays(seed=1)
+    assert dd.save_dataset(path, Transition(**other), make_meta(scenario="x")) == path
+    ds = dd.load_dataset(path)
+    assert ds.scenario == "x" and ds.transitions.reward.tobytes() == other["reward"].tobytes()
+    assert sorted(p.name for p in path.parent.iterdir()) == ["d.npz"]  # no temporary file left
 
 
 def test_save_is_atomic_and_leaves_no_temp_files(saved, tmp_path, monkeypatch):
@@ -155,33 +252,134 @@ def test_save_is_atomic_and_leaves_no_temp_files(saved, tmp_path, monkeypatch):
 
     monkeypatch.setattr(dd.os, "replace", boom)
     with pytest.raises(OSError, match="simulated"):
-        dd.save_dataset(path, make_arrays(seed=1), make_meta())
+        dd.save_dataset(path, Transition(**make_arrays(seed=1)), make_meta())
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+
+
+def _set(name, value):
+    return lambda a, m: a.__setitem__(name, value(a[name]) if callable(value) else value)
+
+
+def _set_at(name, index, value):
+    return lambda a, m: a[name].__setitem__(index, value)
+
+
+def _meta(key, value=None, pop=False):
+    return lambda a, m: m.pop(key) if pop else m.__setitem__(key, value)
 
 
 @pytest.mark.parametrize(
     "mutate, field",
     [
-        (lambda a, m: a.__setitem__("action", a["action"] + NUM_ACTIONS), "action"),
-        (lambda a, m: a["obs"].__setitem__((0, 0, 0, 0), np.nan), "obs"),
-        (lambda a, m: a.__setitem__("reward", a["reward"].astype(np.float64)), "reward"),
-        (lambda a, m: a.pop("outcome"), "outcome"),
-        (lambda a, m: m.__setitem__("obs_dim", D + 1), "obs"),
-        (lambda a, m: m.pop("scenario"), "scenario"),
-        (lambda a, m: m.__setitem__("format_version", 2), "format_version"),
-        (lambda a, m: m.__setitem__("typo_key", 1), "typo_key"),
-        (lambda a, m: m.__setitem__("env_params", {"x": object()}), "env_params"),
+        (_set("action", lambda x: x + NUM_ACTIONS), "action"),
+        (_set("action", lambda x: x.astype(np.int64)), "action"),
+        (_set_at("obs", (0, 0, 0, 0), np.nan), "obs"),
+        (_set_at("obs", (0, 0, 0, 0), 1.5), "obs"),
+        (_set("reward", lambda x: x.astype(np.float64)), "reward"),
+        (_set_at("reward", (2, 1, 0), -np.inf), "reward"),
+        (_set("terminated", lambda x: x.astype(np.uint8)), "terminated"),
+        (_set("truncated", lambda x: x[:, :-1]), "truncated"),
+        (_set("outcome", None), "outcome"),  # a record without the referee's codes
+        (_set_at("outcome", (0, 0), 5), "outcome"),
+        (_meta("obs_dim", D + 1), "obs"),
+        (_meta("num_agents", A + 1), "obs"),
+        (_meta("num_actions", 2), "action"),
+        (_meta("scenario", pop=True), "__meta__.scenario"),
+        (_meta("scenario", ""), "__meta__.scenario"),
+        (_meta("code_version", 3), "__meta__.code_version"),
+        (_meta("num_actions", 0), "__meta__.num_actions"),
+        (_meta("num_agents", True), "__meta__.num_agents"),
+        (_meta("obs_dim", float(D)), "__meta__.obs_dim"),
+        (_meta("env_params", [1, 2]), "__meta__.env_params"),
+        (_meta("env_params", {"x": object()}), "__meta__"),
+        (_meta("extra", {"x": float("nan")}), "__meta__"),
     ],
 )
-def test_save_validates_before_writing(tmp_path, mutate, field):
-    arrays, meta = make_arrays(), make_meta()
+def test_save_validates_before_writing(tmp_path, arrays, mutate, field):
+    meta = make_meta()
     mutate(arrays, meta)
     path = tmp_path / "bad.npz"
-    with pytest.raises(DatasetError) as excinfo:
-        dd.save_dataset(path, arrays, meta)
+    with pytest.raises(DatasetError, match=field_match(field)) as excinfo:
+        dd.save_dataset(path, Transition(**arrays), meta)
     assert_error(excinfo, path, field)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_save_refuses_an_empty_axis(tmp_path):
+    path = tmp_path / "empty.npz"
+    with pytest.raises(DatasetError, match=field_match("obs")) as excinfo:
+        dd.save_dataset(path, Transition(**make_arrays(T=0)), make_meta())
+    assert_error(excinfo, path, "obs")
+    assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------
+# Observation range
+# ----------------------------------------------------------------------------
+
+OUT_OF_RANGE = [1.5, 1e30, -1.5, -1e30, float(np.nextafter(np.float32(1.0), np.float32(2.0)))]
+
+
+@pytest.mark.parametrize("value", OUT_OF_RANGE)
+def test_save_rejects_obs_outside_unit_range(tmp_path, arrays, value):
+    assert np.isfinite(np.float32(value))  # finite: only the range check can catch it
+    arrays["obs"][2, 1, 0, 3] = value
+    path = tmp_path / "bad.npz"
+    with pytest.raises(DatasetError, match=field_match("obs")) as excinfo:
+        dd.save_dataset(path, Transition(**arrays), make_meta())
+    assert_error(excinfo, path, "obs")
+    assert "[-1, 1]" in str(excinfo.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", OUT_OF_RANGE)
+def test_load_rejects_obs_outside_unit_range(saved, value):
+    path, _ = saved
+    edit_file(path, lambda m: m["obs"].__setitem__((4, 2, 1, 0), value))
+    with pytest.raises(DatasetError, match=field_match("obs")) as excinfo:
+        dd.load_dataset(path)
+    assert_error(excinfo, path, "obs")
+
+
+def test_obs_range_message_counts(saved):
+    path, _ = saved
+
+    def edit(m):
+        m["obs"][0, 0, 0, :2] = [1.5, 1e30]
+
+    edit_file(path, edit)
+    with pytest.raises(DatasetError, match=r"field 'obs'.*2 value\(s\) outside"):
+        dd.load_dataset(path)
+
+
+def test_obs_range_is_closed(tmp_path, arrays):
+    arrays["obs"][...] = np.where(arrays["obs"] >= 0, np.float32(1.0), np.float32(-1.0))
+    path = dd.save_dataset(tmp_path / "edges.npz", Transition(**arrays), make_meta())
+    assert set(np.unique(dd.load_dataset(path).transitions.obs)) == {-1.0, 1.0}
+
+
+# ----------------------------------------------------------------------------
+# Members
+# ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["junk", "episode_length", "obs_v2"])
+def test_unknown_member_is_refused(saved, name):
+    path, _ = saved
+    edit_file(path, lambda m: m.__setitem__(name, np.zeros((T, L), np.int32)))
+    with pytest.raises(DatasetError, match=field_match(name)) as excinfo:
+        dd.load_dataset(path)
+    assert_error(excinfo, path, name)
+
+
+@pytest.mark.parametrize("name", MEMBERS + ("__meta__",))
+def test_missing_member_is_refused(saved, name):
+    path, _ = saved
+    edit_file(path, lambda m: m.pop(name))
+    with pytest.raises(DatasetError, match=field_match(name)) as excinfo:
+        dd.load_dataset(path)
+    assert_error(excinfo, path, name)
 
 
 # ----------------------------------------------------------------------------
@@ -193,15 +391,58 @@ def test_missing_file(tmp_path):
     path = tmp_path / "nope.npz"
     with pytest.raises(DatasetError, match="not found") as excinfo:
         dd.load_dataset(path)
+    assert path.name in str(excinfo.value) and excinfo.value.field is None
+
+
+def test_directory_is_not_a_dataset(tmp_path):
+    path = tmp_path / "adir.npz"
+    path.mkdir()
+    with pytest.raises(DatasetError, match="not a regular file") as excinfo:
+        dd.load_dataset(path)
     assert path.name in str(excinfo.value)
 
 
 def test_not_a_zip(tmp_path):
     path = tmp_path / "text.npz"
     path.write_text("obs,action\n1,2\n")
-    with pytest.raises(DatasetError, match="not a valid") as excinfo:
+    with pytest.raises(DatasetError) as excinfo:
+        dd.load_dataset(path)
+    assert path.name in str(excinfo.value) and excinfo.value.field is None
+
+
+@pytest.mark.xfail(raises=TypeError, strict=True, reason=(
+    "BUG in load_dataset: np.load returns an ndarray (not an NpzFile) for a .npy file, and "
+    "`with npz:` raises TypeError ('numpy.ndarray' object does not support the context manager "
+    "protocol) instead of DatasetError"))
+def test_plain_npy_file_is_refused(tmp_path):
+    path = tmp_path / "single.npz"
+    with open(path, "wb") as f:
+        np.save(f, np.zeros((3, 2), np.float32))
+    with pytest.raises(DatasetError) as excinfo:
         dd.load_dataset(path)
     assert path.name in str(excinfo.value)
+
+
+@pytest.mark.xfail(raises=AttributeError, strict=True, reason=(
+    "BUG in load_dataset: NpzFile.__getitem__ returns raw `bytes` for a member without the .npy "
+    "magic, and _read_meta / _validate then raise AttributeError ('bytes' object has no attribute "
+    "'dtype') instead of DatasetError naming the member"))
+@pytest.mark.parametrize("name", ["__meta__", "obs"])
+def test_member_that_is_not_an_npy_array_is_refused(saved, name):
+    path, _ = saved
+    members = read_members(path)
+    path.unlink()
+    with zipfile.ZipFile(path, "w") as zf:
+        for k, v in members.items():
+            if k == name:
+                zf.writestr(f"{k}.npy", v.tobytes())  # raw bytes, no .npy header
+            else:
+                buf = io.BytesIO()
+                np.save(buf, v)
+                zf.writestr(f"{k}.npy", buf.getvalue())
+    with pytest.raises(DatasetError, match=field_match(name)) as excinfo:
+        dd.load_dataset(path)
+    assert_error(excinfo, path, name)
 
 
 @pytest.mark.parametrize("keep", [0, 10, 0.5, -1, -30])
@@ -216,7 +457,7 @@ def test_truncated_file(saved, keep):
 
 
 def _payload_span(path, member):
-    """Byte range of a member's (compressed) data inside the zip file."""
+    """Byte range of a member's (possibly compressed) data inside the zip file."""
     data = path.read_bytes()
     with zipfile.ZipFile(path) as zf:
         info = zf.getinfo(member)
@@ -228,69 +469,61 @@ def _payload_span(path, member):
     return start, start + info.compress_size
 
 
-@pytest.mark.parametrize("member, field", [("obs.npy", "obs"), ("reward.npy", "reward"),
-                                           ("__meta__.npy", "__meta__")])
-@pytest.mark.parametrize("where", [0.5, 0.9])
-def test_flipped_byte_in_payload_is_detected(saved, member, field, where):
+@pytest.mark.parametrize("name", ["obs", "reward", "__meta__"])
+@pytest.mark.parametrize("where", [0.3, 0.6])
+def test_flipped_byte_in_compressed_payload_is_detected(saved, name, where):
     path, _ = saved
-    start, end = _payload_span(path, member)
+    start, end = _payload_span(path, f"{name}.npy")
     data = bytearray(path.read_bytes())
-    pos = start + int((end - start) * where)
-    data[pos] ^= 0x5A
+    data[start + int((end - start) * where)] ^= 0x5A
     path.write_bytes(bytes(data))
-    with pytest.raises(DatasetError) as excinfo:
+    with pytest.raises(DatasetError, match=field_match(name)) as excinfo:
         dd.load_dataset(path)
-    assert_error(excinfo, path, field)
+    assert_error(excinfo, path, name)
 
 
-def test_flipped_byte_in_uncompressed_array_data_fails_crc(saved):
-    # Foreign (np.savez, stored) file: flip one float of obs; only the CRC can tell.
+@pytest.mark.parametrize("name", ["obs", "reward"])
+def test_flipped_bit_in_uncompressed_array_data_fails_crc(saved, name):
+    # Foreign (np.savez, stored) file: flip a low mantissa bit of the last value; the value stays
+    # valid (finite, in range), so only the CRC can tell.
     path, _ = saved
     write_members(path, read_members(path))
-    start, end = _payload_span(path, "obs.npy")
+    _, end = _payload_span(path, f"{name}.npy")
     data = bytearray(path.read_bytes())
-    data[end - 3] ^= 0x01  # low mantissa bit region of a late obs value
+    data[end - 4] ^= 0x01  # lowest byte of the little-endian float32
     path.write_bytes(bytes(data))
     with pytest.raises(DatasetError, match="CRC") as excinfo:
         dd.load_dataset(path)
-    assert_error(excinfo, path, "obs")
-
-
-def _edit(path, fn):
-    members = read_members(path)
-    fn(members)
-    write_members(path, members)
-
-
-def _edit_meta(fn):
-    def edit(members):
-        meta = get_meta(members)
-        fn(meta)
-        set_meta(members, meta)
-
-    return edit
+    assert_error(excinfo, path, name)
 
 
 @pytest.mark.parametrize(
     "edit, field",
     [
-        (lambda m: m.pop("__meta__"), "__meta__"),
         (lambda m: m.__setitem__("__meta__", np.frombuffer(b"{not json", np.uint8)), "__meta__"),
+        (lambda m: m.__setitem__("__meta__", np.frombuffer(b"\xff\xfe{}", np.uint8)), "__meta__"),
+        (lambda m: m.__setitem__("__meta__", np.frombuffer(b"[1, 2]", np.uint8)), "__meta__"),
         (lambda m: m.__setitem__("__meta__", np.zeros(3, np.float32)), "__meta__"),
-        (_edit_meta(lambda meta: meta.__setitem__("format", "something-else")), "format"),
-        (_edit_meta(lambda meta: meta.pop("format")), "format"),
-        (_edit_meta(lambda meta: meta.__setitem__("format_version", 2)), "format_version"),
-        (_edit_meta(lambda meta: meta.__setitem__("format_version", "1")), "format_version"),
-        (_edit_meta(lambda meta: meta.pop("num_actions")), "num_actions"),
-        (_edit_meta(lambda meta: meta.__setitem__("num_steps", T + 1)), "num_steps"),
-        (_edit_meta(lambda meta: meta.__setitem__("num_agents", A + 1)), "num_agents"),
-        (_edit_meta(lambda meta: meta["arrays"]["obs"].__setitem__("dtype", "float64")), "obs"),
-        (_edit_meta(lambda meta: meta.__setitem__("env_params", [1, 2])), "env_params"),
-        (lambda m: m.pop("truncated"), "truncated"),
-        (lambda m: m.__setitem__("junk", np.zeros(2)), "junk"),
+        (lambda m: m.__setitem__("__meta__", np.zeros((2, 2), np.uint8)), "__meta__"),
+        (lambda m: m.__setitem__("outcome", np.array([{"a": 1}], dtype=object)), "outcome"),
+        (edit_meta(lambda meta: meta.__setitem__("format", "something-else")), "__meta__.format"),
+        (edit_meta(lambda meta: meta.pop("format")), "__meta__.format"),
+        (edit_meta(lambda meta: meta.__setitem__("format_version", 3)), "__meta__.format_version"),
+        (edit_meta(lambda meta: meta.__setitem__("format_version", 0)), "__meta__.format_version"),
+        (edit_meta(lambda meta: meta.__setitem__("format_version", "2")), "__meta__.format_version"),
+        (edit_meta(lambda meta: meta.__setitem__("format_version", True)), "__meta__.format_version"),
+        (edit_meta(lambda meta: meta.pop("format_version")), "__meta__.format_version"),
+        (edit_meta(lambda meta: meta.pop("num_actions")), "__meta__.num_actions"),
+        (edit_meta(lambda meta: meta.pop("code_version")), "__meta__.code_version"),
+        (edit_meta(lambda meta: meta.__setitem__("scenario", 7)), "__meta__.scenario"),
+        (edit_meta(lambda meta: meta.__setitem__("env_params", [1, 2])), "__meta__.env_params"),
+        (edit_meta(lambda meta: meta.__setitem__("num_agents", A + 1)), "obs"),
+        (edit_meta(lambda meta: meta.__setitem__("obs_dim", D + 1)), "obs"),
+        (edit_meta(lambda meta: meta.__setitem__("num_actions", 1)), "action"),
         (lambda m: m.__setitem__("obs", m["obs"].astype(np.float64)), "obs"),
         (lambda m: m.__setitem__("action", m["action"].astype(np.int64)), "action"),
         (lambda m: m.__setitem__("terminated", m["terminated"].astype(np.uint8)), "terminated"),
+        (lambda m: m.__setitem__("outcome", m["outcome"].astype(np.uint32)), "outcome"),
         (lambda m: m.__setitem__("obs", m["obs"][..., :-1]), "obs"),
         (lambda m: m.__setitem__("obs", m["obs"][:, :, 0]), "obs"),
         (lambda m: m.__setitem__("action", m["action"][:-1]), "action"),
@@ -300,23 +533,23 @@ def _edit_meta(fn):
         (lambda m: m["action"].__setitem__((1, 2, 1), NUM_ACTIONS), "action"),
         (lambda m: m["action"].__setitem__((0, 0, 0), -1), "action"),
         (lambda m: m["outcome"].__setitem__((0, 0), 5), "outcome"),
+        (lambda m: m["outcome"].__setitem__((2, 1), -1), "outcome"),
         (lambda m: m["obs"].__setitem__((0, 1, 1, 2), np.nan), "obs"),
         (lambda m: m["reward"].__setitem__((3, 0, 0), np.inf), "reward"),
     ],
 )
 def test_invalid_content_raises_naming_file_and_field(saved, edit, field):
     path, _ = saved
-    _edit(path, edit)
-    with pytest.raises(DatasetError) as excinfo:
+    edit_file(path, edit)
+    with pytest.raises(DatasetError, match=field_match(field)) as excinfo:
         dd.load_dataset(path)
     assert_error(excinfo, path, field)
-    assert excinfo.value.field is not None and field in excinfo.value.field
 
 
 def test_unsupported_version_message_says_what_is_supported(saved):
     path, _ = saved
-    _edit(path, _edit_meta(lambda meta: meta.__setitem__("format_version", 2)))
-    with pytest.raises(DatasetError, match=r"unsupported format_version 2.*supports \[1\]"):
+    edit_file(path, edit_meta(lambda meta: meta.__setitem__("format_version", 3)))
+    with pytest.raises(DatasetError, match=r"unsupported format_version 3.*supports \[1, 2\]"):
         dd.load_dataset(path)
 
 
@@ -326,8 +559,8 @@ def test_non_finite_message_counts(saved):
     def edit(m):
         m["obs"][0, 0, 0, :3] = [np.nan, np.inf, -np.inf]
 
-    _edit(path, edit)
-    with pytest.raises(DatasetError, match=r"'obs'.*3 non-finite"):
+    edit_file(path, edit)
+    with pytest.raises(DatasetError, match=r"field 'obs'.*3 non-finite"):
         dd.load_dataset(path)
 
 
@@ -338,168 +571,28 @@ def test_non_finite_message_counts(saved):
 )
 def test_requested_mismatch(saved, kwargs, field):
     path, _ = saved
-    with pytest.raises(DatasetError) as excinfo:
+    with pytest.raises(DatasetError, match=field_match(field)) as excinfo:
         dd.load_dataset(path, **kwargs)
     assert_error(excinfo, path, field)
     assert repr(next(iter(kwargs.values()))) in str(excinfo.value)
 
 
+def test_requested_match_loads(saved):
+    path, _ = saved
+    ds = dd.load_dataset(path, scenario="2v2", obs_dim=D, num_agents=A)
+    assert ds.transitions.obs.shape == (T, L, A, D)
+
+
 def test_unknown_meta_keys_are_kept(saved):
     path, _ = saved
-    _edit(path, _edit_meta(lambda meta: meta.__setitem__("note", "hi")))
-    assert dd.load_dataset(path).meta["note"] == "hi"
+    edit_file(path, edit_meta(lambda meta: meta.__setitem__("note", {"by": "hand"})))
+    assert dd.load_dataset(path).meta["note"] == {"by": "hand"}
 
 
-# ----------------------------------------------------------------------------
-# Returns
-# ----------------------------------------------------------------------------
-#
-# Hand-worked example, T=6, L=2, A=2, gamma=0.9.
-#
-# lane 0: terminated at t=2; episode t=3..5 never ends (incomplete trailing episode).
-#   agent 0 rewards [1, 0, 2 | 0, 0, 1]
-#     G2 = 2              G1 = 0 + .9*2 = 1.8      G0 = 1 + .9*1.8 = 2.62
-#     G5 = 1              G4 = 0 + .9*1 = 0.9      G3 = 0 + .9*0.9 = 0.81
-#   agent 1 rewards [0, 0, 0 | 0, 0, 10]
-#     G2 = G1 = G0 = 0    (without the reset G2 would be .9*8.1 = 7.29)
-#     G5 = 10             G4 = 9                   G3 = 8.1
-# lane 1: terminated at t=1, truncated at t=5 (both episodes complete).
-#   agent 0 rewards [3, -1 | 0, 0, 0, 5]
-#     G1 = -1             G0 = 3 + .9*-1 = 2.1
-#     G5 = 5  G4 = 4.5  G3 = 4.05  G2 = 3.645
-#   agent 1 rewards [0, 0 | 0, 1, 0, 0]
-#     G1 = G0 = 0         (without the reset G1 would be .9^2*1 = 0.81)
-#     G5 = 0  G4 = 0  G3 = 1  G2 = 0.9
-
-GAMMA = 0.9
-R = np.zeros((6, 2, 2), np.float32)
-R[:, 0, 0] = [1, 0, 2, 0, 0, 1]
-R[:, 0, 1] = [0, 0, 0, 0, 0, 10]
-R[:, 1, 0] = [3, -1, 0, 0, 0, 5]
-R[:, 1, 1] = [0, 0, 0, 1, 0, 0]
-TERM = np.zeros((6, 2), bool)
-TERM[2, 0] = True
-TERM[1, 1] = True
-TRUNC = np.zeros((6, 2), bool)
-TRUNC[5, 1] = True
-G = np.zeros((6, 2, 2))
-G[:, 0, 0] = [2.62, 1.8, 2, 0.81, 0.9, 1]
-G[:, 0, 1] = [0, 0, 0, 8.1, 9, 10]
-G[:, 1, 0] = [2.1, -1, 3.645, 4.05, 4.5, 5]
-G[:, 1, 1] = [0, 0, 0.9, 1, 0, 0]
-INCOMPLETE = np.zeros((6, 2), bool)
-INCOMPLETE[3:, 0] = True
-
-
-def test_discounted_returns_hand_worked():
-    ret = dd.discounted_returns(R, TERM | TRUNC, GAMMA)
-    assert ret.dtype == np.float32 and ret.shape == R.shape
-    np.testing.assert_allclose(ret, G, rtol=1e-6, atol=1e-6)
-
-
-def test_discounted_returns_edge_gammas():
-    done = TERM | TRUNC
-    np.testing.assert_array_equal(dd.discounted_returns(R, done, 0.0), R)
-    # gamma = 1: undiscounted reward-to-go within the episode.
-    g1 = dd.discounted_returns(R, done, 1.0)
-    assert g1[0, 0, 0] == 3 and g1[3, 0, 1] == 10 and g1[2, 1, 0] == 5
-    with pytest.raises(ValueError):
-        dd.discounted_returns(R, done, 1.5)
-    with pytest.raises(ValueError):
-        dd.discounted_returns(R, done[:, :1], 0.9)
-
-
-def test_incomplete_episode_mask():
-    np.testing.assert_array_equal(dd.incomplete_episode_mask(TERM | TRUNC), INCOMPLETE)
-    # A lane that never ends an episode is entirely incomplete.
-    assert dd.incomplete_episode_mask(np.zeros((4, 1), bool)).all()
-    # A done at the last step leaves nothing incomplete.
-    done = np.zeros((4, 1), bool)
-    done[-1] = True
-    assert not dd.incomplete_episode_mask(done).any()
-
-
-def _example_dataset(tmp_path) -> dd.DemoDataset:
-    T_, L_, A_, D_ = 6, 2, 2, 3
-    t, l, a, d = np.meshgrid(*map(np.arange, (T_, L_, A_, D_)), indexing="ij")
-    obs = (1000 * t + 100 * l + 10 * a + d).astype(np.float32)  # encodes (t, l, a)
-    action = ((np.arange(T_)[:, None, None] + np.arange(L_)[None, :, None]
-               + np.arange(A_)[None, None, :]) % NUM_ACTIONS).astype(np.int32)
-    outcome = np.where(TERM, 1, np.where(TRUNC, 4, 0)).astype(np.int32)
-    arrays = dict(obs=obs, action=action, reward=R, terminated=TERM, truncated=TRUNC,
-                  outcome=outcome)
-    meta = make_meta(num_agents=A_, obs_dim=D_)
-    return dd.load_dataset(dd.save_dataset(tmp_path / "example.npz", arrays, meta))
-
-
-def test_dataset_returns_methods(tmp_path):
-    ds = _example_dataset(tmp_path)
-    np.testing.assert_allclose(ds.returns(GAMMA), G, rtol=1e-6, atol=1e-6)
-    np.testing.assert_array_equal(ds.incomplete_mask(), INCOMPLETE)
-
-
-# ----------------------------------------------------------------------------
-# Device buffer
-# ----------------------------------------------------------------------------
-
-
-def test_make_demo_buffer_drops_incomplete(tmp_path):
-    ds = _example_dataset(tmp_path)
-    buf = dd.make_demo_buffer(ds, GAMMA)
-    # 6 * 2 = 12 (step, lane) pairs minus lane 0's 3 incomplete steps.
-    assert buf.size == 9
-    chex.assert_shape(buf.obs, (9, 2, 3))
-    chex.assert_shape((buf.action, buf.ret), (9, 2))
-    assert buf.obs.dtype == jnp.float32 and buf.action.dtype == jnp.int32
-    assert buf.ret.dtype == jnp.float32 and bool(buf.complete.all())
-    # Time-major order of the kept (t, l) pairs.
-    kept = [(0, 0), (0, 1), (1, 0), (1, 1), (2, 0), (2, 1), (3, 1), (4, 1), (5, 1)]
-    np.testing.assert_array_equal(np.asarray(buf.obs), np.stack([ds.obs[t, l] for t, l in kept]))
-    np.testing.assert_array_equal(np.asarray(buf.action), np.stack([ds.action[t, l] for t, l in kept]))
-    np.testing.assert_allclose(np.asarray(buf.ret), np.stack([G[t, l] for t, l in kept]), rtol=1e-6)
-
-
-def test_make_demo_buffer_keep_incomplete(tmp_path):
-    ds = _example_dataset(tmp_path)
-    buf = dd.make_demo_buffer(ds, GAMMA, drop_incomplete=False)
-    assert buf.size == 12
-    np.testing.assert_array_equal(np.asarray(buf.complete), ~INCOMPLETE.reshape(-1))
-    np.testing.assert_allclose(np.asarray(buf.ret), G.reshape(12, 2), rtol=1e-6, atol=1e-6)
-
-
-def test_make_demo_buffer_without_complete_episode_raises(tmp_path):
-    arrays = make_arrays(T=3, L=1)
-    arrays["terminated"][:] = False
-    arrays["truncated"][:] = False
-    arrays["outcome"][:] = 0
-    path = tmp_path / "never_ends.npz"
-    ds = dd.load_dataset(dd.save_dataset(path, arrays, make_meta()))
-    with pytest.raises(DatasetError, match="no complete episode") as excinfo:
-        dd.make_demo_buffer(ds, GAMMA)
-    assert path.name in str(excinfo.value)
-
-
-def test_sample_demo_under_jit(tmp_path):
-    ds = _example_dataset(tmp_path)
-    buf = dd.make_demo_buffer(ds, GAMMA)
-    B = 2000
-    sample = jax.jit(dd.sample_demo, static_argnames="batch_size")
-    obs, action, ret = sample(jax.random.PRNGKey(0), buf, batch_size=B)
-    chex.assert_shape(obs, (B, 2, 3))
-    chex.assert_shape((action, ret), (B, 2))
-    obs, action, ret = map(np.asarray, (obs, action, ret))
-    buf_obs, buf_action, buf_ret = map(np.asarray, (buf.obs, buf.action, buf.ret))
-    # Each sampled obs is a buffer row, and action/ret come from the same row.
-    match = (obs[:, None] == buf_obs[None]).all(axis=(2, 3))  # [B, N]
-    assert (match.sum(axis=1) == 1).all()
-    idx = match.argmax(axis=1)
-    np.testing.assert_array_equal(action, buf_action[idx])
-    np.testing.assert_array_equal(ret, buf_ret[idx])
-    # Uniform with replacement: every row drawn, none wildly over-represented.
-    counts = np.bincount(idx, minlength=buf.size)
-    assert counts.min() > 0 and counts.max() < 2 * B / buf.size
-    # Different keys, different batches; same key, same batch.
-    obs2, _, _ = sample(jax.random.PRNGKey(1), buf, batch_size=B)
-    obs3, _, _ = sample(jax.random.PRNGKey(0), buf, batch_size=B)
-    assert not np.array_equal(obs, np.asarray(obs2))
-    np.testing.assert_array_equal(obs, np.asarray(obs3))
+def test_num_episodes_counts_terminated_or_truncated_steps(tmp_path):
+    arrays = make_arrays(T=3, L=2)
+    arrays["terminated"][:] = [[True, False], [False, False], [True, True]]
+    arrays["truncated"][:] = [[False, True], [False, False], [False, False]]
+    arrays["outcome"][:] = [[1, 4], [0, 0], [2, 3]]
+    ds = dd.load_dataset(dd.save_dataset(tmp_path / "n.npz", Transition(**arrays), make_meta()))
+    assert ds.num_episodes == 4

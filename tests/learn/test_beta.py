@@ -122,31 +122,9 @@ def test_linear():
     np.testing.assert_allclose(col(states, "beta"), [0.15, 0.1, 0.05, 0.0, 0.0, 0.0], atol=1e-7)
 
 
-def test_per_worker_matches_independent_scalars():
-    cfg_w = BetaConfig(schedule="plateau", patience=2, per_worker=True)
-    cfg_s = BetaConfig(schedule="plateau", patience=2)
-    rates = np.array(
-        [[0.1, NAN, 0.5], [0.1, 0.2, 0.5], [0.1, 0.2, 0.6], [0.3, NAN, 0.6], [0.3, 0.2, 0.6]],
-        np.float32,
-    )
-    st = beta_init(cfg_w, num_workers=3)
-    assert st.beta.shape == (3,) and st.since_best.shape == (3,)
-    ws = []
-    for g in rates:
-        st = update_jit(cfg_w, st, jnp.asarray(g))
-        ws.append(st)
-    for w in range(3):
-        ss = run(cfg_s, rates[:, w])
-        for f in ("beta", "best", "since_best", "steps"):
-            np.testing.assert_array_equal(col(ws, f)[:, w], col(ss, f))
-    # scalar goal rate broadcasts to every worker
-    st2 = beta_update(cfg_w, beta_init(cfg_w, 3), 0.4)
-    np.testing.assert_allclose(st2.best, [0.4] * 3, rtol=1e-6)
-
-
-def test_global_controller_rejects_vector_rate():
+def test_controller_rejects_vector_rate():
     cfg = BetaConfig()
-    with pytest.raises(ValueError, match="per_worker"):
+    with pytest.raises(ValueError, match="scalar goal rate"):
         beta_update(cfg, beta_init(cfg), jnp.array([0.1, 0.2]))
 
 

@@ -18,13 +18,16 @@ WORKER = textwrap.dedent("""
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
         jax.distributed.initialize(coordinator_address="127.0.0.1:" + port, num_processes=nproc, process_id=pid)
     import numpy as np
-    from dcdac_jax.learn.trainer import TrainConfig, make_train, make_mesh
+    from dcdac_jax.learn import TrainConfig, make_train
+    from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
     cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=10**6, num_lanes=16, rollout_len=4,
                       num_workers=4, policy_lag=2, hidden=(16,), updates_per_chunk=2)
-    tr = make_train(cfg, mesh=make_mesh() if nproc > 1 else None)
-    s = tr.init(jax.random.key(3))
+    learner = make_train(cfg)
+    mesh = make_mesh() if nproc > 1 else None
+    s = learner.init(jax.random.key(3)) if mesh is None else init_on_mesh(learner, jax.random.key(3), mesh)
+    step = jit_update_chunk(learner, mesh, s)
     for _ in range(2):
-        s, m = tr.run_chunk(s)
+        s, m = step(s, learner.inputs)
     if pid == 0:
         print("RESULT" + json.dumps({k: np.asarray(v).tolist() for k, v in m.items() if np.ndim(v) == 0}))
 """)

@@ -12,20 +12,22 @@ SCRIPT = textwrap.dedent("""
     import os, sys, json
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=%(n)d"
     import jax, numpy as np
-    from dcdac_jax.learn.trainer import TrainConfig, make_train, make_mesh
+    from dcdac_jax.learn import TrainConfig, make_train
+    from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
     cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=10**6, num_lanes=16, rollout_len=4,
                       num_workers=4, policy_lag=2, hidden=(16,), updates_per_chunk=2)
     assert len(jax.devices()) == %(n)d
     out = {}
     for name, mesh in (("single", None), ("sharded", make_mesh(%(n)d))):
-        tr = make_train(cfg, mesh=mesh)
-        s = tr.init(jax.random.key(3))
+        learner = make_train(cfg)
+        s = learner.init(jax.random.key(3)) if mesh is None else init_on_mesh(learner, jax.random.key(3), mesh)
+        step = jit_update_chunk(learner, mesh, s)
         if mesh is not None:
             assert len(s.obs.sharding.device_set) == %(n)d, s.obs.sharding
             assert s.params["params"]["policy"]["kernel"].sharding.is_fully_replicated
         ms = []
         for _ in range(2):
-            s, m = tr.run_chunk(s)
+            s, m = step(s, learner.inputs)
             ms.append({k: np.asarray(v).tolist() for k, v in m.items() if np.ndim(v) == 0})
         out[name] = dict(metrics=ms, params=[np.asarray(x).ravel()[:50].tolist() for x in jax.tree.leaves(s.params)],
                          obs=np.asarray(s.obs).ravel()[:200].tolist())
@@ -58,7 +60,7 @@ RESUME = textwrap.dedent("""
     import os, sys
     os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
     import jax
-    from dcdac_jax.learn.trainer import TrainConfig
+    from dcdac_jax.learn.config import TrainConfig
     from dcdac_jax.train import run_training
     for job in sys.argv[1:]:  # OUT,DEVICES,CHUNKS,RESUME: several runs share one interpreter start
         out, devices, chunks, resume = job.split(",")

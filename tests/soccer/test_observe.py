@@ -1,4 +1,4 @@
-"""HFO low-level features (reference 4.1, without the last-action flag): size, range, hand-checked values."""
+"""HFO low-level features (``LowLevelFeatureExtractor`` without the last-action flag): size, range, hand-checked values."""
 
 import math
 

@@ -1,7 +1,8 @@
-"""rcssserver physics (reference section 2): movement, dash, turn, kick, collisions, stamina.
+"""rcssserver physics: movement, dash, turn, kick, collisions, stamina.
 
-Every expected number is worked out by hand from the rcssserver formulas in
-``shared/reference/hfo-rcssserver.md`` (sections 2.3-2.8), not taken from the code under test.
+Every expected number is worked out by hand from rcssserver's formulas (``MPObject::_inc``,
+``Player::dash``, ``turn``, ``kick``, ``Stadium::collisions``, ``Player::updateStamina``), not
+taken from the code under test.
 """
 
 import math

@@ -1,4 +1,4 @@
-"""HFO referee (reference 3.1): every outcome reached by a constructed situation.
+"""HFO referee (``HFORef::analyse``): every outcome reached by a constructed situation.
 
 Unit tests call ``referee.analyse`` on hand-built post-movement states; env-level tests roll a
 constructed situation through ``Env.step`` (deterministic physics) and assert the exact cycle on

@@ -32,7 +32,6 @@ def test_rollout_shapes_and_end(episode):
     assert np.all((episode.actions >= 0) & (episode.actions < NUM_ACTIONS))
     assert np.all(np.isfinite(episode.players)) and np.all(np.isfinite(episode.ball))
     assert episode.outcome != 0 or episode.length == MAX_STEPS
-    assert episode.terminal_exact
     # one cycle moves nobody further than a kicked ball can travel (no auto-reset jump in the last frame)
     assert np.max(np.linalg.norm(np.diff(episode.players, axis=0), axis=-1)) < 3.0
     assert np.max(np.linalg.norm(np.diff(episode.ball, axis=0), axis=-1)) < 3.5

@@ -1,4 +1,4 @@
-"""agent2d-like skills (reference 5, 6.3-6.5) and the high-level actions built on them."""
+"""agent2d-like skills and the high-level actions built on them."""
 
 import math
 

@@ -1,0 +1,275 @@
+"""Static configuration of a training run: :class:`TrainConfig` and ``--set`` overrides.
+
+A ``TrainConfig`` is a frozen dataclass (JSON round trip through :meth:`TrainConfig.to_dict` /
+:meth:`TrainConfig.from_dict`); :meth:`TrainConfig.validate` checks every field with a message
+that names it, before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from dcdac_jax.learn.beta import BetaConfig
+from dcdac_jax.learn.losses import DEMO_ADVANTAGES
+from dcdac_jax.soccer import make_env, parse_scenario
+from dcdac_jax.soccer.env import Env
+from dcdac_jax.soccer.params import check_env_overrides
+
+__all__ = ["ALGOS", "DEMO_ALGOS", "DEMO_MODES", "TrainConfig", "apply_overrides"]
+
+ALGOS = ("dcdac", "impala", "bc", "ippo")
+DEMO_ALGOS = ("dcdac", "bc")
+"""The algorithms that train on a demonstration buffer."""
+DEMO_MODES = ("weight", "sample")
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Static configuration of a training run (JSON round-trip: :meth:`to_dict` / :meth:`from_dict`).
+
+    Attributes:
+        scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
+        algo: ``"dcdac"``, ``"impala"``, ``"bc"`` or ``"ippo"``.
+        env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
+        seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
+        num_lanes: parallel environment lanes ``L``.
+        rollout_len: steps per rollout ``T``.
+        num_workers: ``W``; lanes are split into ``W`` contiguous blocks of ``L / W``.
+        policy_lag: ``K`` snapshots; worker ``w`` acts with the snapshot ``w % K`` updates old.
+        hidden: torso widths.
+        lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
+            global-norm gradient clipping.
+        gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs, V-trace truncations.
+        beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1,
+            patience 30 chunks = 1.2M env steps).
+        demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
+        demo_batch: demonstration rows per update.
+        demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``) or
+            ``"return_minus_value"`` (paper, eq. 4 as written).
+        share_params: one network shared by all attackers instead of independent learners.
+        updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
+        ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO only (minibatches split lanes).
+        env_overrides: ``EnvParams`` field overrides passed to ``make_env``.
+    """
+
+    scenario: str = "2v2"
+    algo: str = "dcdac"
+    env_steps: int = 6_000_000
+    seed: int = 0
+    num_lanes: int = 256
+    rollout_len: int = 16
+    num_workers: int = 4
+    policy_lag: int = 2
+    hidden: tuple[int, ...] = (128, 128)
+    lr: float = 2e-3
+    max_grad_norm: float = 40.0
+    gamma: float = 0.99
+    c_v: float = 0.5
+    c_e: float = 0.01
+    rho_bar: float = 1.0
+    c_bar: float = 1.0
+    beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
+    demo_mode: str = "weight"
+    demo_batch: int = 256
+    demo_advantage: str = "clipped_positive"
+    share_params: bool = False
+    updates_per_chunk: int = 10
+    ppo_epochs: int = 4
+    ppo_minibatches: int = 4
+    ppo_clip: float = 0.2
+    gae_lambda: float = 0.95
+    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        # Normalise JSON-ish inputs so that from_dict(to_dict(c)) == c.
+        if isinstance(self.hidden, list):
+            object.__setattr__(self, "hidden", tuple(self.hidden))
+        if isinstance(self.beta, Mapping):
+            object.__setattr__(self, "beta", BetaConfig(**self.beta))
+        if self.env_overrides is None:
+            object.__setattr__(self, "env_overrides", {})
+        elif isinstance(self.env_overrides, Mapping) and not isinstance(self.env_overrides, dict):
+            object.__setattr__(self, "env_overrides", dict(self.env_overrides))
+
+    __hash__ = None  # env_overrides is a dict; close over the config, never use it as a static arg
+
+    # --- derived sizes -------------------------------------------------------------------------
+    @property
+    def steps_per_update(self) -> int:
+        """Lane-steps per update: ``num_lanes * rollout_len``."""
+        return self.num_lanes * self.rollout_len
+
+    @property
+    def num_updates(self) -> int:
+        """``ceil(env_steps / steps_per_update)``."""
+        return -(-self.env_steps // self.steps_per_update)
+
+    @property
+    def num_chunks(self) -> int:
+        """``ceil(num_updates / updates_per_chunk)`` (the last chunk may overshoot env_steps)."""
+        return -(-self.num_updates // self.updates_per_chunk)
+
+    @property
+    def lanes_per_worker(self) -> int:
+        return self.num_lanes // self.num_workers
+
+    @property
+    def uses_demo(self) -> bool:
+        """Whether the algorithm trains on a demonstration buffer (:data:`DEMO_ALGOS`)."""
+        return self.algo in DEMO_ALGOS
+
+    @property
+    def worker_lags(self) -> tuple[int, ...]:
+        """``lag_w = w % policy_lag`` per worker (all 0 for bc / ippo, which act on-policy)."""
+        if self.algo in ("bc", "ippo"):
+            return (0,) * self.num_workers
+        return tuple(w % self.policy_lag for w in range(self.num_workers))
+
+    # --- validation ----------------------------------------------------------------------------
+    def validate(self) -> "TrainConfig":
+        """Raise ``ValueError`` with a clear message on any bad field (cheap: no compile)."""
+
+        def bad(field, msg):
+            raise ValueError(f"TrainConfig.{field}: {msg}")
+
+        if not isinstance(self.scenario, str):
+            bad("scenario", f"must be a string like '2v2', got {self.scenario!r}")
+        try:
+            parse_scenario(self.scenario)
+        except (ValueError, TypeError) as e:
+            bad("scenario", str(e))
+        if self.algo not in ALGOS:
+            bad("algo", f"unknown algorithm {self.algo!r}; expected one of {ALGOS}")
+        for name in ("env_steps", "num_lanes", "rollout_len", "num_workers", "policy_lag",
+                     "demo_batch", "updates_per_chunk", "ppo_epochs", "ppo_minibatches"):
+            v = getattr(self, name)
+            if not _is_int(v) or v < 1:
+                bad(name, f"must be an integer >= 1, got {v!r}")
+        if not _is_int(self.seed):
+            bad("seed", f"must be an integer, got {self.seed!r}")
+        if self.num_lanes % self.num_workers:
+            bad("num_lanes", f"{self.num_lanes} lanes cannot be split evenly into "
+                f"num_workers={self.num_workers} workers (num_lanes % num_workers must be 0)")
+        if self.algo == "ippo" and self.num_lanes % self.ppo_minibatches:
+            bad("ppo_minibatches", f"num_lanes={self.num_lanes} must be divisible by "
+                f"ppo_minibatches={self.ppo_minibatches} (minibatches split the lanes)")
+        if not isinstance(self.hidden, tuple) or not self.hidden or not all(
+            _is_int(h) and h >= 1 for h in self.hidden
+        ):
+            bad("hidden", f"must be a non-empty tuple of positive integers, got {self.hidden!r}")
+        for name in ("lr", "max_grad_norm", "rho_bar", "c_bar", "ppo_clip"):
+            v = getattr(self, name)
+            if not _is_num(v) or not math.isfinite(v) or v <= 0:
+                bad(name, f"must be a finite number > 0, got {v!r}")
+        for name in ("c_v", "c_e"):
+            v = getattr(self, name)
+            if not _is_num(v) or not math.isfinite(v) or v < 0:
+                bad(name, f"must be a finite number >= 0, got {v!r}")
+        for name in ("gamma", "gae_lambda"):
+            v = getattr(self, name)
+            if not _is_num(v) or not 0.0 <= v <= 1.0:
+                bad(name, f"must be in [0, 1], got {v!r}")
+        if not isinstance(self.beta, BetaConfig):
+            bad("beta", f"must be a BetaConfig, got {type(self.beta).__name__}")
+        if not 0.0 <= float(self.beta.beta0) <= 1.0:
+            bad("beta", f"beta0 must be in [0, 1], got {self.beta.beta0}")
+        if self.demo_mode not in DEMO_MODES:
+            bad("demo_mode", f"unknown demo mode {self.demo_mode!r}; expected one of {DEMO_MODES}")
+        if self.demo_advantage not in DEMO_ADVANTAGES:
+            bad("demo_advantage", f"unknown demo advantage {self.demo_advantage!r}; "
+                f"expected one of {DEMO_ADVANTAGES}")
+        if not isinstance(self.share_params, bool):
+            bad("share_params", f"must be a bool, got {self.share_params!r}")
+        if not isinstance(self.env_overrides, dict) or not all(isinstance(k, str) for k in self.env_overrides):
+            bad("env_overrides", f"must be a dict of EnvParams field names, got {self.env_overrides!r}")
+        try:
+            check_env_overrides(self.env_overrides)
+        except TypeError as e:
+            bad("env_overrides", str(e))
+        return self
+
+    def make_env(self) -> Env:
+        """The environment of this config (``make_env(scenario, **env_overrides)``)."""
+        return make_env(self.scenario, **self.env_overrides)
+
+    # --- JSON ----------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (``hidden`` as a list, ``beta`` as a dict)."""
+        d = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "beta":
+                v = dataclasses.asdict(v)
+            elif f.name == "hidden":
+                v = list(v)
+            elif f.name == "env_overrides":
+                v = dict(v)
+            d[f.name] = v
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "TrainConfig":
+        """Inverse of :meth:`to_dict` (missing keys take defaults; unknown keys are an error)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"TrainConfig.from_dict: unknown key(s) {unknown}")
+        kw = dict(d)
+        if "beta" in kw and isinstance(kw["beta"], Mapping):
+            beta = dict(kw["beta"])
+            # runs written before per-worker controllers were removed say per_worker: false
+            if beta.get("per_worker", False) is not False:
+                raise ValueError("TrainConfig.from_dict: beta.per_worker is no longer supported "
+                                 "(one beta controller per run)")
+            beta.pop("per_worker", None)
+            bnames = {f.name for f in dataclasses.fields(BetaConfig)}
+            bunknown = sorted(set(beta) - bnames)
+            if bunknown:
+                raise ValueError(f"TrainConfig.from_dict: unknown beta key(s) {bunknown}")
+            kw["beta"] = BetaConfig(**beta)
+        if "hidden" in kw:
+            kw["hidden"] = tuple(kw["hidden"])
+        if "env_overrides" in kw:
+            kw["env_overrides"] = dict(kw["env_overrides"] or {})
+        return cls(**kw)
+
+
+def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
+    """``["c_e=0.03", "beta.patience=20", "hidden=[64,64]"]`` -> a new config (``dcdac train --set``).
+
+    Keys are :class:`TrainConfig` fields (``beta.<field>`` for :class:`BetaConfig`,
+    ``env_overrides.<field>`` for ``EnvParams``); values are JSON (a bare word is a string).
+    Unknown fields are refused by :meth:`TrainConfig.from_dict` and :meth:`TrainConfig.validate`.
+    """
+    d = config.to_dict()
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, e.g. --set c_e=0.03")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        head, _, sub = key.partition(".")
+        if head not in d:
+            raise ValueError(f"--set {pair!r}: TrainConfig has no field {head!r}; fields: {sorted(d)}")
+        if sub:
+            if not isinstance(d[head], dict):
+                raise ValueError(f"--set {pair!r}: {head!r} has no sub-fields")
+            d[head] = {**d[head], sub: value}
+        else:
+            d[head] = value
+    return TrainConfig.from_dict(d)

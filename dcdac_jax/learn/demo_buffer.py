@@ -1,0 +1,97 @@
+"""The device-side demonstration buffer: returns of the demonstrations, layout, sampling.
+
+A demonstration record is a time-major batch of :class:`dcdac_jax.rollout.Transition` ``[T, L]``
+(what :mod:`dcdac_jax.demo.dataset` loads). :func:`make_demo_buffer` computes the discounted
+returns ``G^D`` of eq. (4) with the learner's ``gamma``, drops the unfinished trailing episode of
+each lane (its returns would be cut short) and flattens (step, lane) into rows;
+:func:`sample_demo` draws a batch of rows inside the compiled update.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+__all__ = ["DemoBuffer", "discounted_returns", "incomplete_episode_mask", "make_demo_buffer", "sample_demo"]
+
+
+def discounted_returns(reward: np.ndarray, done: np.ndarray, gamma: float) -> np.ndarray:
+    """Per-step discounted returns within episodes, time-major, computed in float64.
+
+    ``reward [T, L, ...]``, ``done [T, L]``: ``G[T-1] = r[T-1]``,
+    ``G[t] = r[t] + gamma (1 - done[t]) G[t+1]``; returned as float32 of ``reward``'s shape. An
+    episode cut by the time limit, or by the end of the record, is not bootstrapped (no value
+    function at load time); :func:`incomplete_episode_mask` marks the latter.
+    """
+    reward = np.asarray(reward)
+    done = np.asarray(done)
+    if reward.ndim < 2 or done.shape != reward.shape[:2]:
+        raise ValueError(f"reward must be [T, L, ...] and done [T, L]; got {reward.shape} and {done.shape}")
+    if not 0.0 <= float(gamma) <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    r = reward.astype(np.float64)
+    cont = (float(gamma) * (1.0 - done.astype(np.float64))).reshape(done.shape + (1,) * (r.ndim - 2))
+    out = np.empty_like(r)
+    g = np.zeros_like(r[0])
+    for t in range(r.shape[0] - 1, -1, -1):
+        g = r[t] + cont[t] * g
+        out[t] = g
+    return out.astype(np.float32)
+
+
+def incomplete_episode_mask(done: np.ndarray) -> np.ndarray:
+    """bool ``[T, L]``: the steps after each lane's last ``done`` (its unfinished episode)."""
+    done = np.asarray(done, dtype=bool)
+    if done.ndim != 2:
+        raise ValueError(f"done must be [T, L], got shape {done.shape}")
+    ended_later = np.flip(np.logical_or.accumulate(np.flip(done, 0), axis=0), 0)
+    return ~ended_later
+
+
+@struct.dataclass
+class DemoBuffer:
+    """Demonstration rows on device; row ``n`` is one (step, lane) pair in time-major order.
+
+    Attributes:
+        obs: float32 ``[N, A, D]``, what each attacker saw.
+        action: int32 ``[N, A]``, the demonstrator's actions.
+        ret: float32 ``[N, A]``, each attacker's discounted return ``G^D`` from that step.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    ret: jax.Array
+
+    @property
+    def size(self) -> int:
+        return int(self.obs.shape[0])
+
+
+def make_demo_buffer(record, gamma: float) -> DemoBuffer:
+    """A :class:`DemoBuffer` from a demonstration record with ``obs [T, L, A, D]``, ``action``,
+    ``reward [T, L, A]``, ``terminated`` and ``truncated [T, L]`` (a ``Transition`` batch).
+
+    Keeps the ``N = T L - incomplete_episode_mask(done).sum()`` rows of finished episodes;
+    ``ValueError`` when no episode has ended.
+    """
+    obs = np.asarray(record.obs)
+    T, L, A, D = obs.shape
+    done = np.logical_or(np.asarray(record.terminated), np.asarray(record.truncated))
+    ret = discounted_returns(np.asarray(record.reward), done, gamma)
+    keep = np.flatnonzero(~incomplete_episode_mask(done).reshape(T * L))
+    if keep.size == 0:
+        raise ValueError("no complete episode in the demonstrations: the demo buffer would be empty")
+    return DemoBuffer(
+        obs=jnp.asarray(obs.reshape(T * L, A, D)[keep], dtype=jnp.float32),
+        action=jnp.asarray(np.asarray(record.action).reshape(T * L, A)[keep], dtype=jnp.int32),
+        ret=jnp.asarray(ret.reshape(T * L, A)[keep], dtype=jnp.float32),
+    )
+
+
+def sample_demo(key: jax.Array, buf: DemoBuffer, batch_size: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``batch_size`` rows drawn uniformly with replacement (static size) ->
+    ``(obs [B, A, D], action [B, A], ret [B, A])``."""
+    idx = jax.random.randint(key, (batch_size,), 0, buf.obs.shape[0])
+    return jnp.take(buf.obs, idx, axis=0), jnp.take(buf.action, idx, axis=0), jnp.take(buf.ret, idx, axis=0)

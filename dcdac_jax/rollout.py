@@ -1,0 +1,105 @@
+"""The one transition record and the one rollout loop over auto-resetting lanes.
+
+Training, evaluation, demonstration collection, the benchmarks and the tests all run
+:func:`rollout`: a ``lax.scan`` over ``num_steps`` cycles of ``L`` lanes, each cycle a policy call
+on the current observations followed by ``vmap(env.step)`` (auto-reset). It records one
+:class:`Transition` per cycle, stacked time-major ``[T, L, ...]``; a demonstration dataset is a
+saved batch of the same record (:mod:`dcdac_jax.demo.dataset`).
+
+A *batched policy* is ``policy(key, env_state, obs [L, A, D]) -> (actions int32 [L, A], extras)``
+with ``extras`` a dict of per-lane arrays stored on the transition (``logp`` and ``value`` of a
+learning agent's behaviour policy, or nothing). :func:`lane_policy` lifts a one-lane policy
+``(key, state, obs [A, D]) -> actions [A]`` (one key per lane) to that form.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from dcdac_jax.soccer.env import Env
+
+__all__ = ["Transition", "lane_policy", "reset_lanes", "rollout"]
+
+BatchedPolicy = Callable[[jax.Array, Any, jax.Array], tuple[jax.Array, dict]]
+
+
+@struct.dataclass
+class Transition:
+    """One cycle of a lane (leaves gain leading ``[T, L]`` axes in a rollout).
+
+    Attributes:
+        obs: float32 ``[A, D]``, observation before acting.
+        action: int32 ``[A]``.
+        reward: float32 ``[A]``, shaped reward of the cycle.
+        terminated, truncated: bool ``[]``; the cycle ended the episode (terminal state / time
+            limit). The next transition of the lane is the first of a fresh episode.
+        outcome: int32 ``[]``, the referee's code (``soccer.referee``: 0 IN_PLAY, 1 GOAL, ...).
+        episode_length: int32 ``[]``, cycles of the episode so far, this one included.
+        kick_fault: bool ``[A]``, a kick action without the ball (``None`` in datasets).
+        final_obs: float32 ``[A, D]``, the observation after the cycle before any reset
+            (``None`` in datasets).
+        logp, value: float32 ``[A]``, behaviour log-probability of ``action`` and value, when
+            the policy gives them (``None`` otherwise).
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    outcome: jax.Array
+    episode_length: Any = None
+    kick_fault: Any = None
+    final_obs: Any = None
+    logp: Any = None
+    value: Any = None
+
+    @property
+    def done(self) -> jax.Array:
+        """bool: the cycle ended the episode (``terminated | truncated``)."""
+        return self.terminated | self.truncated
+
+
+def lane_policy(policy: Callable, lanes: int) -> BatchedPolicy:
+    """A batched policy from a one-lane ``policy(key, state, obs) -> int32 [A]``: one key per lane
+    (``jax.random.split(key, lanes)``), no extras."""
+    vpol = jax.vmap(policy)
+
+    def batched(key, env_state, obs):
+        return vpol(jax.random.split(key, lanes), env_state, obs).astype(jnp.int32), {}
+
+    return batched
+
+
+def reset_lanes(env: Env, key, lanes: int, params=None):
+    """``lanes`` fresh episodes -> ``(obs [L, A, D], env_state [L])`` (keys ``split(key, lanes)``)."""
+    params = env.default_params if params is None else params
+    return jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, lanes), params)
+
+
+def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, num_steps: int):
+    """``num_steps`` cycles of every lane -> ``((env_state, obs), Transition [T, L, ...])``.
+
+    Each cycle splits its key (one of ``split(key, num_steps)``) into a policy key and a step
+    key; the step key is split once per lane. Lanes auto-reset, so the returned
+    ``(env_state, obs)`` continue the same lanes in a later call. Pure; the caller jits.
+    """
+    lanes = obs.shape[0]
+    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+
+    def body(carry, k):
+        env_state, obs = carry
+        k_act, k_env = jax.random.split(k)
+        actions, extras = policy(k_act, env_state, obs)
+        nobs, nstate, reward, term, trunc, info = vstep(jax.random.split(k_env, lanes), env_state, actions,
+                                                        env_params)
+        tr = Transition(obs=obs, action=actions, reward=reward, terminated=term, truncated=trunc,
+                        outcome=info["outcome"], episode_length=info["episode_length"],
+                        kick_fault=info["kick_fault"], final_obs=info["final_obs"], **extras)
+        return (nstate, nobs), tr
+
+    return jax.lax.scan(body, (env_state, obs), jax.random.split(key, num_steps))

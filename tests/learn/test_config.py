@@ -1,0 +1,121 @@
+"""TrainConfig (dcdac_jax/learn/config.py): validation before any compile, JSON round trip, --set."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
+from dcdac_jax.learn.config import TrainConfig, apply_overrides
+from dcdac_jax.learn.trainer import make_train
+
+from learnhelpers import tiny
+
+BAD = [
+    (dict(env_steps=0), "env_steps"),
+    (dict(env_steps=-5), "env_steps"),
+    (dict(num_lanes=10, num_workers=4), "num_lanes"),
+    (dict(scenario="2x2"), "scenario"),
+    (dict(algo="a3c"), "algo"),
+    (dict(demo_mode="mix"), "demo_mode"),
+    (dict(policy_lag=0), "policy_lag"),
+    (dict(rollout_len=0), "rollout_len"),
+    (dict(lr=0.0), "lr"),
+    (dict(lr=-1e-3), "lr"),
+    (dict(num_workers=0), "num_workers"),
+    (dict(gamma=1.5), "gamma"),
+    (dict(hidden=()), "hidden"),
+    (dict(demo_batch=0), "demo_batch"),
+    (dict(updates_per_chunk=0), "updates_per_chunk"),
+    (dict(max_grad_norm=0.0), "max_grad_norm"),
+    (dict(c_e=-0.1), "c_e"),
+    (dict(demo_advantage="nope"), "demo_advantage"),
+    (dict(algo="ippo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),
+    (dict(env_overrides={"not_a_field": 1}), "env_overrides"),
+    (dict(beta={"schedule": "plateau"}.get("x")), "beta"),
+]
+
+
+@pytest.mark.parametrize("kw,field", BAD)
+def test_validate_rejects(kw, field):
+    cfg = tiny(**kw)
+    with pytest.raises(ValueError, match=rf"TrainConfig\.{field}"):
+        cfg.validate()
+    with pytest.raises(ValueError, match=rf"TrainConfig\.{field}"):
+        make_train(cfg)  # rejected before any compile
+
+
+def test_validate_beta0_and_messages():
+    with pytest.raises(ValueError, match="beta0"):
+        tiny(beta=BetaConfig(beta0=1.5))  # BetaConfig rejects it itself
+    bad = BetaConfig()
+    object.__setattr__(bad, "beta0", -0.5)  # sneak past BetaConfig's own check
+    with pytest.raises(ValueError, match=r"TrainConfig\.beta: beta0 must be in \[0, 1\]"):
+        tiny(beta=bad).validate()
+    with pytest.raises(ValueError, match="cannot be split evenly"):
+        tiny(num_lanes=10, num_workers=4).validate()
+    with pytest.raises(ValueError, match="unknown scenario"):
+        tiny(scenario="abc").validate()
+    assert tiny().validate() is not None
+
+
+def test_demo_buffer_required():
+    with pytest.raises(ValueError, match="demonstration buffer"):
+        make_train(tiny(algo="dcdac"))
+    with pytest.raises(ValueError, match="demonstration buffer"):
+        make_train(tiny(algo="bc"))
+
+
+def test_derived_sizes():
+    cfg = TrainConfig(env_steps=1_000_000, num_lanes=256, rollout_len=16, num_workers=4, updates_per_chunk=10)
+    assert cfg.steps_per_update == 4096
+    assert cfg.num_updates == 245  # ceil(1e6 / 4096)
+    assert cfg.num_chunks == 25
+    assert cfg.lanes_per_worker == 64
+    assert TrainConfig(num_workers=4, policy_lag=2).worker_lags == (0, 1, 0, 1)
+    assert TrainConfig(algo="ippo", num_workers=4, policy_lag=2).worker_lags == (0, 0, 0, 0)
+
+
+def test_dict_round_trip():
+    cfg = TrainConfig(
+        scenario="4v5", algo="ippo", env_steps=123_456, seed=7, hidden=(64, 32), lr=3.3e-4,
+        beta=BetaConfig(schedule="smooth", beta0=0.25, patience=3),
+        demo_mode="sample", share_params=True, env_overrides={"max_trial_time": 200, "sparse_reward": True},
+    )
+    d = cfg.to_dict()
+    back = TrainConfig.from_dict(json.loads(json.dumps(d)))
+    assert back == cfg
+    assert back.to_dict() == d
+    assert isinstance(back.hidden, tuple) and isinstance(back.beta, BetaConfig)
+    assert TrainConfig.from_dict(TrainConfig().to_dict()) == TrainConfig()
+    with pytest.raises(ValueError, match="unknown key"):
+        TrainConfig.from_dict({**d, "bogus": 1})
+
+
+
+
+def test_one_patience_default():
+    assert BetaConfig().patience == DEFAULT_PATIENCE == TrainConfig().beta.patience == 30
+
+
+def test_old_run_config_with_per_worker_false_still_loads():
+    d = TrainConfig().to_dict()
+    d["beta"] = {**d["beta"], "per_worker": False}  # what runs written before its removal hold
+    assert TrainConfig.from_dict(d) == TrainConfig()
+    d["beta"]["per_worker"] = True
+    with pytest.raises(ValueError, match="per_worker"):
+        TrainConfig.from_dict(d)
+
+
+def test_apply_overrides():
+    cfg = apply_overrides(TrainConfig(), ["c_e=0.03", "beta.patience=20", "hidden=[64,64]",
+                                          "env_overrides.max_trial_time=200", "demo_mode=sample"])
+    assert cfg.c_e == 0.03 and cfg.beta.patience == 20 and cfg.hidden == (64, 64)
+    assert cfg.env_overrides == {"max_trial_time": 200} and cfg.demo_mode == "sample"
+    for bad, match in (("c_e", "KEY=VALUE"), ("bogus=1", "no field 'bogus'"), ("lr.x=1", "no sub-fields"),
+                       ("beta.bogus=1", "unknown beta key")):
+        with pytest.raises(ValueError, match=match):
+            apply_overrides(TrainConfig(), [bad])
+    with pytest.raises(ValueError, match=r"TrainConfig\.env_overrides: unknown EnvParams field\(s\) \['bogus'\]"):
+        apply_overrides(TrainConfig(), ["env_overrides.bogus=1"]).validate()
