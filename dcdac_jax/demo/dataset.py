@@ -174,6 +174,8 @@ def load_dataset(path, *, scenario: str | None = None, obs_dim: int | None = Non
         npz = np.load(path, allow_pickle=False)
     except _CORRUPT as e:
         raise DatasetError(path, None, f"not a valid .npz file (truncated or corrupt?): {type(e).__name__}: {e}") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise DatasetError(path, None, f"not a .npz archive (a single {type(npz).__name__} array)")
     with npz:
         members = set(npz.files)
         if META not in members:
@@ -199,9 +201,12 @@ def load_dataset(path, *, scenario: str | None = None, obs_dim: int | None = Non
 
 def _read(path: pathlib.Path, npz, name: str) -> np.ndarray:
     try:
-        return npz[name]  # the ZIP layer checks each member's CRC-32
+        arr = npz[name]  # the ZIP layer checks each member's CRC-32
     except _CORRUPT as e:
         raise DatasetError(path, name, f"corrupt member {name}.npy: {type(e).__name__}: {e}") from None
+    if not isinstance(arr, np.ndarray):
+        raise DatasetError(path, name, f"member {name}.npy is not a .npy array (no array header)")
+    return arr
 
 
 def _read_meta(path: pathlib.Path, raw: np.ndarray) -> dict[str, Any]:

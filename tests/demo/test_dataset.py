@@ -410,10 +410,6 @@ def test_not_a_zip(tmp_path):
     assert path.name in str(excinfo.value) and excinfo.value.field is None
 
 
-@pytest.mark.xfail(raises=TypeError, strict=True, reason=(
-    "BUG in load_dataset: np.load returns an ndarray (not an NpzFile) for a .npy file, and "
-    "`with npz:` raises TypeError ('numpy.ndarray' object does not support the context manager "
-    "protocol) instead of DatasetError"))
 def test_plain_npy_file_is_refused(tmp_path):
     path = tmp_path / "single.npz"
     with open(path, "wb") as f:
@@ -423,10 +419,6 @@ def test_plain_npy_file_is_refused(tmp_path):
     assert path.name in str(excinfo.value)
 
 
-@pytest.mark.xfail(raises=AttributeError, strict=True, reason=(
-    "BUG in load_dataset: NpzFile.__getitem__ returns raw `bytes` for a member without the .npy "
-    "magic, and _read_meta / _validate then raise AttributeError ('bytes' object has no attribute "
-    "'dtype') instead of DatasetError naming the member"))
 @pytest.mark.parametrize("name", ["__meta__", "obs"])
 def test_member_that_is_not_an_npy_array_is_refused(saved, name):
     path, _ = saved

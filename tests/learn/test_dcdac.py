@@ -128,12 +128,23 @@ def test_eq7_fuses_the_demo_loss_with_beta(lagged):
     np.testing.assert_allclose(float(aux["loss_total"]), ref["loss_total"], rtol=2e-5, atol=1e-6)
 
 
-def test_update_steps_the_parameters_along_the_loss(lagged):
+def test_update_is_one_clipped_adam_step_down_the_loss_gradient(lagged):
+    """Adam's first step moves every weight by ~lr against the sign of its gradient; the reported
+    gradient norm is the global norm of the loss gradient."""
     cfg, net, params, traj, last, _ = lagged
-    opt = make_optimizer(1e-3, 40.0)
+    lr = 1e-3
+    opt = make_optimizer(lr, 40.0)
     new, _, aux = jax.jit(lambda p, o: dcdac.update(cfg, net, opt, p, o, traj, last, None, jnp.float32(0.0),
                                                     None))(params, opt.init(params))
-    assert float(aux["grad_norm"]) > 0 and float(aux["beta_weight"]) == 0.0
-    before, _ = _production_loss(cfg, net, params, traj, last)
-    after, _ = _production_loss(cfg, net, new, traj, last)
-    assert float(after) < float(before)
+    from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
+
+    rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
+    obs_all = jnp.concatenate([traj.obs, last[None]], axis=0)
+    grads = jax.grad(lambda p: dcdac.loss(cfg, net, p, traj, obs_all, rewards, discounts, None, 0.0)[0])(params)
+    g = np.concatenate([np.ravel(x) for x in jax.tree.leaves(grads)])
+    step = np.concatenate([np.ravel(a - b) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params))])
+    np.testing.assert_allclose(float(aux["grad_norm"]), np.linalg.norm(g), rtol=1e-4)
+    big = np.abs(g) > 1e-4
+    assert big.mean() > 0.5
+    np.testing.assert_allclose(step[big], -lr * np.sign(g[big]), rtol=1e-2)
+    assert float(aux["beta_weight"]) == 0.0

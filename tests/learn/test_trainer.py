@@ -136,14 +136,17 @@ def test_sampled_demo_weight_is_bernoulli_of_beta(runs):
 
 
 def test_policy_lag_log_rhos(runs):
-    # K = 1: every worker acts with the current parameters, so pi == mu exactly.
+    # K = 1: every worker acts with the current parameters, so pi == mu up to float rounding (the
+    # learner's forward runs on [T + 1, L] at once, the workers' one step at a time: on some CPUs
+    # XLA's kernels for the two shapes differ in the last bit)
+    ROUNDING = 1e-5
     r = runs("impala_sync")
     s = r.init(jax.random.PRNGKey(3))
     for _ in range(2):
         s, m = r.chunk(s)
-        assert float(m["max_abs_log_rho"]) == 0.0
-        np.testing.assert_array_equal(np.asarray(m["per_update_mean_abs_log_rho"]), 0.0)
-        np.testing.assert_allclose(float(m["mean_rho"]), 1.0)
+        assert float(m["max_abs_log_rho"]) < ROUNDING
+        assert np.all(np.asarray(m["per_update_mean_abs_log_rho"]) < ROUNDING)
+        np.testing.assert_allclose(float(m["mean_rho"]), 1.0, atol=ROUNDING)
 
     # K = 3 with 3 workers (lags 0, 1, 2): first update all snapshots are the initial params
     # (rho == 1); afterwards workers 1 and 2 act with stale parameters.
@@ -152,8 +155,8 @@ def test_policy_lag_log_rhos(runs):
     s, m1 = r.chunk(s)
     s, m2 = r.chunk(s)
     per = np.concatenate([np.asarray(m1["per_update_mean_abs_log_rho"]), np.asarray(m2["per_update_mean_abs_log_rho"])])
-    assert per[0] == 0.0
-    assert (per[1:] > 1e-6).all(), per
+    assert per[0] < ROUNDING
+    assert (per[1:] > 1e-3).all(), per
     snaps = jax.tree.leaves(s.lag.snapshots)[0]
     assert snaps.shape[0] == 3
     assert float(jnp.max(jnp.abs(snaps[0] - snaps[1]))) > 0
