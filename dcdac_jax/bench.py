@@ -17,10 +17,11 @@ import json
 import os
 import platform
 import time
+from collections.abc import MutableMapping
 from pathlib import Path
 
 
-def with_host_devices(env: dict, n: int) -> dict:
+def with_host_devices(env: MutableMapping[str, str], n: int) -> MutableMapping[str, str]:
     """``env`` (an environment mapping, changed in place and returned) with XLA_FLAGS asking the
     CPU backend for ``n`` host devices; must be in effect before JAX starts its backend."""
     flags = [f for f in env.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -106,8 +107,6 @@ def cmd_bench(args):
 
 def start_jax(args):
     """Before JAX starts: split the CPU into host devices, join a multi-process run."""
-    import os
-
     if getattr(args, "host_devices", None):
         from dcdac_jax.bench import with_host_devices
 
@@ -192,8 +191,24 @@ def build_parser():
     return ap
 
 
+def use_compilation_cache(environ=os.environ) -> str | None:
+    """Turn on JAX's persistent compilation cache when ``DCDAC_COMPILATION_CACHE`` is set: a
+    directory, or ``1`` for the user's cache directory (``~/.cache/dcdac-jax/jax``). Returns the
+    directory used (None when off). Must run before JAX compiles anything."""
+    choice = environ.get("DCDAC_COMPILATION_CACHE", "")
+    if choice in ("", "0"):
+        return None
+    if choice == "1":
+        base = Path(environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        choice = str(base / "dcdac-jax" / "jax")
+    environ.setdefault("JAX_COMPILATION_CACHE_DIR", choice)
+    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    return environ["JAX_COMPILATION_CACHE_DIR"]
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    use_compilation_cache()
     try:
         args.fn(args)
     except (ValueError, FileNotFoundError) as err:  # bad config / input: a message, not a traceback

@@ -29,7 +29,8 @@ BatchedPolicy = Callable[[jax.Array, Any, jax.Array], tuple[jax.Array, dict]]
 
 @struct.dataclass
 class Transition:
-    """One cycle of a lane (leaves gain leading ``[T, L]`` axes in a rollout).
+    """One cycle of a lane (leaves gain leading ``[T, L]`` axes in a rollout; jax arrays on
+    device, numpy arrays in a loaded dataset).
 
     Attributes:
         obs: float32 ``[A, D]``, observation before acting.
@@ -46,12 +47,12 @@ class Transition:
             the policy gives them (``None`` otherwise).
     """
 
-    obs: jax.Array
-    action: jax.Array
-    reward: jax.Array
-    terminated: jax.Array
-    truncated: jax.Array
-    outcome: jax.Array
+    obs: Any
+    action: Any
+    reward: Any
+    terminated: Any
+    truncated: Any
+    outcome: Any
     episode_length: Any = None
     kick_fault: Any = None
     final_obs: Any = None

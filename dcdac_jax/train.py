@@ -19,6 +19,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -108,7 +109,7 @@ class _Checkpoints:
         self.mgr.save(step, args=self._ocp.args.StandardSave(state))
         self.mgr.wait_until_finished()
 
-    def restore(self, step: int, like):
+    def restore(self, step: int, like) -> Any:
         """The checkpoint of ``step`` restored into the shapes, dtypes and shardings of ``like``
         (arrays or ``ShapeDtypeStruct``; no sharding means the first local device)."""
         device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
@@ -183,7 +184,8 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     ax2.plot(x, b, color="tab:orange", alpha=0.7, label="beta")
     ax2.set_ylabel("beta")
     ax2.set_ylim(0, max(0.2, float(np.nanmax(b)) * 1.2 if len(b) else 1))
-    top = ax.secondary_xaxis("top", functions=(lambda s: s / STEPS_PER_ITERATION, lambda i: i * STEPS_PER_ITERATION))
+    top = ax.secondary_xaxis(
+        "top", functions=(lambda s: np.asarray(s) / STEPS_PER_ITERATION, lambda i: np.asarray(i) * STEPS_PER_ITERATION))
     top.set_xlabel("iterations (3,000 env steps)")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -236,8 +238,9 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     csv_path = out_dir / "metrics.csv"
     rows, fields = _read_csv(csv_path)
     start_chunk = 0
-    if resume and ckpt.latest() is not None:
-        start_chunk = int(ckpt.latest())
+    latest = ckpt.latest() if resume else None
+    if latest is not None:
+        start_chunk = int(latest)
         state = ckpt.restore(start_chunk, state)  # any device count: restored onto the state's shardings
         rows = rows[:start_chunk]
         log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")

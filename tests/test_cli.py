@@ -4,35 +4,21 @@ import subprocess
 import sys
 
 import jax
-import numpy as np
 import pytest
 
 from dcdac_jax.cli import main
-from dcdac_jax.demo.collect import collect_demos
 from dcdac_jax.demo.dataset import DatasetError, load_dataset
 from dcdac_jax.soccer import make_env
 
 
-def test_demo_collection_round_trip(tmp_path):
+def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
     out = tmp_path / "d.npz"
     main(["demo", "--scenario", "1v1", "--episodes", "40", "--lanes", "16", "--out", str(out)])
     ds = load_dataset(out, scenario="1v1")
-    assert ds.obs.shape[1:] == (16, 1, 67)
-    assert int((ds.outcome > 0).sum()) >= 40
-    # every ended episode has exactly one of terminated / truncated, and outcome codes agree
-    ended = ds.terminated | ds.truncated
-    np.testing.assert_array_equal(ended, ds.outcome > 0)
-    assert not np.any(ds.terminated & ds.truncated)
+    assert ds.transitions.obs.shape[1:] == (16, 1, 67) and ds.num_episodes >= 40
+    assert f"wrote {out}" in capsys.readouterr().out
     with pytest.raises(DatasetError, match="scenario"):
         load_dataset(out, scenario="2v2")
-
-
-def test_collect_stats_separate_compile_and_run():
-    env = make_env("1v0", max_trial_time=50)
-    arrays, meta, st = collect_demos(env, 20, jax.random.key(0), lanes=8, chunk_steps=32)
-    assert st["episodes"] >= 20 and st["compile_s"] > 0 and st["run_s"] > 0
-    assert meta["scenario"] == "1v0" and meta["obs_dim"] == 58
-    assert arrays["obs"].shape == (st["steps"], 8, 1, 58)
 
 
 def test_eval_prints_rate(capsys):

@@ -150,7 +150,7 @@ def save_dataset(path, transitions: Transition, meta: Mapping[str, Any]) -> path
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays, **{META: meta_bytes})
+            np.savez_compressed(f, **{**arrays, META: meta_bytes})
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -104,7 +104,8 @@ class TrainConfig:
         elif isinstance(self.env_overrides, Mapping) and not isinstance(self.env_overrides, dict):
             object.__setattr__(self, "env_overrides", dict(self.env_overrides))
 
-    __hash__ = None  # env_overrides is a dict; close over the config, never use it as a static arg
+    # env_overrides is a dict: close over the config, never use it as a static argument
+    __hash__ = None  # pyright: ignore[reportAssignmentType]
 
     # --- derived sizes -------------------------------------------------------------------------
     @property

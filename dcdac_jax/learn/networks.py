@@ -122,9 +122,8 @@ def apply_agents(net: ActorCritic, params: Params, obs: jax.Array) -> tuple[jax.
         shared = jax.tree_util.tree_map(lambda x: x[0], params)
         fn = jax.vmap(net.apply, in_axes=(None, 1), out_axes=1)
         logits, value = fn(shared, flat)
-    logits = logits.reshape((*lead, a, logits.shape[-1]))
-    value = value.reshape((*lead, a))
-    return logits, value
+    logits, value = jnp.asarray(logits), jnp.asarray(value)
+    return logits.reshape((*lead, a, logits.shape[-1])), value.reshape((*lead, a))
 
 
 def log_prob_entropy(logits: jax.Array, actions: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -133,7 +132,7 @@ def log_prob_entropy(logits: jax.Array, actions: jax.Array) -> tuple[jax.Array, 
     ``logits [..., N]``, ``actions [...]`` (int) -> ``(logp [...], entropy [...])``.
     """
     dist = distrax.Categorical(logits=logits)
-    return dist.log_prob(actions), dist.entropy()
+    return jnp.asarray(dist.log_prob(actions)), jnp.asarray(dist.entropy())
 
 
 def sample_actions(key: jax.Array, logits: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -143,4 +142,4 @@ def sample_actions(key: jax.Array, logits: jax.Array) -> tuple[jax.Array, jax.Ar
     """
     dist = distrax.Categorical(logits=logits)
     actions, logp = dist.sample_and_log_prob(seed=key)
-    return actions.astype(jnp.int32), logp
+    return jnp.asarray(actions).astype(jnp.int32), jnp.asarray(logp)

@@ -58,7 +58,7 @@ def lag_push(buf: PolicyLag, params: Params) -> PolicyLag:
     return PolicyLag(snapshots=snaps, head=head)
 
 
-def _slot(buf: PolicyLag, lag: jax.Array) -> jax.Array:
+def _slot(buf: PolicyLag, lag: jax.Array | int) -> jax.Array:
     K = buf.size
     lag = jnp.clip(jnp.asarray(lag, jnp.int32), 0, K - 1)
     return ((buf.head - lag) % K).astype(jnp.int32)

@@ -92,8 +92,7 @@ def episode_stats(traj: Transition, ep_return: jax.Array, num_workers: int):
     return stats, ep_ret
 
 
-@struct.dataclass
-class TrainState:
+class TrainState(struct.PyTreeNode):
     """Everything that evolves during training.
 
     Attributes:

@@ -177,7 +177,10 @@ class Learner:
         (env_state, obs), traj = rollout(self.env, self.behaviour_policy(state), inputs.env_params,
                                          state.env_state, state.obs, k_roll, cfg.rollout_len)
         roll, ep_return = episode_stats(traj, state.ep_return, cfg.num_workers)
-        demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch) if cfg.uses_demo else None
+        demo = None
+        if cfg.uses_demo:
+            assert inputs.demo is not None, "make_train checks that the demonstration buffer is there"
+            demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch)
         params, opt_state, aux = LEARNERS[cfg.algo](
             cfg, self.net, self.optimizer, state.params, state.opt_state, traj, obs, demo,
             self.beta_weight(state.beta.beta, k_beta), k_learn)

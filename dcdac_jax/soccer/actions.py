@@ -15,6 +15,8 @@ into range (documented clipping; ``Env.step`` checks shape and dtype).
 
 from __future__ import annotations
 
+from typing import Any
+
 import math
 
 import jax
@@ -31,7 +33,7 @@ ACTION_NAMES = ("MOVE_E", "MOVE_NE", "MOVE_N", "MOVE_NW", "MOVE_W", "MOVE_SW", "
 KICK_ACTIONS = (AUTOPASS, SHOOT)
 
 
-def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario):
+def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario) -> dict[str, Any]:
     """Shared per-lane quantities for attacker decisions (actions and demonstrator).
 
     Returns a dict: kickable [A], opp_pos/opp_vel [O, 2], opp_valid/is_goalie [O], passer [],

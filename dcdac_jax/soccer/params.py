@@ -25,8 +25,7 @@ DEFENSE_UNUMS = (1, 2, 3, 4, 5, 6, 7, 8, 11, 9, 10)
 START_OFFSETS = ((-1, -1), (-1, 1), (1, 1), (1, -1), (0, 2), (0, -2), (-2, -2), (-2, 2), (2, 2), (2, -2))
 
 
-@struct.dataclass
-class EnvParams:
+class EnvParams(struct.PyTreeNode):
     """All simulator constants. Defaults are rcssserver 15.2.2 / HFO values."""
 
     # --- field (SRV serverparam.cpp, HFO feature_extractor.cpp) ---

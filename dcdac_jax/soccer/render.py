@@ -199,12 +199,12 @@ def draw_pitch(ax, params: EnvParams | None = None):
                            2 * _GOAL_AREA_HALF_WIDTH, fill=False, ec=_LINE_COLOUR, lw=1.0, zorder=1))
     ax.add_patch(Rectangle((L, -g), _GOAL_DEPTH, 2 * g, facecolor="#d9d9d9", edgecolor="#444444", lw=1.8, zorder=1))
     # centre circle: the half on this side of the halfway line (x = 0)
-    ax.add_patch(Arc((0, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=-90, theta2=90, **kw))
+    ax.add_patch(Arc((0, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=-90, theta2=90, **kw))  # pyright: ignore[reportArgumentType]
     ax.plot([0], [0], marker="o", ms=2.5, color=_LINE_COLOUR, zorder=1)
     spot = L - _PENALTY_SPOT_DIST
     ax.plot([spot], [0], marker="o", ms=2.5, color=_LINE_COLOUR, zorder=1)
     half = math.degrees(math.acos((spot - bx) / _CENTRE_CIRCLE_R))  # penalty arc outside the box
-    ax.add_patch(Arc((spot, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=180 - half, theta2=180 + half, **kw))
+    ax.add_patch(Arc((spot, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=180 - half, theta2=180 + half, **kw))  # pyright: ignore[reportArgumentType]
     ax.set_xlim(-2.0, L + _GOAL_DEPTH + 2.0)
     ax.set_ylim(W + 2.0, -W - 2.0)  # inverted: rcssserver y grows downward
     ax.set_aspect("equal")
@@ -219,7 +219,7 @@ def _fading_segments(xy: np.ndarray, rgb, alpha_min=0.08, alpha_max=1.0, lw=1.8,
     n = len(seg)
     alpha = np.linspace(alpha_min, alpha_max, n) if n > 1 else np.full((n,), alpha_max)
     colours = np.concatenate([np.tile(np.asarray(rgb, float), (n, 1)), alpha[:, None]], axis=1)
-    return LineCollection(seg, colors=colours, linewidths=lw, zorder=zorder, capstyle="round")
+    return LineCollection(seg, colors=colours, linewidths=lw, zorder=zorder, capstyle="round")  # pyright: ignore[reportArgumentType]
 
 
 def _heading(ax, pos, body, rgb, length=1.8, zorder=5):
@@ -302,8 +302,8 @@ def animate_episode(episode: Episode, path, fps: int = 10, trail: int = 12, titl
             seg = np.stack([xy[lo:t], xy[lo + 1 : t + 1]], axis=1) if t > lo else np.zeros((0, 2, 2))
             m = len(seg)
             alpha = np.linspace(0.1, 1.0, m) if m > 1 else np.ones((m,))
-            trails[k].set_segments(seg)
-            trails[k].set_color(np.concatenate([np.tile(np.asarray(rgbs[k], float), (m, 1)), alpha[:, None]], axis=1))
+            trails[k].set_segments(seg)  # pyright: ignore[reportAttributeAccessIssue]
+            trails[k].set_color(np.concatenate([np.tile(np.asarray(rgbs[k], float), (m, 1)), alpha[:, None]], axis=1))  # pyright: ignore[reportArgumentType]
             dots[k].set_data([xy[t, 0]], [xy[t, 1]])
         for i, tk in enumerate(ticks):
             p, b = episode.players[t, i], episode.body[t, i]

@@ -7,8 +7,7 @@ import jax.numpy as jnp
 from flax import struct
 
 
-@struct.dataclass
-class EnvState:
+class EnvState(struct.PyTreeNode):
     """State of one half-field-offense episode.
 
     P players: attackers first (roster order), then the goalkeeper, then the other defenders.

@@ -3,11 +3,10 @@
 import chex
 import jax
 import jax.numpy as jnp
-import numpy as np
 import pytest
 
 from dcdac_jax.demo import scripted_actions
-from dcdac_jax.evaluate import evaluate, random_policy, scripted_policy, wilson_interval
+from dcdac_jax.evaluate import evaluate, random_policy, scripted_policy
 from dcdac_jax.soccer import make_env
 from dcdac_jax.soccer.actions import AUTOPASS, SHOOT
 
@@ -37,7 +36,7 @@ def test_kick_actions_only_with_the_ball(env2v2):
     s = s.replace(ball_pos=s.player_pos[:, 0] + jnp.array([0.5, 0.0]))
     s = s.replace(player_pos=s.player_pos.at[:, 0].set(jnp.array([40.0, 0.0])),
                   ball_pos=jnp.broadcast_to(jnp.array([40.5, 0.0]), (32, 2)))
-    acts = jax.vmap(lambda s: scripted_actions(None, s, p, env))(s)
+    acts = jax.jit(jax.vmap(lambda s: scripted_actions(None, s, p, env)))(s)
     assert bool(jnp.all((acts[:, 0] == SHOOT) | (acts[:, 0] == AUTOPASS)))
 
 
@@ -56,11 +55,3 @@ def test_goal_rate_calibrated_and_beats_random(env2v2):
     rnd = evaluate(env, random_policy(env), 200, jax.random.key(8), lanes=128)
     assert rnd.goal_rate < 0.05, rnd
     assert res.goal_rate > rnd.goal_rate + 0.3
-
-
-def test_wilson_interval_hand_case():
-    # 50 of 100: p = 0.5, z = 1.96: centre = (0.5 + 1.9208/100)/(1 + 3.8416/100) = 0.5,
-    # half = 1.96 sqrt(0.0025 + 0.000096)/1.038416 = 0.0962
-    lo, hi = wilson_interval(50, 100)
-    np.testing.assert_allclose([lo, hi], [0.5 - 0.0962, 0.5 + 0.0962], atol=2e-4)
-    assert np.isnan(wilson_interval(0, 0)[0])

@@ -17,8 +17,8 @@ NAN = float("nan")
 update_jit = jax.jit(beta_update, static_argnums=0)
 
 
-def run(cfg, rates, jit=False, num_workers=1):
-    st = beta_init(cfg, num_workers)
+def run(cfg, rates, jit=False):
+    st = beta_init(cfg)
     out = []
     fn = update_jit if jit else beta_update
     for g in rates:

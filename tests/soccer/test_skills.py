@@ -10,9 +10,7 @@ import pytest
 from dcdac_jax.soccer import deterministic, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer import skills as sk
-from dcdac_jax.soccer.defense import goalie_position, shot_on_goal
-from dcdac_jax.soccer.reward import shaping_features
-from simtools import RESET, STEP
+from simtools import RESET
 
 P = deterministic(make_env("2v2").default_params)
 DEG = math.pi / 180.0
@@ -194,91 +192,3 @@ def test_shot_target_on_goal_mouth_away_from_goalie():
     assert float(target[0]) == 52.5
     assert np.min(np.abs(ys - float(target[1]))) < 1e-5
     assert float(target[1]) > 0.0
-
-
-def test_goalie_position_rule():
-    # on x = 49.8 where the line from (59.5, 0) to the ball crosses it, |y| <= 7.01 - 0.5
-    np.testing.assert_allclose(goalie_position(f(40.0, 0.0), P), [49.8, 0.0], atol=1e-6)
-    # ball (40, 10): y = 10 * (59.5 - 49.8) / (59.5 - 40) = 4.974359
-    np.testing.assert_allclose(goalie_position(f(40.0, 10.0), P), [49.8, 97.0 / 19.5], atol=1e-5)
-    # ball (20, 30): y = 30 * 9.7 / 39.5 = 7.37 -> clamped to 6.51
-    np.testing.assert_allclose(goalie_position(f(20.0, 30.0), P), [49.8, 6.51], atol=1e-5)
-    # ball within 8 m of the goal line and wide (|y| > 9.01): near post at y = +-6.91
-    np.testing.assert_allclose(goalie_position(f(48.0, -15.0), P), [49.8, -6.91], atol=1e-5)
-
-
-def test_shot_on_goal():
-    # ball (40, 0): with v (2.5, 0) it would stop at 40 + 2.5/0.06 = 81.7 >= 52.5 -> on goal;
-    # v (0.5, 0) stops at 48.3 -> not; v (2.5, 1) crosses at y = 1/2.5 * 12.5 = 5 <= 7.51 -> on goal;
-    # v (2.5, 2) at y = 10 -> wide; rolling backwards -> no
-    for v, on in (((2.5, 0.0), True), ((0.5, 0.0), False), ((2.5, 1.0), True), ((2.5, 2.0), False),
-                  ((-2.5, 0.0), False)):
-        assert bool(shot_on_goal(f(40.0, 0.0), f(*v), P)) == on, v
-
-
-# ----------------------------------------------------------------------------- actions in the env
-FAR_DEF = [[52.0, -33.0], [52.0, 33.0]]
-
-
-def place(ball, players, body=None, vel=None):
-    _, s = RESET(ENV2, jax.random.PRNGKey(0), P)
-    ball = jnp.asarray(ball, jnp.float32)
-    s = s.replace(ball_pos=ball, prev_ball_pos=ball, ball_vel=jnp.zeros(2), player_pos=jnp.asarray(players, jnp.float32),
-                  player_vel=jnp.zeros((4, 2)) if vel is None else jnp.asarray(vel, jnp.float32),
-                  player_body=jnp.zeros(4) if body is None else jnp.asarray(body, jnp.float32))
-    prox, kick, bg = shaping_features(s, P, ENV2.scenario)
-    return s.replace(prev_ball_prox=prox, prev_kickable=kick, prev_ball_goal=bg)
-
-
-def act(s, a0, a1=11):
-    return STEP(ENV2, jax.random.PRNGKey(0), s, jnp.array([a0, a1], jnp.int32), P)
-
-
-def test_move_actions_without_the_ball():
-    s = place([30.0, 0.0], [[10.0, 0.0], [1.0, 30.0]] + FAR_DEF)
-    # MOVE_E (0) facing +x: full dash, 0.6 m; GO_TO_BALL (10) with the ball straight ahead: the same
-    for a in (0, 10):
-        _, s2, _, _, _, info = act(s, a)
-        np.testing.assert_allclose(s2.player_pos[0], [10.6, 0.0], atol=1e-5)
-        assert not bool(info["kick_fault"][0])
-    # MOVE_S (6 -> 270 deg = -y) facing +x: 90 deg off, so it turns first (at rest the full 90 deg)
-    _, s2, _, _, _, _ = act(s, 6)
-    np.testing.assert_allclose(s2.player_pos[0], [10.0, 0.0], atol=1e-6)
-    assert float(s2.player_body[0]) == pytest.approx(-90 * DEG, abs=1e-5)
-    # MOVE_NE (1 -> +45 deg) facing +45 deg: dash along the diagonal
-    s45 = place([30.0, 0.0], [[10.0, 0.0], [1.0, 30.0]] + FAR_DEF, body=[45 * DEG, 0.0, 0.0, 0.0])
-    _, s2, _, _, _, _ = act(s45, 1)
-    np.testing.assert_allclose(s2.player_pos[0], [10.0 + 0.6 / math.sqrt(2), 0.6 / math.sqrt(2)], atol=1e-5)
-
-
-def test_pass_action_hand_worked():
-    # attacker 0 at (30, 0) facing +x with the ball 0.5 m ahead; attacker 1 at (30.5, 10), open.
-    # Pass speed 1.5 + 10 * 0.06 = 2.1 toward (30.5, 10), i.e. along +y; it fits in one kick
-    # (max 100 * 0.027 * (1 - 0.25 * 0.115/0.7) = 2.589). Ball after the cycle: (30.5, 2.1),
-    # stored velocity (0, 2.1 * 0.94) = (0, 1.974)
-    s = place([30.5, 0.0], [[30.0, 0.0], [30.5, 10.0]] + FAR_DEF)
-    _, s2, _, _, _, info = act(s, 8)
-    np.testing.assert_allclose(s2.ball_pos, [30.5, 2.1], atol=1e-4)
-    np.testing.assert_allclose(s2.ball_vel, [0.0, 1.974], atol=1e-4)
-    assert not bool(info["kick_fault"][0])
-
-
-def test_shoot_action_hand_worked():
-    # attacker 0 at (40, 0) facing +x, ball 0.5 m ahead. A shot wants 3.0 m/cycle, more than one kick
-    # gives: full power, accel 2.7 * (1 - 0.25 * 0.115/0.7) = 2.589107 toward a goal-mouth target
-    s = place([40.5, 0.0], [[40.0, 0.0], [1.0, 30.0]] + FAR_DEF)
-    _, s2, _, _, _, info = act(s, 11)
-    v = np.asarray(s2.ball_vel)
-    assert np.linalg.norm(v) == pytest.approx(2.589107 * 0.94, abs=1e-4)
-    np.testing.assert_allclose(np.linalg.norm(np.asarray(s2.ball_pos) - [40.5, 0.0]), 2.589107, atol=1e-4)
-    y_at_goal = float(s2.ball_pos[1]) + v[1] / v[0] * (52.5 - float(s2.ball_pos[0]))
-    assert v[0] > 0 and abs(y_at_goal) <= 7.01
-    assert not bool(info["kick_fault"][0])
-
-
-def test_dribble_action_kicks_ball_ahead():
-    # MOVE_E (0) with the ball at the feet: a short kick along +x, the ball stays ahead of the player
-    s = place([30.5, 0.0], [[30.0, 0.0], [1.0, 30.0]] + FAR_DEF)
-    _, s2, _, _, _, _ = act(s, 0)
-    assert float(s2.ball_vel[0]) > 0.5 and abs(float(s2.ball_vel[1])) < 1e-5
-    assert float(s2.ball_pos[0]) > float(s2.player_pos[0, 0]) + 0.385

@@ -1,0 +1,29 @@
+"""Test-run setup: JAX's persistent compilation cache, shared with the tests' subprocesses.
+
+Most of the suite's time is XLA compiling the same programs run after run; the cache keeps the
+compiled executables on disk (``DCDAC_TEST_COMPILATION_CACHE``, default the user's cache
+directory ``~/.cache/dcdac-jax/jax-tests``; ``0`` turns it off). The environment variables are
+set before JAX starts, so the CLI and multi-process tests' child processes use it too.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def _cache_dir() -> str | None:
+    choice = os.environ.get("DCDAC_TEST_COMPILATION_CACHE", "")
+    if choice == "0":
+        return None
+    if choice:
+        return choice
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return str(base / "dcdac-jax" / "jax-tests")
+
+
+_dir = _cache_dir()
+if _dir is not None:
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _dir)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
