@@ -100,8 +100,16 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3) -> dict:
         jax.block_until_ready(state)
         best = min(best, time.perf_counter() - t0)
     sps = lanes * steps / best
-    return dict(scenario=name, lanes=lanes, steps=steps, devices=n_dev, compile_s=round(compile_s, 3),
-                run_s=round(best, 4), env_steps_per_s=round(sps), episodes_ended=int(ends))
+    return dict(
+        scenario=name,
+        lanes=lanes,
+        steps=steps,
+        devices=n_dev,
+        compile_s=round(compile_s, 3),
+        run_s=round(best, 4),
+        env_steps_per_s=round(sps),
+        episodes_ended=int(ends),
+    )
 
 
 def bench_env_main(argv=None):
@@ -109,8 +117,12 @@ def bench_env_main(argv=None):
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--lanes", nargs="+", type=int, default=[1, 64, 1024, 4096])
     ap.add_argument("--steps", type=int, default=100, help="scan length per timed call")
-    ap.add_argument("--host-devices", type=int, default=None,
-                    help="CPU only: split the CPU into this many devices (default: one per core)")
+    ap.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        help="CPU only: split the CPU into this many devices (default: one per core)",
+    )
     ap.add_argument("--out", default="experiments/results/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
@@ -122,10 +134,21 @@ def bench_env_main(argv=None):
             steps = args.steps if lanes > 1 else max(args.steps, 1000)
             row = bench(name, lanes, steps)
             rows.append(row)
-            print(f"{name:4s} lanes={lanes:5d} devices={row['devices']}  compile {row['compile_s']:6.2f} s  "
-                  f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s", flush=True)
-    out = dict(cpu=cpu_model(), device=str(jax.devices()[0]), num_devices=len(jax.devices()), backend=jax.default_backend(),
-               jax=jax.__version__, cpu_count=os.cpu_count(), machine=platform.machine(), results=rows)
+            print(
+                f"{name:4s} lanes={lanes:5d} devices={row['devices']}  compile {row['compile_s']:6.2f} s  "
+                f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
+                flush=True,
+            )
+    out = dict(
+        cpu=cpu_model(),
+        device=str(jax.devices()[0]),
+        num_devices=len(jax.devices()),
+        backend=jax.default_backend(),
+        jax=jax.__version__,
+        cpu_count=os.cpu_count(),
+        machine=platform.machine(),
+        results=rows,
+    )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print(f"wrote {args.out}")

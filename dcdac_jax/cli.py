@@ -1,12 +1,12 @@
 """``dcdac`` console script: train, eval, demo, render, bench.
 
-    dcdac train --scenario 2v2 --algo dcdac --env-steps 6000000 --seed 0 --out runs/2v2
-    dcdac train --resume runs/2v2
-    dcdac eval --policy scripted --scenario 2v2 --episodes 2000
-    dcdac eval --policy runs/2v2 --episodes 2000          # a trained run's latest checkpoint
-    dcdac demo --scenario 2v2 --episodes 1000 --out demos/2v2.npz
-    dcdac render --scenario 2v2 --policy scripted --out episode.png [--gif episode.gif]
-    dcdac bench [--scenarios 2v2 4v5] [--lanes 1 64 1024 4096]
+dcdac train --scenario 2v2 --algo dcdac --env-steps 6000000 --seed 0 --out runs/2v2
+dcdac train --resume runs/2v2
+dcdac eval --policy scripted --scenario 2v2 --episodes 2000
+dcdac eval --policy runs/2v2 --episodes 2000          # a trained run's latest checkpoint
+dcdac demo --scenario 2v2 --episodes 1000 --out demos/2v2.npz
+dcdac render --scenario 2v2 --policy scripted --out episode.png [--gif episode.gif]
+dcdac bench [--scenarios 2v2 4v5] [--lanes 1 64 1024 4096]
 """
 
 from __future__ import annotations
@@ -59,8 +59,15 @@ def cmd_eval(args):
         scenario = json.loads((Path(args.policy) / "config.json").read_text())["scenario"]
     env = make_env(scenario or "2v2")
     policy, name = _policy(env, args.policy)
-    res = evaluate(env, policy, args.episodes, jax.random.key(args.seed), name=name, lanes=args.lanes,
-                   progress=_progress_printer(f"eval {env.name}"))
+    res = evaluate(
+        env,
+        policy,
+        args.episodes,
+        jax.random.key(args.seed),
+        name=name,
+        lanes=args.lanes,
+        progress=_progress_printer(f"eval {env.name}"),
+    )
     print(format_result(res))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -75,11 +82,19 @@ def cmd_demo(args):
     from dcdac_jax.soccer import make_env
 
     env = make_env(args.scenario)
-    path, st = collect_to_file(env, args.episodes, args.out, jax.random.key(args.seed), lanes=args.lanes,
-                               progress=_progress_printer(f"demo {env.name}"))
-    print(f"wrote {path}: {st['episodes']} episodes ({st['goals']} goals, goal rate "
-          f"{st['goals'] / max(st['episodes'], 1):.3f}), {st['env_steps']} env steps; compile {st['compile_s']:.1f} s, "
-          f"collect {st['run_s']:.2f} s")
+    path, st = collect_to_file(
+        env,
+        args.episodes,
+        args.out,
+        jax.random.key(args.seed),
+        lanes=args.lanes,
+        progress=_progress_printer(f"demo {env.name}"),
+    )
+    print(
+        f"wrote {path}: {st['episodes']} episodes ({st['goals']} goals, goal rate "
+        f"{st['goals'] / max(st['episodes'], 1):.3f}), {st['env_steps']} env steps; compile {st['compile_s']:.1f} s, "
+        f"collect {st['run_s']:.2f} s"
+    )
 
 
 def cmd_render(args):
@@ -101,8 +116,18 @@ def cmd_render(args):
 def cmd_bench(args):
     from dcdac_jax.bench import bench_env_main
 
-    bench_env_main(["--scenarios", *args.scenarios, "--lanes", *map(str, args.lanes), "--steps", str(args.steps),
-                    "--out", args.out])
+    bench_env_main(
+        [
+            "--scenarios",
+            *args.scenarios,
+            "--lanes",
+            *map(str, args.lanes),
+            "--steps",
+            str(args.steps),
+            "--out",
+            args.out,
+        ]
+    )
 
 
 def start_jax(args):
@@ -117,8 +142,9 @@ def start_jax(args):
         if getattr(args, "host_devices", None) or jax.default_backend() == "cpu":
             jax.config.update("jax_cpu_collectives_implementation", "gloo")
         # explicit flags, else JAX's own detection (SLURM, Open MPI, TPU pods, ...)
-        jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
-                                   process_id=args.process_id)
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator, num_processes=args.num_processes, process_id=args.process_id
+        )
 
 
 def cmd_train(args):
@@ -147,8 +173,12 @@ def build_parser():
     t.add_argument("--beta", default=None, help="beta schedule: plateau (default), fixed, smooth, linear")
     t.add_argument("--beta0", type=float, default=None)
     t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")
-    t.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)")
+    t.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)",
+    )
     t.add_argument("--quiet", action="store_true")
     t.add_argument("--devices", type=int, default=None, help="shard lanes over N devices (default: all)")
     t.add_argument("--host-devices", type=int, default=None, help="CPU: split the CPU into N devices (one per core)")

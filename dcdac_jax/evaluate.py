@@ -89,8 +89,18 @@ def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, para
     return jax.jit(run)
 
 
-def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "policy", lanes: int = 256,
-             params=None, max_rounds: int = 100, progress: Callable | None = None) -> EvalResult:
+def evaluate(
+    env: Env,
+    policy: Callable,
+    episodes: int,
+    key,
+    *,
+    name: str = "policy",
+    lanes: int = 256,
+    params=None,
+    max_rounds: int = 100,
+    progress: Callable | None = None,
+) -> EvalResult:
     """Run rounds of ``lanes`` x ``max_trial_time`` steps until ``episodes`` episodes ended.
 
     Every lane starts fresh each round. To avoid a length bias (taking the first N episodes to
@@ -126,9 +136,13 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
     n = int(len(oc))
     goals = int(counts[GOAL])
     return EvalResult(
-        scenario=env.name, policy=name, episodes=n,
+        scenario=env.name,
+        policy=name,
+        episodes=n,
         outcomes={OUTCOME_NAMES[i]: int(counts[i]) for i in range(1, NUM_OUTCOMES)},
-        goal_rate=goals / max(n, 1), ci95=wilson_interval(goals, n), mean_length=float(ln.mean()) if n else float("nan"),
+        goal_rate=goals / max(n, 1),
+        ci95=wilson_interval(goals, n),
+        mean_length=float(ln.mean()) if n else float("nan"),
         kick_fault_rate=faults / max(agent_steps, 1),
     )
 
@@ -136,6 +150,8 @@ def evaluate(env: Env, policy: Callable, episodes: int, key, *, name: str = "pol
 def format_result(res: EvalResult) -> str:
     lo, hi = res.ci95
     parts = ", ".join(f"{k} {v}" for k, v in res.outcomes.items())
-    return (f"{res.scenario} {res.policy}: goal rate {res.goal_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}) over "
-            f"{res.episodes} episodes; {parts}; mean length {res.mean_length:.1f} cycles; "
-            f"kick faults {100 * res.kick_fault_rate:.2f}% of agent-steps")
+    return (
+        f"{res.scenario} {res.policy}: goal rate {res.goal_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}) over "
+        f"{res.episodes} episodes; {parts}; mean length {res.mean_length:.1f} cycles; "
+        f"kick faults {100 * res.kick_fault_rate:.2f}% of agent-steps"
+    )

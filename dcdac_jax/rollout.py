@@ -96,11 +96,19 @@ def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, nu
         env_state, obs = carry
         k_act, k_env = jax.random.split(k)
         actions, extras = policy(k_act, env_state, obs)
-        nobs, nstate, reward, term, trunc, info = vstep(jax.random.split(k_env, lanes), env_state, actions,
-                                                        env_params)
-        tr = Transition(obs=obs, action=actions, reward=reward, terminated=term, truncated=trunc,
-                        outcome=info["outcome"], episode_length=info["episode_length"],
-                        kick_fault=info["kick_fault"], final_obs=info["final_obs"], **extras)
+        nobs, nstate, reward, term, trunc, info = vstep(jax.random.split(k_env, lanes), env_state, actions, env_params)
+        tr = Transition(
+            obs=obs,
+            action=actions,
+            reward=reward,
+            terminated=term,
+            truncated=trunc,
+            outcome=info["outcome"],
+            episode_length=info["episode_length"],
+            kick_fault=info["kick_fault"],
+            final_obs=info["final_obs"],
+            **extras,
+        )
         return (nstate, nobs), tr
 
     return jax.lax.scan(body, (env_state, obs), jax.random.split(key, num_steps))

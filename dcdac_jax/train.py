@@ -52,17 +52,27 @@ def config_from_args(args):
         config.validate()
         return config, out, True
     kw = {}
-    for arg, field in (("scenario", "scenario"), ("algo", "algo"), ("env_steps", "env_steps"), ("seed", "seed"),
-                       ("lanes", "num_lanes"), ("workers", "num_workers"), ("policy_lag", "policy_lag"),
-                       ("demo_mode", "demo_mode")):
+    for arg, field in (
+        ("scenario", "scenario"),
+        ("algo", "algo"),
+        ("env_steps", "env_steps"),
+        ("seed", "seed"),
+        ("lanes", "num_lanes"),
+        ("workers", "num_workers"),
+        ("policy_lag", "policy_lag"),
+        ("demo_mode", "demo_mode"),
+    ):
         v = getattr(args, arg, None)
         if v is not None:
             kw[field] = v
     config = TrainConfig(**kw)
     if args.beta is not None or args.beta0 is not None:
         beta = config.beta
-        beta = dataclasses.replace(beta, **({"schedule": args.beta} if args.beta else {}),
-                                   **({"beta0": args.beta0} if args.beta0 is not None else {}))
+        beta = dataclasses.replace(
+            beta,
+            **({"schedule": args.beta} if args.beta else {}),
+            **({"beta0": args.beta0} if args.beta0 is not None else {}),
+        )
         config = dataclasses.replace(config, beta=beta)
     config = apply_overrides(config, getattr(args, "set", None) or [])
     config.validate()
@@ -87,8 +97,10 @@ def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
 
             log(f"collecting {DEMO_EPISODES} demonstration episodes of {config.scenario} -> {demo_path}")
             _, st = collect_to_file(env, DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
-            log(f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
-                f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)")
+            log(
+                f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
+                f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
+            )
     ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
     return make_demo_buffer(ds.transitions, config.gamma)
 
@@ -185,7 +197,8 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     ax2.set_ylabel("beta")
     ax2.set_ylim(0, max(0.2, float(np.nanmax(b)) * 1.2 if len(b) else 1))
     top = ax.secondary_xaxis(
-        "top", functions=(lambda s: np.asarray(s) / STEPS_PER_ITERATION, lambda i: np.asarray(i) * STEPS_PER_ITERATION))
+        "top", functions=(lambda s: np.asarray(s) / STEPS_PER_ITERATION, lambda i: np.asarray(i) * STEPS_PER_ITERATION)
+    )
     top.set_xlabel("iterations (3,000 env steps)")
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
@@ -198,8 +211,17 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     os.replace(tmp, png_path)
 
 
-def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_path=None, progress: bool = True,
-                 checkpoint_every: int = 1, log=None, devices: int | None = None):
+def run_training(
+    config: TrainConfig,
+    out_dir,
+    *,
+    resume: bool = False,
+    demo_path=None,
+    progress: bool = True,
+    checkpoint_every: int = 1,
+    log=None,
+    devices: int | None = None,
+):
     """Train to ``config.env_steps``; returns (final TrainState, list of metric rows).
 
     ``devices``: shard lanes over this many devices (all of them, across every process after
@@ -228,8 +250,10 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
     demos = prepare_demos(config, out_dir, demo_path, log) if config.uses_demo else None
     learner = make_train(config, demos)
     if mesh is not None:
-        log(f"data parallel over {n_dev} devices ({jax.process_count()} process(es)): "
-            f"{config.num_lanes // n_dev} lanes per device")
+        log(
+            f"data parallel over {n_dev} devices ({jax.process_count()} process(es)): "
+            f"{config.num_lanes // n_dev} lanes per device"
+        )
         state = init_on_mesh(learner, jax.random.key(config.seed), mesh)
     else:
         state = learner.init(jax.random.key(config.seed))
@@ -276,7 +300,8 @@ def run_training(config: TrainConfig, out_dir, *, resume: bool = False, demo_pat
             g = row.get("goal_rate", float("nan"))
             sys.stderr.write(
                 f"\r[{'#' * int(30 * frac):<30s}] {env_steps:>11,d}/{config.env_steps:,} steps  "
-                f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  ")
+                f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  "
+            )
             sys.stderr.flush()
     if progress:
         sys.stderr.write("\n")

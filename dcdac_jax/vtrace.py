@@ -43,9 +43,7 @@ def _check_shapes(log_rhos, discounts, rewards, values, bootstrap_value) -> None
             f"got shape {values.shape} (rank {values.ndim})."
         )
     if values.shape[0] < 1:
-        raise ValueError(
-            f"vtrace: the time axis must be non-empty; `values` has shape {values.shape}."
-        )
+        raise ValueError(f"vtrace: the time axis must be non-empty; `values` has shape {values.shape}.")
     for name, arr in (
         ("log_rhos", log_rhos),
         ("discounts", discounts),

@@ -48,10 +48,18 @@ def measure(learner, num_seeds: int, chunks: int) -> dict:
     jax.block_until_ready((state, m))
     run = time.perf_counter() - t0
     steps = max(1, num_seeds) * chunks * cfg.steps_per_update * cfg.updates_per_chunk
-    return dict(scenario=cfg.scenario, algo=cfg.algo, seeds=max(1, num_seeds), vmapped=num_seeds > 0,
-                lanes_per_seed=cfg.num_lanes,
-                first_chunk_incl_compile_s=round(first, 2), run_s=round(run, 3), env_steps=steps,
-                env_steps_per_s=round(steps / run), device=jax.devices()[0].platform)
+    return dict(
+        scenario=cfg.scenario,
+        algo=cfg.algo,
+        seeds=max(1, num_seeds),
+        vmapped=num_seeds > 0,
+        lanes_per_seed=cfg.num_lanes,
+        first_chunk_incl_compile_s=round(first, 2),
+        run_s=round(run, 3),
+        env_steps=steps,
+        env_steps_per_s=round(steps / run),
+        device=jax.devices()[0].platform,
+    )
 
 
 def main(argv=None):
@@ -74,9 +82,12 @@ def main(argv=None):
         row = measure(learner, s, args.chunks)
         rows.append(row)
         what = f"seeds={s} vmapped" if s else "1 seed, plain update_chunk"
-        print(f"{args.scenario} {args.algo} {what}: {row['env_steps_per_s']:>8,d} env-steps/s in all "
-              f"({row['env_steps_per_s'] / row['seeds']:,.0f} per seed; first chunk incl. compile "
-              f"{row['first_chunk_incl_compile_s']:.1f} s)", flush=True)
+        print(
+            f"{args.scenario} {args.algo} {what}: {row['env_steps_per_s']:>8,d} env-steps/s in all "
+            f"({row['env_steps_per_s'] / row['seeds']:,.0f} per seed; first chunk incl. compile "
+            f"{row['first_chunk_incl_compile_s']:.1f} s)",
+            flush=True,
+        )
     base = rows[0]["env_steps_per_s"]  # seeds one after another with the plain chunk
     for r in rows:
         r["speedup_vs_sequential"] = round(r["env_steps_per_s"] / base, 3)

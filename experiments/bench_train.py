@@ -97,15 +97,26 @@ def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
     flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
     peak = matmul_peak_gflops()
     cpu = jax.devices()[0].platform == "cpu"
-    return dict(scenario=scenario, algo=algo, devices=devices, lanes=cfg.num_lanes, rollout_len=cfg.rollout_len,
-                hidden=list(cfg.hidden), first_chunk_incl_compile_s=round(first, 2), run_s=round(run, 3),
-                env_steps=steps, env_steps_per_s=round(sps), net_flops_per_env_step=round(flops),
-                net_gflops_per_s=round(flops * sps / 1e9, 3), matmul_peak_gflops_per_device=round(peak, 1),
-                # host devices share the CPU's cores (and the matmul below already uses all of them):
-                # the peak is the machine's; accelerators each have their own
-                net_fraction_of_peak=round(flops * sps / 1e9 / (peak * (1 if cpu else devices)), 4),
-                xla_flops_per_env_step=round(xla_flops / (steps / chunks)) if xla_flops == xla_flops else None,
-                device=str(jax.devices()[0].platform))
+    return dict(
+        scenario=scenario,
+        algo=algo,
+        devices=devices,
+        lanes=cfg.num_lanes,
+        rollout_len=cfg.rollout_len,
+        hidden=list(cfg.hidden),
+        first_chunk_incl_compile_s=round(first, 2),
+        run_s=round(run, 3),
+        env_steps=steps,
+        env_steps_per_s=round(sps),
+        net_flops_per_env_step=round(flops),
+        net_gflops_per_s=round(flops * sps / 1e9, 3),
+        matmul_peak_gflops_per_device=round(peak, 1),
+        # host devices share the CPU's cores (and the matmul below already uses all of them):
+        # the peak is the machine's; accelerators each have their own
+        net_fraction_of_peak=round(flops * sps / 1e9 / (peak * (1 if cpu else devices)), 4),
+        xla_flops_per_env_step=round(xla_flops / (steps / chunks)) if xla_flops == xla_flops else None,
+        device=str(jax.devices()[0].platform),
+    )
 
 
 def main(argv=None):
@@ -124,18 +135,25 @@ def main(argv=None):
     for scenario in args.scenarios:
         for n in args.devices:
             env = with_host_devices(dict(os.environ), n)
-            r = subprocess.run([sys.executable, __file__, "--worker", scenario, args.algo, str(n), "--chunks",
-                                str(args.chunks)], capture_output=True, text=True, env=env)
+            r = subprocess.run(
+                [sys.executable, __file__, "--worker", scenario, args.algo, str(n), "--chunks", str(args.chunks)],
+                capture_output=True,
+                text=True,
+                env=env,
+            )
             if r.returncode != 0:
                 print(r.stderr[-2000:], file=sys.stderr)
                 continue
             row = json.loads(r.stdout.split("RESULT", 1)[1])
             rows.append(row)
-            print(f"{scenario} {args.algo} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
-                  f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
-                  f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
-                  f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
-                  f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})", flush=True)
+            print(
+                f"{scenario} {args.algo} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
+                f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
+                f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
+                f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
+                f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})",
+                flush=True,
+            )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(dict(cpu=cpu_model(), cpu_count=os.cpu_count(), results=rows), indent=2))
     print(f"wrote {args.out}")

@@ -56,23 +56,38 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
 # DCDAC with the paper's settings where our defaults depart from them (lr 6e-4, A = G - V on the
 # demonstrations, plateau patience 10 chunks); ``dcdac-fixed`` keeps beta = 0.1 for good.
-PAPER_HYPERPARAMETERS = dict(algo="dcdac", lr=6e-4, demo_advantage="return_minus_value",
-                             beta=BetaConfig(schedule="plateau", beta0=0.1, patience=10))
+PAPER_HYPERPARAMETERS = dict(
+    algo="dcdac",
+    lr=6e-4,
+    demo_advantage="return_minus_value",
+    beta=BetaConfig(schedule="plateau", beta0=0.1, patience=10),
+)
 
 
 def methods(exp: str) -> dict[str, dict]:
     """method name -> TrainConfig overrides."""
     if exp in ("fig5", "fig6"):
-        return {"dcdac": dict(algo="dcdac"), "impala": dict(algo="impala"), "bc": dict(algo="bc"),
-                "ippo": dict(algo="ippo"), "dcdac-paper": PAPER_HYPERPARAMETERS,
-                "dcdac-fixed": dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=0.1))}
+        return {
+            "dcdac": dict(algo="dcdac"),
+            "impala": dict(algo="impala"),
+            "bc": dict(algo="bc"),
+            "ippo": dict(algo="ippo"),
+            "dcdac-paper": PAPER_HYPERPARAMETERS,
+            "dcdac-fixed": dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=0.1)),
+        }
     fixed = lambda b: dict(algo="dcdac", beta=BetaConfig(schedule="fixed", beta0=b))  # noqa: E731
     return {
-        "beta=0": dict(algo="impala"), "beta=0.1": fixed(0.1), "beta=0.2": fixed(0.2), "beta=0.5": fixed(0.5),
-        "adaptive (plateau)": dict(algo="dcdac", beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)),
+        "beta=0": dict(algo="impala"),
+        "beta=0.1": fixed(0.1),
+        "beta=0.2": fixed(0.2),
+        "beta=0.5": fixed(0.5),
+        "adaptive (plateau)": dict(
+            algo="dcdac", beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)
+        ),
         "smooth": dict(algo="dcdac", beta=BetaConfig(schedule="smooth", beta0=0.1, patience=DEFAULT_PATIENCE)),
-        "plateau, sample": dict(algo="dcdac", demo_mode="sample",
-                                beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)),
+        "plateau, sample": dict(
+            algo="dcdac", demo_mode="sample", beta=BetaConfig(schedule="plateau", beta0=0.1, patience=DEFAULT_PATIENCE)
+        ),
     }
 
 
@@ -96,7 +111,9 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     results = {}
     demo_eval = out / "demonstrator.json"
     if not demo_eval.exists():
-        res = evaluate(env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted")
+        res = evaluate(
+            env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted"
+        )
         demo_eval.write_text(json.dumps(res.as_row(), indent=2))
     results["demonstrator"] = json.loads(demo_eval.read_text())
     # seed-major: every method's seed 0 first, so a partial sweep still compares all methods
@@ -109,15 +126,22 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
             done_marker = run_dir / "eval.json"
             if not done_marker.exists():
                 if (run_dir / "config.json").exists() and (diff := config_diff(run_dir, cfg)):
-                    raise SystemExit(f"{run_dir} was started with another configuration ({diff}); "
-                                     "remove it or pass another --out")
+                    raise SystemExit(
+                        f"{run_dir} was started with another configuration ({diff}); remove it or pass another --out"
+                    )
                 t0 = time.perf_counter()
                 log(f"[{exp}] {name} seed {seed}: {cfg.env_steps:,} env steps -> {run_dir}")
-                run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
-                             demo_path=demos if cfg.uses_demo else None, progress=sys.stderr.isatty())
+                run_training(
+                    cfg,
+                    run_dir,
+                    resume=(run_dir / "config.json").exists(),
+                    demo_path=demos if cfg.uses_demo else None,
+                    progress=sys.stderr.isatty(),
+                )
                 wall = time.perf_counter() - t0
-                res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed),
-                               name=f"{name} s{seed}")
+                res = evaluate(
+                    env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed), name=f"{name} s{seed}"
+                )
                 row = res.as_row()
                 row["train_wall_s"] = wall
                 done_marker.write_text(json.dumps(row, indent=2))
@@ -134,8 +158,9 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                 continue
             found.append((int(m.group(1)), run_dir))
         for seed, run_dir in sorted(found):
-            results.setdefault(name, []).append(json.loads((run_dir / "eval.json").read_text())
-                                                | {"run_dir": str(run_dir), "seed": seed})
+            results.setdefault(name, []).append(
+                json.loads((run_dir / "eval.json").read_text()) | {"run_dir": str(run_dir), "seed": seed}
+            )
     return results
 
 
@@ -143,8 +168,9 @@ def run_config(exp: str, name: str, seed: int, iterations: int) -> TrainConfig:
     """The TrainConfig of one run: the method's overrides on the experiment's scenario, the
     budget rounded up to whole chunks (at least ``iterations`` x 3,000 env steps)."""
     env_steps = iterations * STEPS_PER_ITERATION
-    cfg = dataclasses.replace(TrainConfig(scenario=PAPER[exp]["scenario"], seed=seed, env_steps=env_steps),
-                              **methods(exp)[name])
+    cfg = dataclasses.replace(
+        TrainConfig(scenario=PAPER[exp]["scenario"], seed=seed, env_steps=env_steps), **methods(exp)[name]
+    )
     chunk = cfg.steps_per_update * cfg.updates_per_chunk
     return dataclasses.replace(cfg, env_steps=-(-env_steps // chunk) * chunk).validate()
 
@@ -152,8 +178,11 @@ def run_config(exp: str, name: str, seed: int, iterations: int) -> TrainConfig:
 def config_diff(run_dir: Path, expected: TrainConfig) -> str:
     """Fields in which ``run_dir/config.json`` differs from ``expected`` ("" when none)."""
     saved = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
-    return ", ".join(f"{f.name}={getattr(saved, f.name)!r}, expected {getattr(expected, f.name)!r}"
-                     for f in dataclasses.fields(TrainConfig) if getattr(saved, f.name) != getattr(expected, f.name))
+    return ", ".join(
+        f"{f.name}={getattr(saved, f.name)!r}, expected {getattr(expected, f.name)!r}"
+        for f in dataclasses.fields(TrainConfig)
+        if getattr(saved, f.name) != getattr(expected, f.name)
+    )
 
 
 SMOOTH_CHUNKS = 5  # the plotted curves: trailing mean over this many chunks (40,960 env steps each)
@@ -163,7 +192,7 @@ def smooth(x: np.ndarray, k: int) -> np.ndarray:
     """Trailing mean over the last ``k`` entries (fewer at the start); NaNs are skipped."""
     out = np.empty_like(x, dtype=float)
     for i in range(len(x)):
-        w = x[max(0, i - k + 1): i + 1]
+        w = x[max(0, i - k + 1) : i + 1]
         out[i] = np.nanmean(w) if np.any(~np.isnan(w)) else np.nan
     return out
 
@@ -224,16 +253,19 @@ def write_outputs(exp, out: Path, results, iterations, quick: bool = False):
         G = np.stack([smooth(c[1][:n], SMOOTH_CHUNKS) for c in curves])
         mean = np.nanmean(G, axis=0)
         seed_counts.add(len(curves))
-        line, = ax.plot(it, mean, label=f"{name} ({len(curves)} seeds)" if len(curves) > 1 else name)
+        (line,) = ax.plot(it, mean, label=f"{name} ({len(curves)} seeds)" if len(curves) > 1 else name)
         if len(curves) > 1:
             ax.fill_between(it, np.nanmin(G, axis=0), np.nanmax(G, axis=0), color=line.get_color(), alpha=0.2)
         top = max(top, float(np.nanmax(G)))
         ev = np.array([r["goal_rate"] for r in results[name]])
         tr = np.array([c[2] for c in curves])
-        per_seed = ", ".join(f"{r['goal_rate']:.3f}" + (f" ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" if "ci95_low" in r else "")
-                             for r in results[name])
-        table.append((name, len(ev), mean_std(tr), mean_std(ev),
-                      int(np.mean([r["episodes"] for r in results[name]])), per_seed))
+        per_seed = ", ".join(
+            f"{r['goal_rate']:.3f}" + (f" ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" if "ci95_low" in r else "")
+            for r in results[name]
+        )
+        table.append(
+            (name, len(ev), mean_std(tr), mean_std(ev), int(np.mean([r["episodes"] for r in results[name]])), per_seed)
+        )
     demo = results["demonstrator"]
     ax.axhline(demo["goal_rate"], color="k", ls="--", label=f"demonstrator ({demo['goal_rate']:.2f})")
     ax.set_xlabel("iterations (3,000 env steps)")
@@ -251,24 +283,34 @@ def write_outputs(exp, out: Path, results, iterations, quick: bool = False):
     plt.close(fig)
     first_run = next(Path(r["run_dir"]) for k, v in results.items() if k != "demonstrator" for r in v)
     steps_run = json.loads((first_run / "config.json").read_text())["env_steps"]  # whole chunks
-    lines = [f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
-             f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
-             "", f"Reproduce: `python experiments/paper.py {exp}{' --quick' if quick else ''}` "
-             "(trains whatever is missing, then rewrites this table, the figure and metrics.csv; "
-             "`--only METHOD ... --seeds N` for a subset, `--report-only` to train nothing).",
-             "", "Mean +- sample std (ddof 1) over seeds; training goal rate: the last 10% of chunks; "
-             "evaluated: the final policy (actions sampled from it) over fresh episodes.",
-             "", "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed "
-             "| evaluated, per seed (95% CI) |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = [
+        f"# {exp}: {PAPER[exp]['scenario']}, {iterations} iterations requested, "
+        f"{steps_run:,} env steps run per seed ({steps_run / STEPS_PER_ITERATION:.0f} iterations, whole chunks)",
+        "",
+        f"Reproduce: `python experiments/paper.py {exp}{' --quick' if quick else ''}` "
+        "(trains whatever is missing, then rewrites this table, the figure and metrics.csv; "
+        "`--only METHOD ... --seeds N` for a subset, `--report-only` to train nothing).",
+        "",
+        "Mean +- sample std (ddof 1) over seeds; training goal rate: the last 10% of chunks; "
+        "evaluated: the final policy (actions sampled from it) over fresh episodes.",
+        "",
+        "| method | seeds | training goal rate (last 10%) | evaluated goal rate | eval episodes/seed "
+        "| evaluated, per seed (95% CI) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for name, n, train_rate, eval_rate, ne, per_seed in table:
         lines.append(f"| {name} | {n} | {train_rate} | {eval_rate} | {ne} | {per_seed} |")
     for name in [m for m in methods(exp) if m not in results]:
         lines.append(f"| {name} | 0 | not run | not run | - | - |")
     lo, hi = demo["ci95_low"], demo["ci95_high"]
-    lines.append(f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} | - |")
+    lines.append(
+        f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} | - |"
+    )
     if "demonstrator" in PAPER[exp]:
-        lines += ["", f"Paper (Table 2): demonstrator {PAPER[exp]['demonstrator']:.3f}, DCDAC {PAPER[exp]['dcdac']:.3f}."]
+        lines += [
+            "",
+            f"Paper (Table 2): demonstrator {PAPER[exp]['demonstrator']:.3f}, DCDAC {PAPER[exp]['dcdac']:.3f}.",
+        ]
     (out / "results.md").write_text("\n".join(lines) + "\n")
     (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
     print("\n".join(lines))
@@ -277,25 +319,33 @@ def write_outputs(exp, out: Path, results, iterations, quick: bool = False):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("exp", choices=["fig5", "fig6", "fig7", "table2"])
-    ap.add_argument("--quick", action="store_true", help=f"{QUICK_ITERATIONS['fig5']} iterations, 2 seeds, 300 eval episodes")
+    ap.add_argument(
+        "--quick", action="store_true", help=f"{QUICK_ITERATIONS['fig5']} iterations, 2 seeds, 300 eval episodes"
+    )
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--eval-episodes", type=int, default=None)
     ap.add_argument("--only", nargs="*", default=None, help="run only these methods")
     ap.add_argument("--out", default=None)
-    ap.add_argument("--report-only", action="store_true", help="write the outputs from the finished runs; train nothing")
+    ap.add_argument(
+        "--report-only", action="store_true", help="write the outputs from the finished runs; train nothing"
+    )
     args = ap.parse_args(argv)
     if args.exp == "table2":
-        lines = ["| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
-                 "| --- | --- | --- | --- | --- | --- |"]
+        lines = [
+            "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
         for exp in ("fig5", "fig6"):
             for suffix in ("", "-quick"):
                 p = Path("experiments/results") / f"{exp}{suffix}" / "results.json"
                 if p.exists():
                     r = json.loads(p.read_text())
                     d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
-                    lines.append(f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
-                                 f"{mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |")
+                    lines.append(
+                        f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
+                        f"{mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |"
+                    )
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         return

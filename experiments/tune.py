@@ -48,20 +48,29 @@ def main(argv=None):
         root.mkdir(parents=True, exist_ok=True)
         collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
     t0 = time.perf_counter()
-    _, rows = run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(),
-                           demo_path=demos if cfg.uses_demo else None, progress=sys.stderr.isatty())
+    _, rows = run_training(
+        cfg,
+        run_dir,
+        resume=(run_dir / "config.json").exists(),
+        demo_path=demos if cfg.uses_demo else None,
+        progress=sys.stderr.isatty(),
+    )
     wall = time.perf_counter() - t0
     res = evaluate(env, load_policy(run_dir, env), args.eval_episodes, jax.random.key(1000 + cfg.seed), name=args.name)
     row = res.as_row() | {"train_wall_s": wall, "overrides": args.set}
     (run_dir / "eval.json").write_text(json.dumps(row, indent=2))
     train_final = final_goal_rate(rows)
-    line = (f"| {args.name} | `{' '.join(args.set) or '(defaults)'}` | {res.goal_rate:.3f} "
-            f"({res.ci95[0]:.3f}-{res.ci95[1]:.3f}) | {train_final:.3f} | {wall:.0f} s |\n")
+    line = (
+        f"| {args.name} | `{' '.join(args.set) or '(defaults)'}` | {res.goal_rate:.3f} "
+        f"({res.ci95[0]:.3f}-{res.ci95[1]:.3f}) | {train_final:.3f} | {wall:.0f} s |\n"
+    )
     summary = root / "summary.md"
     if not summary.exists():
-        summary.write_text(f"# {args.scenario} variants ({args.env_steps:,} env steps, eval {args.eval_episodes} episodes)\n\n"
-                           "| variant | overrides | eval goal rate (95 % CI) | training goal rate, last 10 % | wall |\n"
-                           "|---|---|---|---|---|\n")
+        summary.write_text(
+            f"# {args.scenario} variants ({args.env_steps:,} env steps, eval {args.eval_episodes} episodes)\n\n"
+            "| variant | overrides | eval goal rate (95 % CI) | training goal rate, last 10 % | wall |\n"
+            "|---|---|---|---|---|\n"
+        )
     with summary.open("a") as f:
         f.write(line)
     print(line, end="")

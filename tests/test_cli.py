@@ -27,11 +27,14 @@ def test_eval_prints_rate(capsys):
     assert "goal rate" in out and "20 episodes" in out
 
 
-@pytest.mark.parametrize("argv, msg", [
-    (["eval", "--scenario", "3x3", "--episodes", "5"], "unknown scenario"),
-    (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
-    (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "episodes must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "argv, msg",
+    [
+        (["eval", "--scenario", "3x3", "--episodes", "5"], "unknown scenario"),
+        (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
+        (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "episodes must be >= 1"),
+    ],
+)
 def test_bad_input_gives_message(argv, msg, capsys):
     with pytest.raises(SystemExit) as e:
         main(argv)
@@ -58,9 +61,23 @@ def test_train_set_overrides_reach_the_config():
     from dcdac_jax.cli import build_parser
     from dcdac_jax.train import config_from_args
 
-    args = build_parser().parse_args(["train", "--scenario", "1v0", "--set", "c_e=0.03", "--set", "hidden=[64, 32]",
-                                      "--set", "beta.patience=7", "--set", "demo_advantage=return_minus_value",
-                                      "--set", "env_overrides.ball_decay=0.9"])
+    args = build_parser().parse_args(
+        [
+            "train",
+            "--scenario",
+            "1v0",
+            "--set",
+            "c_e=0.03",
+            "--set",
+            "hidden=[64, 32]",
+            "--set",
+            "beta.patience=7",
+            "--set",
+            "demo_advantage=return_minus_value",
+            "--set",
+            "env_overrides.ball_decay=0.9",
+        ]
+    )
     config, _, resume = config_from_args(args)
     assert not resume
     assert config.c_e == 0.03 and config.hidden == (64, 32) and config.beta.patience == 7
@@ -68,13 +85,16 @@ def test_train_set_overrides_reach_the_config():
     assert config.demo_advantage == "return_minus_value" and config.env_overrides == {"ball_decay": 0.9}
 
 
-@pytest.mark.parametrize("pair, msg", [
-    ("c_e", "expected KEY=VALUE"),
-    ("no_such_field=1", "has no field 'no_such_field'"),
-    ("c_e.x=1", "has no sub-fields"),
-    ("beta.nope=1", "unknown beta key"),
-    ("beta.beta0=1.5", "beta0 must be in [0, 1]"),
-])
+@pytest.mark.parametrize(
+    "pair, msg",
+    [
+        ("c_e", "expected KEY=VALUE"),
+        ("no_such_field=1", "has no field 'no_such_field'"),
+        ("c_e.x=1", "has no sub-fields"),
+        ("beta.nope=1", "unknown beta key"),
+        ("beta.beta0=1.5", "beta0 must be in [0, 1]"),
+    ],
+)
 def test_train_bad_set_gives_message(pair, msg):
     with pytest.raises(SystemExit) as e:
         main(["train", "--scenario", "1v0", "--set", pair, "--out", "unused-run-dir"])

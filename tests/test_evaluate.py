@@ -24,8 +24,12 @@ def test_idle_attacker_times_out_every_episode():
     env = make_env("1v0", max_trial_time=5)
     idle = lambda key, state, obs: jnp.full((1,), SHOOT, jnp.int32)  # noqa: E731
     res = evaluate(env, idle, 20, jax.random.key(0), name="idle", lanes=8)
-    assert res.episodes == 20 and res.outcomes == {"GOAL": 0, "CAPTURED_BY_DEFENSE": 0, "OUT_OF_BOUNDS": 0,
-                                                    "OUT_OF_TIME": 20}
+    assert res.episodes == 20 and res.outcomes == {
+        "GOAL": 0,
+        "CAPTURED_BY_DEFENSE": 0,
+        "OUT_OF_BOUNDS": 0,
+        "OUT_OF_TIME": 20,
+    }
     assert res.goal_rate == 0.0 and res.mean_length == 5.0 and res.kick_fault_rate == 1.0
     z2 = 1.96**2
     assert res.ci95[0] == pytest.approx(0.0, abs=1e-12) and res.ci95[1] == pytest.approx(z2 / (20 + z2))  # p = 0

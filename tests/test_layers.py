@@ -9,8 +9,17 @@ import dcdac_jax
 
 ROOT = Path(dcdac_jax.__file__).parent
 # layer of each module or package (by its first dotted part below dcdac_jax)
-LAYERS = {"soccer": 0, "vtrace": 0, "rollout": 1, "demo": 2, "learn": 3, "evaluate": 4, "train": 4, "bench": 4,
-          "cli": 5}
+LAYERS = {
+    "soccer": 0,
+    "vtrace": 0,
+    "rollout": 1,
+    "demo": 2,
+    "learn": 3,
+    "evaluate": 4,
+    "train": 4,
+    "bench": 4,
+    "cli": 5,
+}
 
 
 def _layer(parts: list[str]) -> int:
@@ -39,8 +48,11 @@ def test_every_module_has_a_layer():
 
 
 def test_imports_go_downwards_only():
-    bad = [f"{'/'.join(src)}.py:{line} imports dcdac_jax.{'.'.join(dst)}"
-           for src, dst, line in _imports() if _layer(dst) > _layer(list(src))]
+    bad = [
+        f"{'/'.join(src)}.py:{line} imports dcdac_jax.{'.'.join(dst)}"
+        for src, dst, line in _imports()
+        if _layer(dst) > _layer(list(src))
+    ]
     assert not bad, bad
 
 

@@ -36,20 +36,26 @@ def _fake_run(out, name, seed, goal_rates, eval_rate, extra_field=None, dirname=
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()
         for i, g in enumerate(goal_rates):
-            w.writerow({"env_steps": 40960 * (i + 1), "iteration": 40960 * (i + 1) / 3000, "goal_rate": g}
-                       | ({extra_field: 1.0} if extra_field else {}))
+            w.writerow(
+                {"env_steps": 40960 * (i + 1), "iteration": 40960 * (i + 1) / 3000, "goal_rate": g}
+                | ({extra_field: 1.0} if extra_field else {})
+            )
     cfg = dataclasses.replace(paper.run_config("fig5", name, seed, 2000), **config_changes)
     (d / "config.json").write_text(json.dumps(cfg.to_dict()))
-    (d / "eval.json").write_text(json.dumps({"goal_rate": eval_rate, "episodes": 2000,
-                                             "ci95_low": eval_rate - 0.02, "ci95_high": eval_rate + 0.02}))
+    (d / "eval.json").write_text(
+        json.dumps(
+            {"goal_rate": eval_rate, "episodes": 2000, "ci95_low": eval_rate - 0.02, "ci95_high": eval_rate + 0.02}
+        )
+    )
     return d
 
 
 def test_report_gathers_every_finished_run(tmp_path):
     out = tmp_path / "fig5"
     out.mkdir()
-    (out / "demonstrator.json").write_text(json.dumps(
-        {"goal_rate": 0.5, "ci95_low": 0.48, "ci95_high": 0.52, "episodes": 2000}))
+    (out / "demonstrator.json").write_text(
+        json.dumps({"goal_rate": 0.5, "ci95_low": 0.48, "ci95_high": 0.52, "episodes": 2000})
+    )
     _fake_run(out, "dcdac", 0, [0.1] * 10, 0.55)
     _fake_run(out, "dcdac", 10, [0.2] * 10, 0.58)  # seed 10 sorts after 2 by number, not as text
     _fake_run(out, "dcdac", 2, [0.3] * 10, 0.61)
@@ -67,8 +73,10 @@ def test_report_gathers_every_finished_run(tmp_path):
     paper.write_outputs("fig5", out, results, 2000)
     md = (out / "results.md").read_text()
     ev = np.array([0.55, 0.61, 0.58])
-    assert (f"| dcdac | 3 | 0.200 +- 0.100 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 2000 | "
-            "0.550 (0.530-0.570), 0.610 (0.590-0.630), 0.580 (0.560-0.600) |") in md  # seed order 0, 2, 10
+    assert (
+        f"| dcdac | 3 | 0.200 +- 0.100 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 2000 | "
+        "0.550 (0.530-0.570), 0.610 (0.590-0.630), 0.580 (0.560-0.600) |"
+    ) in md  # seed order 0, 2, 10
     # last 10% of 10 chunks = the last chunk
     assert "| dcdac-paper | 1 | 1.000 | 0.250 | 2000 | 0.250 (0.230-0.270) |" in md  # one seed: no spread
     for name in ("impala", "bc", "ippo", "dcdac-fixed"):
@@ -87,8 +95,9 @@ def test_report_gathers_every_finished_run(tmp_path):
 def test_report_without_finished_runs_says_so(tmp_path):
     out = tmp_path / "fig7"
     out.mkdir()
-    (out / "demonstrator.json").write_text(json.dumps(
-        {"goal_rate": 0.1, "ci95_low": 0.09, "ci95_high": 0.12, "episodes": 2000}))
+    (out / "demonstrator.json").write_text(
+        json.dumps({"goal_rate": 0.1, "ci95_low": 0.09, "ci95_high": 0.12, "episodes": 2000})
+    )
     results = paper.run_all("fig7", out, range(1), 2000, 10, report_only=True, log=lambda *a: None)
     with pytest.raises(SystemExit, match="no finished runs"):
         paper.write_outputs("fig7", out, results, 2000)

@@ -20,7 +20,8 @@ def test_rollout_equals_a_python_loop_of_env_step():
     policy = lane_policy(random_policy(ENV.num_agents), LANES)
     obs0, st0 = reset_lanes(ENV, jax.random.key(0), LANES)
     (st_end, obs_end), tr = jax.jit(lambda s, o, k: rollout(ENV, policy, params, s, o, k, STEPS))(
-        st0, obs0, jax.random.key(1))
+        st0, obs0, jax.random.key(1)
+    )
     chex.assert_shape(tr.obs, (STEPS, LANES, 1, ENV.obs_dim))
     chex.assert_shape((tr.action, tr.reward, tr.kick_fault), (STEPS, LANES, 1))
     chex.assert_shape((tr.terminated, tr.truncated, tr.outcome, tr.episode_length), (STEPS, LANES))
@@ -32,8 +33,10 @@ def test_rollout_equals_a_python_loop_of_env_step():
     for t, k in enumerate(jax.random.split(jax.random.key(1), STEPS)):  # the documented key schedule
         k_act, k_env = jax.random.split(k)
         act = jnp.stack([pol(kk, None, None) for kk in jax.random.split(k_act, LANES)]).astype(jnp.int32)
-        outs = [step(kk, jax.tree.map(lambda x: x[lane], st), act[lane]) for lane, kk in
-                enumerate(jax.random.split(k_env, LANES))]
+        outs = [
+            step(kk, jax.tree.map(lambda x: x[lane], st), act[lane])
+            for lane, kk in enumerate(jax.random.split(k_env, LANES))
+        ]
         np.testing.assert_allclose(tr.obs[t], obs, rtol=1e-5, atol=1e-6)  # vmapped vs one lane: last-bit rounding
         np.testing.assert_array_equal(tr.action[t], act)
         for lane, (nobs, nst, r, te, tu, info) in enumerate(outs):

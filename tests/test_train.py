@@ -9,8 +9,17 @@ import pytest
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.train import run_training
 
-CFG = TrainConfig(scenario="1v1", algo="impala", env_steps=3 * 2 * 16 * 4, num_lanes=16, rollout_len=4,
-                  num_workers=2, policy_lag=2, hidden=(16,), updates_per_chunk=2)
+CFG = TrainConfig(
+    scenario="1v1",
+    algo="impala",
+    env_steps=3 * 2 * 16 * 4,
+    num_lanes=16,
+    rollout_len=4,
+    num_workers=2,
+    policy_lag=2,
+    hidden=(16,),
+    updates_per_chunk=2,
+)
 VOLATILE = {"sps", "wall_s"}  # timing columns
 
 

@@ -142,9 +142,7 @@ def test_hand_worked_T2():
     chex.assert_shape(out.vs, (2,))
     chex.assert_shape(out.pg_advantages, (2,))
     np.testing.assert_allclose(np.asarray(out.vs), [3.23, 2.4], rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(
-        np.asarray(out.pg_advantages), [2.66, 1.4], rtol=1e-6, atol=1e-6
-    )
+    np.testing.assert_allclose(np.asarray(out.pg_advantages), [2.66, 1.4], rtol=1e-6, atol=1e-6)
 
 
 # ---------------------------------------------------------------------------
@@ -163,15 +161,15 @@ def test_on_policy_equals_n_step_return():
             disc = disc * discounts[t]
         expected[s] = g + disc * bootstrap
 
-    out = vtrace(np.zeros_like(rewards), discounts, rewards, values, bootstrap,
-                 rho_bar=1.0, c_bar=1.0, pg_rho_bar=1.0)
+    out = vtrace(np.zeros_like(rewards), discounts, rewards, values, bootstrap, rho_bar=1.0, c_bar=1.0, pg_rho_bar=1.0)
     np.testing.assert_allclose(np.asarray(out.vs), expected, rtol=RTOL, atol=ATOL)
     # On-policy the pg advantage is the one-step TD of the n-step returns.
     exp_next = np.concatenate([expected[1:], bootstrap[None]], axis=0)
     np.testing.assert_allclose(
         np.asarray(out.pg_advantages),
         rewards + discounts * exp_next - values,
-        rtol=RTOL, atol=ATOL,
+        rtol=RTOL,
+        atol=ATOL,
     )
 
 
@@ -179,9 +177,7 @@ def test_on_policy_equals_n_step_return():
 # 4. A trace split at an episode end equals the two pieces run separately.
 # ---------------------------------------------------------------------------
 def test_split_at_episode_end():
-    log_rhos, discounts, rewards, values, bootstrap = _random_inputs(
-        4, T=7, batch=(3, 2), p_terminal=0.0
-    )
+    log_rhos, discounts, rewards, values, bootstrap = _random_inputs(4, T=7, batch=(3, 2), p_terminal=0.0)
     k = 3
     discounts = discounts.copy()
     discounts[k] = 0.0  # episode ends at step k in every batch element
@@ -190,30 +186,27 @@ def test_split_at_episode_end():
     full = vtrace(log_rhos, discounts, rewards, values, bootstrap, **kw)
 
     # Second piece: steps k+1 .. T-1 with the real bootstrap.
-    second = vtrace(log_rhos[k + 1:], discounts[k + 1:], rewards[k + 1:],
-                    values[k + 1:], bootstrap, **kw)
+    second = vtrace(log_rhos[k + 1 :], discounts[k + 1 :], rewards[k + 1 :], values[k + 1 :], bootstrap, **kw)
     # First piece: steps 0 .. k; d_k = 0 makes its bootstrap irrelevant, so try
     # two very different ones (including the true V_{k+1}).
     for first_boot in (values[k + 1], np.full(bootstrap.shape, 1e3)):
-        first = vtrace(log_rhos[:k + 1], discounts[:k + 1], rewards[:k + 1],
-                       values[:k + 1], first_boot, **kw)
+        first = vtrace(log_rhos[: k + 1], discounts[: k + 1], rewards[: k + 1], values[: k + 1], first_boot, **kw)
+        np.testing.assert_allclose(np.asarray(full.vs[: k + 1]), np.asarray(first.vs), rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(
-            np.asarray(full.vs[:k + 1]), np.asarray(first.vs), rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(
-            np.asarray(full.pg_advantages[:k + 1]), np.asarray(first.pg_advantages),
-            rtol=RTOL, atol=ATOL)
+            np.asarray(full.pg_advantages[: k + 1]), np.asarray(first.pg_advantages), rtol=RTOL, atol=ATOL
+        )
+    np.testing.assert_allclose(np.asarray(full.vs[k + 1 :]), np.asarray(second.vs), rtol=RTOL, atol=ATOL)
     np.testing.assert_allclose(
-        np.asarray(full.vs[k + 1:]), np.asarray(second.vs), rtol=RTOL, atol=ATOL)
-    np.testing.assert_allclose(
-        np.asarray(full.pg_advantages[k + 1:]), np.asarray(second.pg_advantages),
-        rtol=RTOL, atol=ATOL)
+        np.asarray(full.pg_advantages[k + 1 :]), np.asarray(second.pg_advantages), rtol=RTOL, atol=ATOL
+    )
 
     # Both pieces also agree with the float64 reference.
     np.testing.assert_allclose(
         np.asarray(full.vs),
-        _naive_vtrace_vs(log_rhos, discounts, rewards, values, bootstrap,
-                         rho_bar=0.8, c_bar=1.3),
-        rtol=RTOL, atol=ATOL)
+        _naive_vtrace_vs(log_rhos, discounts, rewards, values, bootstrap, rho_bar=0.8, c_bar=1.3),
+        rtol=RTOL,
+        atol=ATOL,
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -247,15 +240,11 @@ def test_jit_matches_eager():
     eager = vtrace(*inputs, **kw)
     jitted = jax.jit(lambda *a: vtrace(*a, **kw))(*inputs)
     np.testing.assert_allclose(np.asarray(jitted.vs), np.asarray(eager.vs), rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(
-        np.asarray(jitted.pg_advantages), np.asarray(eager.pg_advantages),
-        rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(jitted.pg_advantages), np.asarray(eager.pg_advantages), rtol=1e-6, atol=1e-6)
 
 
 def test_no_gradient_flows():
-    log_rhos, discounts, rewards, values, bootstrap = (
-        jnp.asarray(x, jnp.float32) for x in _random_inputs(8)
-    )
+    log_rhos, discounts, rewards, values, bootstrap = (jnp.asarray(x, jnp.float32) for x in _random_inputs(8))
 
     def loss(values, rewards, log_rhos, bootstrap):
         out = vtrace(log_rhos, discounts, rewards, values, bootstrap)
@@ -287,8 +276,7 @@ def test_no_gradient_flows():
 # ---------------------------------------------------------------------------
 def _ok(T=4, batch=(3,)):
     z = np.zeros((T, *batch), np.float32)
-    return dict(log_rhos=z, discounts=z + 0.9, rewards=z, values=z,
-                bootstrap_value=np.zeros(batch, np.float32))
+    return dict(log_rhos=z, discounts=z + 0.9, rewards=z, values=z, bootstrap_value=np.zeros(batch, np.float32))
 
 
 @pytest.mark.parametrize(
@@ -297,8 +285,11 @@ def _ok(T=4, batch=(3,)):
         ("rewards", np.zeros((4, 2), np.float32), r"`rewards` has shape \(4, 2\).*\(4, 3\)"),
         ("discounts", np.zeros((5, 3), np.float32), r"`discounts` has shape \(5, 3\)"),
         ("log_rhos", np.zeros((4,), np.float32), r"`log_rhos` has rank 1"),
-        ("bootstrap_value", np.zeros((4, 3), np.float32),
-         r"`bootstrap_value` has shape \(4, 3\).*values.shape\[1:\] = \(3,\)"),
+        (
+            "bootstrap_value",
+            np.zeros((4, 3), np.float32),
+            r"`bootstrap_value` has shape \(4, 3\).*values.shape\[1:\] = \(3,\)",
+        ),
         ("bootstrap_value", np.zeros((), np.float32), r"`bootstrap_value` has shape \(\)"),
         ("values", np.zeros((), np.float32), r"`values` must be time-major with rank >= 1"),
     ],

@@ -15,8 +15,7 @@ from dcdac_jax.rollout import Transition, lane_policy, reset_lanes, rollout
 from dcdac_jax.soccer import GOAL, Env
 
 
-def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps: int = 64, params=None,
-                  progress=None):
+def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps: int = 64, params=None, progress=None):
     """Run the demonstrator on ``lanes`` lanes, ``chunk_steps`` cycles per compiled call, until at
     least ``episodes`` episodes have ended.
 
@@ -49,11 +48,24 @@ def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps
     run_s = time.perf_counter() - t0
     tr = Transition(**{k: np.concatenate([p[k] for p in parts], axis=0) for k in FIELDS})
     env_params = {f.name: np.asarray(getattr(params, f.name)).item() for f in dataclasses.fields(params)}
-    meta = dict(scenario=env.name, num_agents=env.num_agents, obs_dim=env.obs_dim, num_actions=env.num_actions,
-                env_params=env_params, code_version=dcdac_jax.__version__)
+    meta = dict(
+        scenario=env.name,
+        num_agents=env.num_agents,
+        obs_dim=env.obs_dim,
+        num_actions=env.num_actions,
+        env_params=env_params,
+        code_version=dcdac_jax.__version__,
+    )
     steps = int(tr.obs.shape[0])
-    stats = dict(steps=steps, lanes=lanes, episodes=ended, goals=int(np.count_nonzero(tr.outcome == GOAL)),
-                 compile_s=compile_s, run_s=run_s, env_steps=steps * lanes)
+    stats = dict(
+        steps=steps,
+        lanes=lanes,
+        episodes=ended,
+        goals=int(np.count_nonzero(tr.outcome == GOAL)),
+        compile_s=compile_s,
+        run_s=run_s,
+        env_steps=steps * lanes,
+    )
     return tr, meta, stats
 
 

@@ -109,27 +109,41 @@ def _validate(path: pathlib.Path, arrays: Mapping[str, np.ndarray], meta: Mappin
         if arr.dtype != dtype:
             raise DatasetError(path, name, f"dtype must be {dtype.name}, got {arr.dtype}")
         if arr.ndim != len(axes):
-            raise DatasetError(path, name, f"must have rank {len(axes)} [{', '.join(axes)}], got shape {list(arr.shape)}")
+            raise DatasetError(
+                path, name, f"must have rank {len(axes)} [{', '.join(axes)}], got shape {list(arr.shape)}"
+            )
         for axis, size in zip(axes, arr.shape):
             if size < 1:
                 raise DatasetError(path, name, f"axis {axis} is empty (shape {list(arr.shape)})")
             want, source = dims.setdefault(axis, (size, name))
             if size != want:
-                raise DatasetError(path, name, f"shape {list(arr.shape)} [{', '.join(axes)}] has {axis}={size}, "
-                                   f"inconsistent with {axis}={want} from {source}")
+                raise DatasetError(
+                    path,
+                    name,
+                    f"shape {list(arr.shape)} [{', '.join(axes)}] has {axis}={size}, "
+                    f"inconsistent with {axis}={want} from {source}",
+                )
     for name, hi in (("action", meta["num_actions"]), ("outcome", NUM_OUTCOMES)):
         bad = (arrays[name] < 0) | (arrays[name] >= hi)
         if bad.any():
-            raise DatasetError(path, name, f"{int(bad.sum())} value(s) outside [0, {hi}) "
-                               f"(min {int(arrays[name].min())}, max {int(arrays[name].max())})")
+            raise DatasetError(
+                path,
+                name,
+                f"{int(bad.sum())} value(s) outside [0, {hi}) "
+                f"(min {int(arrays[name].min())}, max {int(arrays[name].max())})",
+            )
     for name in ("obs", "reward"):
         n_bad = arrays[name].size - int(np.count_nonzero(np.isfinite(arrays[name])))
         if n_bad:
             raise DatasetError(path, name, f"{n_bad} non-finite value(s) (NaN or +-inf) of {arrays[name].size}")
     n_out = int(np.count_nonzero(np.abs(arrays["obs"]) > 1.0))
     if n_out:
-        raise DatasetError(path, "obs", f"{n_out} value(s) outside the observation range [-1, 1] "
-                           f"(max |obs| {float(np.abs(arrays['obs']).max()):.3g})")
+        raise DatasetError(
+            path,
+            "obs",
+            f"{n_out} value(s) outside the observation range [-1, 1] "
+            f"(max |obs| {float(np.abs(arrays['obs']).max()):.3g})",
+        )
 
 
 def save_dataset(path, transitions: Transition, meta: Mapping[str, Any]) -> pathlib.Path:
@@ -163,8 +177,9 @@ def save_dataset(path, transitions: Transition, meta: Mapping[str, Any]) -> path
 _CORRUPT = (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError, NotImplementedError)
 
 
-def load_dataset(path, *, scenario: str | None = None, obs_dim: int | None = None,
-                 num_agents: int | None = None) -> DemoDataset:
+def load_dataset(
+    path, *, scenario: str | None = None, obs_dim: int | None = None, num_agents: int | None = None
+) -> DemoDataset:
     """Read and fully validate a dataset; ``scenario`` / ``obs_dim`` / ``num_agents``, when given,
     must match the file (so a learner cannot silently train on another scenario's data)."""
     path = pathlib.Path(path)
@@ -173,7 +188,9 @@ def load_dataset(path, *, scenario: str | None = None, obs_dim: int | None = Non
     try:
         npz = np.load(path, allow_pickle=False)
     except _CORRUPT as e:
-        raise DatasetError(path, None, f"not a valid .npz file (truncated or corrupt?): {type(e).__name__}: {e}") from None
+        raise DatasetError(
+            path, None, f"not a valid .npz file (truncated or corrupt?): {type(e).__name__}: {e}"
+        ) from None
     if not isinstance(npz, np.lib.npyio.NpzFile):
         raise DatasetError(path, None, f"not a .npz archive (a single {type(npz).__name__} array)")
     with npz:
@@ -183,8 +200,9 @@ def load_dataset(path, *, scenario: str | None = None, obs_dim: int | None = Non
         meta = _read_meta(path, _read(path, npz, META))
         extra = sorted(members - set(FIELDS) - {META})
         if extra:
-            raise DatasetError(path, extra[0], f"unexpected member {extra[0]!r} for format_version "
-                               f"{meta['format_version']}")
+            raise DatasetError(
+                path, extra[0], f"unexpected member {extra[0]!r} for format_version {meta['format_version']}"
+            )
         arrays = {}
         for name in FIELDS:
             if name not in members:
@@ -222,6 +240,10 @@ def _read_meta(path: pathlib.Path, raw: np.ndarray) -> dict[str, Any]:
         raise DatasetError(path, f"{META}.format", f"expected {FORMAT_NAME!r}, got {meta.get('format')!r}")
     version = meta.get("format_version")
     if not _is_int(version) or version not in SUPPORTED_FORMAT_VERSIONS:
-        raise DatasetError(path, f"{META}.format_version", f"unsupported format_version {version!r}; this reader "
-                           f"(dcdac_jax {dcdac_jax.__version__}) supports {list(SUPPORTED_FORMAT_VERSIONS)}")
+        raise DatasetError(
+            path,
+            f"{META}.format_version",
+            f"unsupported format_version {version!r}; this reader "
+            f"(dcdac_jax {dcdac_jax.__version__}) supports {list(SUPPORTED_FORMAT_VERSIONS)}",
+        )
     return meta

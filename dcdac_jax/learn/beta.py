@@ -71,10 +71,7 @@ class BetaConfig:
 
     def __post_init__(self):
         if self.schedule not in SCHEDULES:
-            raise ValueError(
-                f"BetaConfig.schedule: unknown schedule {self.schedule!r}; "
-                f"expected one of {SCHEDULES}"
-            )
+            raise ValueError(f"BetaConfig.schedule: unknown schedule {self.schedule!r}; expected one of {SCHEDULES}")
         if not (0.0 <= float(self.beta0) <= 1.0):
             raise ValueError(f"BetaConfig.beta0 must be in [0, 1], got {self.beta0}")
         if int(self.patience) != self.patience or self.patience < 1:
@@ -160,9 +157,7 @@ def beta_update(cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float)
     else:  # pragma: no cover - rejected in BetaConfig.__post_init__
         raise ValueError(f"unknown schedule {cfg.schedule!r}")
 
-    return BetaState(
-        beta=beta.astype(jnp.float32), best=best, since_best=since_best, steps=steps
-    )
+    return BetaState(beta=beta.astype(jnp.float32), best=best, since_best=since_best, steps=steps)
 
 
 def goal_rate_from_counts(goals: jax.Array, episodes: jax.Array) -> jax.Array:

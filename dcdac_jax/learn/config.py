@@ -154,22 +154,35 @@ class TrainConfig:
             bad("scenario", str(e))
         if self.algo not in ALGOS:
             bad("algo", f"unknown algorithm {self.algo!r}; expected one of {ALGOS}")
-        for name in ("env_steps", "num_lanes", "rollout_len", "num_workers", "policy_lag",
-                     "demo_batch", "updates_per_chunk", "ppo_epochs", "ppo_minibatches"):
+        for name in (
+            "env_steps",
+            "num_lanes",
+            "rollout_len",
+            "num_workers",
+            "policy_lag",
+            "demo_batch",
+            "updates_per_chunk",
+            "ppo_epochs",
+            "ppo_minibatches",
+        ):
             v = getattr(self, name)
             if not _is_int(v) or v < 1:
                 bad(name, f"must be an integer >= 1, got {v!r}")
         if not _is_int(self.seed):
             bad("seed", f"must be an integer, got {self.seed!r}")
         if self.num_lanes % self.num_workers:
-            bad("num_lanes", f"{self.num_lanes} lanes cannot be split evenly into "
-                f"num_workers={self.num_workers} workers (num_lanes % num_workers must be 0)")
+            bad(
+                "num_lanes",
+                f"{self.num_lanes} lanes cannot be split evenly into "
+                f"num_workers={self.num_workers} workers (num_lanes % num_workers must be 0)",
+            )
         if self.algo == "ippo" and self.num_lanes % self.ppo_minibatches:
-            bad("ppo_minibatches", f"num_lanes={self.num_lanes} must be divisible by "
-                f"ppo_minibatches={self.ppo_minibatches} (minibatches split the lanes)")
-        if not isinstance(self.hidden, tuple) or not self.hidden or not all(
-            _is_int(h) and h >= 1 for h in self.hidden
-        ):
+            bad(
+                "ppo_minibatches",
+                f"num_lanes={self.num_lanes} must be divisible by "
+                f"ppo_minibatches={self.ppo_minibatches} (minibatches split the lanes)",
+            )
+        if not isinstance(self.hidden, tuple) or not self.hidden or not all(_is_int(h) and h >= 1 for h in self.hidden):
             bad("hidden", f"must be a non-empty tuple of positive integers, got {self.hidden!r}")
         for name in ("lr", "max_grad_norm", "rho_bar", "c_bar", "ppo_clip"):
             v = getattr(self, name)
@@ -190,8 +203,7 @@ class TrainConfig:
         if self.demo_mode not in DEMO_MODES:
             bad("demo_mode", f"unknown demo mode {self.demo_mode!r}; expected one of {DEMO_MODES}")
         if self.demo_advantage not in DEMO_ADVANTAGES:
-            bad("demo_advantage", f"unknown demo advantage {self.demo_advantage!r}; "
-                f"expected one of {DEMO_ADVANTAGES}")
+            bad("demo_advantage", f"unknown demo advantage {self.demo_advantage!r}; expected one of {DEMO_ADVANTAGES}")
         if not isinstance(self.share_params, bool):
             bad("share_params", f"must be a bool, got {self.share_params!r}")
         if not isinstance(self.env_overrides, dict) or not all(isinstance(k, str) for k in self.env_overrides):
@@ -233,8 +245,9 @@ class TrainConfig:
             beta = dict(kw["beta"])
             # runs written before per-worker controllers were removed say per_worker: false
             if beta.get("per_worker", False) is not False:
-                raise ValueError("TrainConfig.from_dict: beta.per_worker is no longer supported "
-                                 "(one beta controller per run)")
+                raise ValueError(
+                    "TrainConfig.from_dict: beta.per_worker is no longer supported (one beta controller per run)"
+                )
             beta.pop("per_worker", None)
             bnames = {f.name for f in dataclasses.fields(BetaConfig)}
             bunknown = sorted(set(beta) - bnames)

@@ -69,9 +69,15 @@ def loss(cfg, net, params, traj, obs_all, rewards, discounts, demo, beta_weight)
     h = L.entropy_bonus(t.entropy)
     l_d = demo_loss_of(cfg, net, params, demo) if demo is not None else jnp.zeros((), jnp.float32)
     total = L.dcdac_loss(beta_weight, l_d, l_pg, l_v, h, cfg.c_v, cfg.c_e)
-    aux = dict(loss_total=total, loss_pg=l_pg, loss_value=l_v, entropy=h,
-               mean_abs_log_rho=jnp.mean(jnp.abs(t.log_rhos)), max_abs_log_rho=jnp.max(jnp.abs(t.log_rhos)),
-               mean_rho=jnp.mean(jnp.exp(t.log_rhos)))
+    aux = dict(
+        loss_total=total,
+        loss_pg=l_pg,
+        loss_value=l_v,
+        entropy=h,
+        mean_abs_log_rho=jnp.mean(jnp.abs(t.log_rhos)),
+        max_abs_log_rho=jnp.max(jnp.abs(t.log_rhos)),
+        mean_rho=jnp.mean(jnp.exp(t.log_rhos)),
+    )
     if demo is not None:
         aux["loss_demo"] = l_d
     return total, aux
@@ -84,7 +90,8 @@ def update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_we
     rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
     obs_all = jnp.concatenate([traj.obs, last_obs[None]], axis=0)
     grads, aux = jax.grad(
-        lambda p: loss(cfg, net, p, traj, obs_all, rewards, discounts, demo, beta_weight), has_aux=True)(params)
+        lambda p: loss(cfg, net, p, traj, obs_all, rewards, discounts, demo, beta_weight), has_aux=True
+    )(params)
     params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
     aux["grad_norm"] = gnorm
     aux["beta_weight"] = beta_weight

@@ -32,9 +32,7 @@ def weighted_mean(x: jax.Array, mask: jax.Array | None = None) -> jax.Array:
     return jnp.sum(w * x) / jnp.maximum(jnp.sum(w), 1.0)
 
 
-def policy_gradient_loss(
-    logp: jax.Array, pg_adv: jax.Array, mask: jax.Array | None = None
-) -> jax.Array:
+def policy_gradient_loss(logp: jax.Array, pg_adv: jax.Array, mask: jax.Array | None = None) -> jax.Array:
     """Eq. (2): ``l_pg = -mean(log pi(a_t|s_t) * sg(pg_adv_t))``.
 
     ``pg_adv`` is the V-trace policy-gradient advantage, which already contains the truncated
@@ -43,9 +41,7 @@ def policy_gradient_loss(
     return -weighted_mean(logp * sg(pg_adv), mask)
 
 
-def demo_advantage(
-    demo_return: jax.Array, value_demo: jax.Array, advantage: str = "return_minus_value"
-) -> jax.Array:
+def demo_advantage(demo_return: jax.Array, value_demo: jax.Array, advantage: str = "return_minus_value") -> jax.Array:
     """Advantage ``A(s^D, a^D)`` used by eq. (4), stop-gradient.
 
     * ``"return_minus_value"`` (paper): ``G^D_t - V(s^D_t)``, the discounted demonstration
@@ -108,9 +104,7 @@ def dcdac_loss(
     return beta * l_d + (1.0 - beta) * (l_pg + c_v * l_v - c_e * entropy)
 
 
-def bc_loss(
-    logits_demo: jax.Array, actions_demo: jax.Array, mask: jax.Array | None = None
-) -> jax.Array:
+def bc_loss(logits_demo: jax.Array, actions_demo: jax.Array, mask: jax.Array | None = None) -> jax.Array:
     """Behaviour cloning: cross-entropy ``-mean(log softmax(logits)[a^D])``."""
     logp = jax.nn.log_softmax(logits_demo, axis=-1)
     logp_a = jnp.take_along_axis(logp, actions_demo[..., None].astype(jnp.int32), axis=-1)[..., 0]

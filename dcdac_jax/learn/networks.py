@@ -69,9 +69,7 @@ def num_param_copies(params: Params) -> int:
     return int(leaves[0].shape[0])
 
 
-def init_agent_params(
-    key: jax.Array, net: ActorCritic, num_agents: int, obs_dim: int, share: bool = False
-) -> Params:
+def init_agent_params(key: jax.Array, net: ActorCritic, num_agents: int, obs_dim: int, share: bool = False) -> Params:
     """Initialise per-agent parameters with a leading agent axis.
 
     Args:
@@ -111,9 +109,7 @@ def apply_agents(net: ActorCritic, params: Params, obs: jax.Array) -> tuple[jax.
     *lead, a, d = obs.shape
     p = num_param_copies(params)
     if p not in (1, a):
-        raise ValueError(
-            f"params have leading axis {p}, expected {a} (one copy per agent) or 1 (shared)"
-        )
+        raise ValueError(f"params have leading axis {p}, expected {a} (one copy per agent) or 1 (shared)")
     flat = obs.reshape((-1, a, d))  # [B, A, D]
     if p == a:
         fn = jax.vmap(net.apply, in_axes=(0, 1), out_axes=1)

@@ -40,9 +40,7 @@ def lag_init(params: Params, K: int) -> PolicyLag:
     """A buffer of ``K`` slots, all holding ``params``; ``head = 0``."""
     if int(K) != K or K < 1:
         raise ValueError(f"policy-lag buffer size K must be an integer >= 1, got {K}")
-    snaps = jax.tree_util.tree_map(
-        lambda x: jnp.broadcast_to(jnp.asarray(x)[None], (K, *jnp.shape(x))), params
-    )
+    snaps = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(jnp.asarray(x)[None], (K, *jnp.shape(x))), params)
     return PolicyLag(snapshots=snaps, head=jnp.zeros((), jnp.int32))
 
 
@@ -70,9 +68,7 @@ def lag_get(buf: PolicyLag, lag: jax.Array | int) -> Params:
     ``lag`` may be a traced int.
     """
     idx = _slot(buf, lag)
-    return jax.tree_util.tree_map(
-        lambda s: jax.lax.dynamic_index_in_dim(s, idx, 0, keepdims=False), buf.snapshots
-    )
+    return jax.tree_util.tree_map(lambda s: jax.lax.dynamic_index_in_dim(s, idx, 0, keepdims=False), buf.snapshots)
 
 
 def worker_params(buf: PolicyLag, lags: jax.Array) -> Params:

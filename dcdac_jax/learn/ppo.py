@@ -45,9 +45,15 @@ def update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_we
             h = L.entropy_bonus(ent)
             total = l_pg + cfg.c_v * l_v - cfg.c_e * h
             lr_ = sg(logp - logp_old)
-            return total, dict(loss_total=total, loss_pg=l_pg, loss_value=l_v, entropy=h,
-                               mean_abs_log_rho=jnp.mean(jnp.abs(lr_)), max_abs_log_rho=jnp.max(jnp.abs(lr_)),
-                               mean_rho=jnp.mean(jnp.exp(lr_)))
+            return total, dict(
+                loss_total=total,
+                loss_pg=l_pg,
+                loss_value=l_v,
+                entropy=h,
+                mean_abs_log_rho=jnp.mean(jnp.abs(lr_)),
+                max_abs_log_rho=jnp.max(jnp.abs(lr_)),
+                mean_rho=jnp.mean(jnp.exp(lr_)),
+            )
 
         grads, aux = jax.grad(loss_fn, has_aux=True)(params)
         params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)

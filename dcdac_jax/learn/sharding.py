@@ -26,7 +26,8 @@ def check_fits_devices(cfg: TrainConfig, n: int) -> None:
     if cfg.num_lanes % n or cfg.num_workers % n and n % cfg.num_workers:
         raise ValueError(
             f"num_lanes={cfg.num_lanes} must be divisible by the {n} devices of the mesh "
-            f"(and num_workers={cfg.num_workers} by the devices or the devices by the workers)")
+            f"(and num_workers={cfg.num_workers} by the devices or the devices by the workers)"
+        )
 
 
 def make_mesh(num_devices: int | None = None) -> Mesh:
@@ -59,8 +60,7 @@ def init_on_mesh(learner: Learner, key, mesh: Mesh) -> TrainState:
     return init(np.asarray(key), params, env_params)
 
 
-def jit_update_chunk(learner: Learner, mesh: Mesh | None = None, state: TrainState | None = None,
-                     donate: bool = False):
+def jit_update_chunk(learner: Learner, mesh: Mesh | None = None, state: TrainState | None = None, donate: bool = False):
     """``jax.jit(learner.update_chunk)``; on a mesh with the shardings of ``state`` (required then).
     ``donate`` donates the input state's buffers (the passed-in state is invalid afterwards)."""
     donate_argnums = (0,) if donate else ()
@@ -70,5 +70,4 @@ def jit_update_chunk(learner: Learner, mesh: Mesh | None = None, state: TrainSta
         raise ValueError("jit_update_chunk on a mesh needs a state (concrete or abstract) for its shardings")
     sh = state_shardings(state, mesh)
     rep = NamedSharding(mesh, PartitionSpec())
-    return jax.jit(learner.update_chunk, in_shardings=(sh, rep), out_shardings=(sh, rep),
-                   donate_argnums=donate_argnums)
+    return jax.jit(learner.update_chunk, in_shardings=(sh, rep), out_shardings=(sh, rep), donate_argnums=donate_argnums)

@@ -86,8 +86,15 @@ def episode_stats(traj: Transition, ep_return: jax.Array, num_workers: int):
         ep_ret = jnp.where(done[:, None], 0.0, ep_ret)
         return (ep_ret, stats), None
 
-    fields = Transition(obs=None, action=None, reward=traj.reward, terminated=traj.terminated,
-                        truncated=traj.truncated, outcome=traj.outcome, episode_length=traj.episode_length)
+    fields = Transition(
+        obs=None,
+        action=None,
+        reward=traj.reward,
+        terminated=traj.terminated,
+        truncated=traj.truncated,
+        outcome=traj.outcome,
+        episode_length=traj.episode_length,
+    )
     (ep_ret, stats), _ = jax.lax.scan(step, (ep_return, EpisodeStats.zeros(W, agents)), fields)
     return stats, ep_ret
 

@@ -153,8 +153,10 @@ class Learner:
             wparams = worker_params(state.lag, jnp.asarray(lags, jnp.int32))
             obs_w = obs.reshape((W, Lw) + obs.shape[1:])
             logits, values = jax.vmap(lambda p, o: apply_agents(net, p, o))(wparams, obs_w)
-            return (logits.reshape((cfg.num_lanes,) + logits.shape[2:]),
-                    values.reshape((cfg.num_lanes,) + values.shape[2:]))
+            return (
+                logits.reshape((cfg.num_lanes,) + logits.shape[2:]),
+                values.reshape((cfg.num_lanes,) + values.shape[2:]),
+            )
 
         def policy(key, env_state, obs):
             del env_state
@@ -174,21 +176,44 @@ class Learner:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
         cfg = self.config
         key, k_roll, k_demo, k_beta, k_learn = jax.random.split(state.key, 5)
-        (env_state, obs), traj = rollout(self.env, self.behaviour_policy(state), inputs.env_params,
-                                         state.env_state, state.obs, k_roll, cfg.rollout_len)
+        (env_state, obs), traj = rollout(
+            self.env,
+            self.behaviour_policy(state),
+            inputs.env_params,
+            state.env_state,
+            state.obs,
+            k_roll,
+            cfg.rollout_len,
+        )
         roll, ep_return = episode_stats(traj, state.ep_return, cfg.num_workers)
         demo = None
         if cfg.uses_demo:
             assert inputs.demo is not None, "make_train checks that the demonstration buffer is there"
             demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch)
         params, opt_state, aux = LEARNERS[cfg.algo](
-            cfg, self.net, self.optimizer, state.params, state.opt_state, traj, obs, demo,
-            self.beta_weight(state.beta.beta, k_beta), k_learn)
+            cfg,
+            self.net,
+            self.optimizer,
+            state.params,
+            state.opt_state,
+            traj,
+            obs,
+            demo,
+            self.beta_weight(state.beta.beta, k_beta),
+            k_learn,
+        )
         aux["goal_rate"] = goal_rate_from_counts(roll.goals, roll.episodes)
         new = state.replace(
-            params=params, opt_state=opt_state, lag=lag_push(state.lag, params), env_state=env_state, obs=obs,
-            ep_return=ep_return, key=key, update=state.update + 1,
-            env_steps=state.env_steps + cfg.steps_per_update, stats=state.stats + roll,
+            params=params,
+            opt_state=opt_state,
+            lag=lag_push(state.lag, params),
+            env_state=env_state,
+            obs=obs,
+            ep_return=ep_return,
+            key=key,
+            update=state.update + 1,
+            env_steps=state.env_steps + cfg.steps_per_update,
+            stats=state.stats + roll,
         )
         return new, aux
 
@@ -203,8 +228,9 @@ class Learner:
         state = state.replace(stats=EpisodeStats.zeros(cfg.num_workers, self.env.num_agents))
         state, per = jax.lax.scan(lambda s, _: self.update(s, inputs), state, None, length=cfg.updates_per_chunk)
         st = state.stats
-        state = state.replace(beta=beta_update(self.beta_config, state.beta,
-                                               goal_rate_from_counts(st.goals, st.episodes)))
+        state = state.replace(
+            beta=beta_update(self.beta_config, state.beta, goal_rate_from_counts(st.goals, st.episodes))
+        )
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)
         nan = jnp.float32(jnp.nan)
         has = st.episodes > 0
@@ -235,8 +261,11 @@ class Learner:
 def _build(cfg: TrainConfig, demo_buffer: DemoBuffer | None) -> Learner:
     env = cfg.make_env()
     return Learner(
-        config=cfg, env=env, net=ActorCritic(hidden=tuple(cfg.hidden), num_actions=env.num_actions),
-        optimizer=make_optimizer(cfg.lr, cfg.max_grad_norm), beta_config=controller_config(cfg),
+        config=cfg,
+        env=env,
+        net=ActorCritic(hidden=tuple(cfg.hidden), num_actions=env.num_actions),
+        optimizer=make_optimizer(cfg.lr, cfg.max_grad_norm),
+        beta_config=controller_config(cfg),
         inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer),
     )
 
@@ -256,7 +285,8 @@ def make_train(config: TrainConfig, demo_buffer: DemoBuffer | None = None) -> Le
         if tuple(demo_buffer.obs.shape[1:]) != (A, D):
             raise ValueError(
                 f"demo buffer obs are [N, {demo_buffer.obs.shape[1]}, {demo_buffer.obs.shape[2]}] but "
-                f"scenario {cfg.scenario!r} needs [N, {A}, {D}] (wrong scenario's data?)")
+                f"scenario {cfg.scenario!r} needs [N, {A}, {D}] (wrong scenario's data?)"
+            )
     return _build(cfg, demo_buffer if cfg.uses_demo else None)
 
 
@@ -266,6 +296,7 @@ def abstract_state(config: TrainConfig) -> TrainState:
     learner = _build(config.validate(), None)
     env = learner.env
     key = jax.ShapeDtypeStruct((2,), jnp.uint32)
-    params = jax.eval_shape(lambda k: init_agent_params(k, learner.net, env.num_agents, env.obs_dim,
-                                                        share=config.share_params), key)
+    params = jax.eval_shape(
+        lambda k: init_agent_params(k, learner.net, env.num_agents, env.obs_dim, share=config.share_params), key
+    )
     return jax.eval_shape(learner.init_state, key, params, learner.inputs.env_params)

@@ -29,8 +29,9 @@ def final_values(net: ActorCritic, params, traj: Transition) -> jax.Array:
     def run():
         return sg(apply_agents(net, params, traj.final_obs)[1])
 
-    return jax.lax.cond(jnp.any(traj.truncated & ~traj.terminated), run,
-                        lambda: jnp.zeros(traj.reward.shape, jnp.float32))
+    return jax.lax.cond(
+        jnp.any(traj.truncated & ~traj.terminated), run, lambda: jnp.zeros(traj.reward.shape, jnp.float32)
+    )
 
 
 def bootstrapped_rewards(traj: Transition, v_final: jax.Array, gamma: float):

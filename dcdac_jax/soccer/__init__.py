@@ -3,12 +3,34 @@
 from dcdac_jax.soccer.actions import ACTION_NAMES, NUM_ACTIONS
 from dcdac_jax.soccer.env import Env, make_env, reset_state
 from dcdac_jax.soccer.params import SCENARIOS, EnvParams, Scenario, deterministic, parse_scenario
-from dcdac_jax.soccer.referee import (CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME,
-                                      NUM_OUTCOMES, OUTCOME_NAMES)
+from dcdac_jax.soccer.referee import (
+    CAPTURED_BY_DEFENSE,
+    GOAL,
+    IN_PLAY,
+    OUT_OF_BOUNDS,
+    OUT_OF_TIME,
+    NUM_OUTCOMES,
+    OUTCOME_NAMES,
+)
 from dcdac_jax.soccer.state import EnvState
 
 __all__ = [
-    "ACTION_NAMES", "NUM_ACTIONS", "Env", "make_env", "reset_state", "SCENARIOS", "EnvParams", "Scenario",
-    "deterministic", "parse_scenario", "CAPTURED_BY_DEFENSE", "GOAL", "IN_PLAY", "OUT_OF_BOUNDS",
-    "OUT_OF_TIME", "NUM_OUTCOMES", "OUTCOME_NAMES", "EnvState",
+    "ACTION_NAMES",
+    "NUM_ACTIONS",
+    "Env",
+    "make_env",
+    "reset_state",
+    "SCENARIOS",
+    "EnvParams",
+    "Scenario",
+    "deterministic",
+    "parse_scenario",
+    "CAPTURED_BY_DEFENSE",
+    "GOAL",
+    "IN_PLAY",
+    "OUT_OF_BOUNDS",
+    "OUT_OF_TIME",
+    "NUM_OUTCOMES",
+    "OUTCOME_NAMES",
+    "EnvState",
 ]

@@ -28,8 +28,20 @@ from dcdac_jax.soccer.physics import KICK, NONE, Command, length
 
 NUM_ACTIONS = 12
 AUTOPASS, MOVE, GO_TO_BALL, SHOOT = 8, 9, 10, 11
-ACTION_NAMES = ("MOVE_E", "MOVE_NE", "MOVE_N", "MOVE_NW", "MOVE_W", "MOVE_SW", "MOVE_S", "MOVE_SE",
-                "AUTOPASS", "MOVE", "GO_TO_BALL", "SHOOT")
+ACTION_NAMES = (
+    "MOVE_E",
+    "MOVE_NE",
+    "MOVE_N",
+    "MOVE_NW",
+    "MOVE_W",
+    "MOVE_SW",
+    "MOVE_S",
+    "MOVE_SE",
+    "AUTOPASS",
+    "MOVE",
+    "GO_TO_BALL",
+    "SHOOT",
+)
 KICK_ACTIONS = (AUTOPASS, SHOOT)
 
 
@@ -51,9 +63,20 @@ def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario) -> dict[str
     passer = jnp.argmin(length(ball - pos))
     shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
     mate_valid = jnp.arange(a) != passer
-    pas = skills.pass_target(ball, pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params)
-    return dict(kickable=kickable, opp_pos=opp_pos, opp_vel=opp_vel, opp_valid=opp_valid, is_goalie=is_goalie,
-                passer=passer, shot=shot, pass_=pas, att_cyc=icpt_cyc[:a])
+    pas = skills.pass_target(
+        ball, pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
+    )
+    return dict(
+        kickable=kickable,
+        opp_pos=opp_pos,
+        opp_vel=opp_vel,
+        opp_valid=opp_valid,
+        is_goalie=is_goalie,
+        passer=passer,
+        shot=shot,
+        pass_=pas,
+        att_cyc=icpt_cyc[:a],
+    )
 
 
 def formation_targets(state, params: EnvParams, sc: Scenario):

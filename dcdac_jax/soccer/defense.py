@@ -92,7 +92,11 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
     # arrived: face the ball
     fk, fp, fd = skills.face_point(pos, body, ball)
     arrived = kind == NONE
-    kind, power, direction = jnp.where(arrived, fk, kind), jnp.where(arrived, fp, power), jnp.where(arrived, fd, direction)
+    kind, power, direction = (
+        jnp.where(arrived, fk, kind),
+        jnp.where(arrived, fp, power),
+        jnp.where(arrived, fd, direction),
+    )
 
     # --- with the ball: hold it at the feet, on the side away from the goal
     away = jnp.arctan2(jnp.sign(pos[:, 1] + 1e-3), -1.0)

@@ -21,8 +21,14 @@ from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands
 from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.observe import observe
-from dcdac_jax.soccer.params import (START_OFFSETS, EnvParams, Scenario, check_env_overrides, deterministic,
-                                     parse_scenario)
+from dcdac_jax.soccer.params import (
+    START_OFFSETS,
+    EnvParams,
+    Scenario,
+    check_env_overrides,
+    deterministic,
+    parse_scenario,
+)
 from dcdac_jax.soccer.physics import concat_commands, simulate
 from dcdac_jax.soccer.referee import analyse
 from dcdac_jax.soccer.reward import shaped_reward, shaping_features
@@ -52,10 +58,12 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
     a, d, p = sc.num_offense, sc.num_defense, sc.num_players
     n_off = len(START_OFFSETS)
     u = jax.random.uniform(key, (2 + 2 * a + 2 * max(d - 1, 0) + p + a,))
-    ball = jnp.stack([
-        params.ball_x_min + (params.ball_x_max - params.ball_x_min) * u[0],
-        params.ball_y_max * (2.0 * u[1] - 1.0),
-    ])
+    ball = jnp.stack(
+        [
+            params.ball_x_min + (params.ball_x_max - params.ball_x_min) * u[0],
+            params.ball_y_max * (2.0 * u[1] - 1.0),
+        ]
+    )
     offsets = jnp.asarray(np.array(START_OFFSETS, np.float32))[draw_distinct(u[-a:], n_off)]
     ua = u[2 : 2 + 2 * a].reshape(a, 2)
     att = ball + params.offense_offset_scale * (ua + offsets)
@@ -65,19 +73,34 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
         parts.append(jnp.array([[params.pitch_half_length, 0.0]]))
     if d > 1:
         ud = u[2 + 2 * a : 2 + 2 * a + 2 * (d - 1)].reshape(d - 1, 2)
-        parts.append(jnp.stack([
-            params.defender_x_min + (params.pitch_half_length - params.defender_x_min) * ud[:, 0],
-            params.ball_y_max * (2.0 * ud[:, 1] - 1.0),
-        ], axis=-1))
+        parts.append(
+            jnp.stack(
+                [
+                    params.defender_x_min + (params.pitch_half_length - params.defender_x_min) * ud[:, 0],
+                    params.ball_y_max * (2.0 * ud[:, 1] - 1.0),
+                ],
+                axis=-1,
+            )
+        )
     pos = jnp.concatenate(parts, axis=0)
     if body is None:
         body = math.pi * (2.0 * u[-p - a : -a] - 1.0)
     full = jnp.ones((p,), jnp.float32)
     state = EnvState(
-        ball_pos=ball, ball_vel=jnp.zeros(2), player_pos=pos, player_vel=jnp.zeros((p, 2)), player_body=body,
-        stamina=full * params.stamina_max, effort=full, recovery=full, capacity=full * params.stamina_capacity,
-        prev_ball_pos=ball, prev_ball_prox=jnp.zeros((a,)), prev_kickable=-jnp.ones((a,)),
-        prev_ball_goal=jnp.float32(0.0), episode=jnp.int32(0) if episode is None else episode,
+        ball_pos=ball,
+        ball_vel=jnp.zeros(2),
+        player_pos=pos,
+        player_vel=jnp.zeros((p, 2)),
+        player_body=body,
+        stamina=full * params.stamina_max,
+        effort=full,
+        recovery=full,
+        capacity=full * params.stamina_capacity,
+        prev_ball_pos=ball,
+        prev_ball_prox=jnp.zeros((a,)),
+        prev_kickable=-jnp.ones((a,)),
+        prev_ball_goal=jnp.float32(0.0),
+        episode=jnp.int32(0) if episode is None else episode,
         **zeros_like_players(p, a),
     )
     prox, kickable, ball_goal = shaping_features(state, params, sc)
@@ -125,7 +148,9 @@ class Env:
                 f"vmap over lanes), got {actions.shape}"
             )
         if not jnp.issubdtype(actions.dtype, jnp.integer):
-            raise TypeError(f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got dtype {actions.dtype}")
+            raise TypeError(
+                f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got dtype {actions.dtype}"
+            )
         return actions
 
     def step_env(self, key, state: EnvState, actions, params: EnvParams | None = None):

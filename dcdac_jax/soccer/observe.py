@@ -28,10 +28,22 @@ from dcdac_jax.soccer.params import EnvParams, Scenario
 def landmarks(params: EnvParams):
     gx, gy = params.pitch_half_length, params.goal_half_width
     px, py, w = params.penalty_area_x, params.penalty_area_half_width, params.pitch_half_width
-    return jnp.array([
-        [gx, 0.0], [gx, -gy], [gx, gy], [px, 0.0], [px, -py], [px, py], [0.0, 0.0],
-        [0.0, -w], [gx, -w], [gx, w], [0.0, w],
-    ], jnp.float32)
+    return jnp.array(
+        [
+            [gx, 0.0],
+            [gx, -gy],
+            [gx, gy],
+            [px, 0.0],
+            [px, -py],
+            [px, py],
+            [0.0, 0.0],
+            [0.0, -w],
+            [gx, -w],
+            [gx, w],
+            [0.0, w],
+        ],
+        jnp.float32,
+    )
 
 
 def _norm(v, lo, hi):
@@ -49,7 +61,9 @@ def _rank_select(key, feats, slots: int):
     contraction replace ``argsort`` (XLA's CPU sort is slow for many tiny rows)."""
     n = key.shape[-1]
     idx = jnp.arange(n)
-    less = (key[:, None, :] < key[:, :, None]) | ((key[:, None, :] == key[:, :, None]) & (idx[None, None, :] < idx[None, :, None]))
+    less = (key[:, None, :] < key[:, :, None]) | (
+        (key[:, None, :] == key[:, :, None]) & (idx[None, None, :] < idx[None, :, None])
+    )
     rank = jnp.sum(less, axis=-1)  # [A, N]: how many candidates come before each
     onehot = (rank[:, None, :] == jnp.arange(slots)[None, :, None]) & jnp.isfinite(key)[:, None, :]  # [A, S, N]
     w = onehot.astype(feats.dtype)
@@ -90,29 +104,60 @@ def observe(state, params: EnvParams, sc: Scenario):
     bvx, bvy = state.ball_vel[0], state.ball_vel[1]
     d_ball = jnp.sqrt((bx - sx) ** 2 + (by - sy) ** 2)
     ones, neg = jnp.ones((a,)), -jnp.ones((a,))
-    head = jnp.stack([
-        ones, ones,
-        jnp.where(moving[:a], jnp.clip(shy * vc[:a] - shx * vs[:a], -1.0, 1.0), 0.0),
-        jnp.where(moving[:a], jnp.clip(shx * vc[:a] + shy * vs[:a], -1.0, 1.0), 0.0),
-        _norm(speed[:a], 0.0, 0.46), shy, shx, _norm(state.stamina[:a], 0.0, params.stamina_max), neg,
-        pm(state.collided_ball[:a]), pm(state.collided_player[:a]), neg, pm(d_ball <= params.kickable_area),
-    ], axis=-1)  # [A, 13]
+    head = jnp.stack(
+        [
+            ones,
+            ones,
+            jnp.where(moving[:a], jnp.clip(shy * vc[:a] - shx * vs[:a], -1.0, 1.0), 0.0),
+            jnp.where(moving[:a], jnp.clip(shx * vc[:a] + shy * vs[:a], -1.0, 1.0), 0.0),
+            _norm(speed[:a], 0.0, 0.46),
+            shy,
+            shx,
+            _norm(state.stamina[:a], 0.0, params.stamina_max),
+            neg,
+            pm(state.collided_ball[:a]),
+            pm(state.collided_player[:a]),
+            neg,
+            pm(d_ball <= params.kickable_area),
+        ],
+        axis=-1,
+    )  # [A, 13]
     lm = landmarks(params)
     ls, lc, lp, _ = relative(lm[:, 0], lm[:, 1])
     lmf = jnp.stack([ls, lc, lp], axis=-1).reshape(a, -1)  # [A, 33]
-    lines = jnp.stack([
-        _prox(sx, 57.75), _prox(params.pitch_half_length - sx, 57.75),
-        _prox(params.pitch_half_width + sy, 71.4), _prox(params.pitch_half_width - sy, 71.4),
-    ], axis=-1)
+    lines = jnp.stack(
+        [
+            _prox(sx, 57.75),
+            _prox(params.pitch_half_length - sx, 57.75),
+            _prox(params.pitch_half_width + sy, 71.4),
+            _prox(params.pitch_half_width - sy, 71.4),
+        ],
+        axis=-1,
+    )
     bs, bc, bp, _ = relative(bx[None], by[None])
     b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
     b_mov = b_speed > 1e-6
     b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
-    ballf = jnp.concatenate([
-        ones[:, None], bs, bc, bp, ones[:, None],
-        jnp.broadcast_to(jnp.stack([_norm(b_speed, 0.0, 5.0), jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
-                                    jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0)]), (a, 3)),
-    ], axis=-1)  # [A, 8]
+    ballf = jnp.concatenate(
+        [
+            ones[:, None],
+            bs,
+            bc,
+            bp,
+            ones[:, None],
+            jnp.broadcast_to(
+                jnp.stack(
+                    [
+                        _norm(b_speed, 0.0, 5.0),
+                        jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
+                        jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0),
+                    ]
+                ),
+                (a, 3),
+            ),
+        ],
+        axis=-1,
+    )  # [A, 8]
 
     # other players: 8-feature blocks, nearest first, only those with x > 0
     os_, oc, op, od = relative(px, py)  # [A, P]

@@ -192,9 +192,13 @@ def update_stamina(stamina, effort, recovery, capacity, params: EnvParams):
     """``Player::updateStamina`` (once per cycle after movement)."""
     smax = params.stamina_max
     recovery = jnp.where(
-        stamina <= params.recover_dec_thr * smax, jnp.maximum(params.recover_min, recovery - params.recover_dec), recovery
+        stamina <= params.recover_dec_thr * smax,
+        jnp.maximum(params.recover_min, recovery - params.recover_dec),
+        recovery,
     )
-    effort = jnp.where(stamina <= params.effort_dec_thr * smax, jnp.maximum(params.effort_min, effort - params.effort_dec), effort)
+    effort = jnp.where(
+        stamina <= params.effort_dec_thr * smax, jnp.maximum(params.effort_min, effort - params.effort_dec), effort
+    )
     effort = jnp.where(stamina >= params.effort_inc_thr * smax, jnp.minimum(1.0, effort + params.effort_inc), effort)
     inc = jnp.minimum(jnp.minimum(recovery * params.stamina_inc_max, smax - stamina), capacity)
     inc = jnp.maximum(inc, 0.0)
@@ -217,25 +221,54 @@ def simulate(state: EnvState, cmd: Command, key: jax.Array, params: EnvParams) -
     body = jnp.where(is_turn, turn_body(state.player_body, cmd.power, speed, turn_u, params), state.player_body)
 
     ka = kick_accel(
-        cmd.power, cmd.direction, state.player_pos, state.player_body, state.ball_pos[None], state.ball_vel[None],
-        kick_r, kick_a, params,
+        cmd.power,
+        cmd.direction,
+        state.player_pos,
+        state.player_body,
+        state.ball_pos[None],
+        state.ball_vel[None],
+        kick_r,
+        kick_a,
+        params,
     )
     ball_accel = jnp.sum(jnp.where(is_kick[:, None], ka, 0.0), axis=0)
 
     ball_pos, ball_vel = move(
-        state.ball_pos, state.ball_vel, ball_accel, params.ball_accel_max, params.ball_speed_max, params.ball_rand,
-        params.ball_decay, ball_r, ball_a,
+        state.ball_pos,
+        state.ball_vel,
+        ball_accel,
+        params.ball_accel_max,
+        params.ball_speed_max,
+        params.ball_rand,
+        params.ball_decay,
+        ball_r,
+        ball_a,
     )
     player_pos, player_vel = move(
-        state.player_pos, state.player_vel, player_accel, params.player_accel_max, params.player_speed_max,
-        params.player_rand, params.player_decay, pl_r, pl_a,
+        state.player_pos,
+        state.player_vel,
+        player_accel,
+        params.player_accel_max,
+        params.player_speed_max,
+        params.player_rand,
+        params.player_decay,
+        pl_r,
+        pl_a,
     )
     ball_pos, ball_vel, player_pos, player_vel, hit_ball, hit_player = collide(
         ball_pos, ball_vel, player_pos, player_vel, params
     )
     stamina, effort, recovery, capacity = update_stamina(stamina, state.effort, state.recovery, state.capacity, params)
     return state.replace(
-        ball_pos=ball_pos, ball_vel=ball_vel, player_pos=player_pos, player_vel=player_vel, player_body=body,
-        stamina=stamina, effort=effort, recovery=recovery, capacity=capacity,
-        collided_ball=hit_ball, collided_player=hit_player,
+        ball_pos=ball_pos,
+        ball_vel=ball_vel,
+        player_pos=player_pos,
+        player_vel=player_vel,
+        player_body=body,
+        stamina=stamina,
+        effort=effort,
+        recovery=recovery,
+        capacity=capacity,
+        collided_ball=hit_ball,
+        collided_player=hit_player,
     )

@@ -74,6 +74,7 @@ def analyse(state, params: EnvParams, sc: Scenario):
     truncated = (outcome == IN_PLAY) & clock
     outcome = jnp.where(truncated, OUT_OF_TIME, outcome)
     terminated = (outcome != IN_PLAY) & ~truncated
-    state = state.replace(untouched=untouched.astype(jnp.int32), turnover=turnover.astype(jnp.int32),
-                          holder=holder, prev_ball_pos=ball)
+    state = state.replace(
+        untouched=untouched.astype(jnp.int32), turnover=turnover.astype(jnp.int32), holder=holder, prev_ball_pos=ball
+    )
     return state, outcome, terminated, truncated

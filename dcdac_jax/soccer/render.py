@@ -108,8 +108,7 @@ def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = N
     return jax.jit(policy)
 
 
-def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None,
-                    max_steps: int | None = None) -> Episode:
+def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None, max_steps: int | None = None) -> Episode:
     """Run one episode of ``env`` (a ``make_env`` result) from a fresh reset.
 
     Args:
@@ -195,8 +194,17 @@ def draw_pitch(ax, params: EnvParams | None = None):
     ax.set_facecolor("white")
     ax.add_patch(Rectangle((0, -W), L, 2 * W, facecolor=_PITCH_COLOUR, edgecolor=_LINE_COLOUR, lw=1.5, zorder=0))
     ax.add_patch(Rectangle((bx, -bw), L - bx, 2 * bw, fill=False, ec=_LINE_COLOUR, lw=1.2, zorder=1))
-    ax.add_patch(Rectangle((L - _GOAL_AREA_LENGTH, -_GOAL_AREA_HALF_WIDTH), _GOAL_AREA_LENGTH,
-                           2 * _GOAL_AREA_HALF_WIDTH, fill=False, ec=_LINE_COLOUR, lw=1.0, zorder=1))
+    ax.add_patch(
+        Rectangle(
+            (L - _GOAL_AREA_LENGTH, -_GOAL_AREA_HALF_WIDTH),
+            _GOAL_AREA_LENGTH,
+            2 * _GOAL_AREA_HALF_WIDTH,
+            fill=False,
+            ec=_LINE_COLOUR,
+            lw=1.0,
+            zorder=1,
+        )
+    )
     ax.add_patch(Rectangle((L, -g), _GOAL_DEPTH, 2 * g, facecolor="#d9d9d9", edgecolor="#444444", lw=1.8, zorder=1))
     # centre circle: the half on this side of the halfway line (x = 0)
     ax.add_patch(Arc((0, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=-90, theta2=90, **kw))  # pyright: ignore[reportArgumentType]
@@ -241,12 +249,26 @@ def _legend_handles(styles):
 
 def _legend(ax, handles):
     """Legend below the pitch, so it hides no trajectory."""
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), fontsize=7, frameon=False,
-              ncol=min(len(handles), 4), handlelength=2.2, columnspacing=1.2)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.07),
+        fontsize=7,
+        frameon=False,
+        ncol=min(len(handles), 4),
+        handlelength=2.2,
+        columnspacing=1.2,
+    )
 
 
-def plot_episode(episode: Episode, path, title: str | None = None, params: EnvParams | None = None,
-                 dpi: int = 120, figsize=(6.4, 7.6)):
+def plot_episode(
+    episode: Episode,
+    path,
+    title: str | None = None,
+    params: EnvParams | None = None,
+    dpi: int = 120,
+    figsize=(6.4, 7.6),
+):
     """Write a PNG of the whole episode on the half pitch.
 
     Each trajectory (players ``episode.players`` [T+1, P, 2], ball ``episode.ball`` [T+1, 2]) is
@@ -274,8 +296,16 @@ def plot_episode(episode: Episode, path, title: str | None = None, params: EnvPa
     return path
 
 
-def animate_episode(episode: Episode, path, fps: int = 10, trail: int = 12, title: str | None = None,
-                    params: EnvParams | None = None, dpi: int = 80, figsize=(6.4, 7.6)):
+def animate_episode(
+    episode: Episode,
+    path,
+    fps: int = 10,
+    trail: int = 12,
+    title: str | None = None,
+    params: EnvParams | None = None,
+    dpi: int = 80,
+    figsize=(6.4, 7.6),
+):
     """Write an animated GIF (PillowWriter), one frame per recorded state (T+1 frames).
 
     Frame t shows every player and the ball at step t with a trail over the previous
@@ -287,8 +317,10 @@ def animate_episode(episode: Episode, path, fps: int = 10, trail: int = 12, titl
     _legend(ax, _legend_handles(styles)[:-1])
     paths = [episode.players[:, i] for i in range(len(styles))] + [episode.ball]
     rgbs = [c for _, c in styles] + [(0.0, 0.0, 0.0)]
-    trails = [ax.add_collection(LineCollection([], linewidths=2.0 if k < len(styles) else 1.4, zorder=3))
-              for k in range(len(paths))]
+    trails = [
+        ax.add_collection(LineCollection([], linewidths=2.0 if k < len(styles) else 1.4, zorder=3))
+        for k in range(len(paths))
+    ]
     dots = [ax.plot([], [], marker="o", ms=8, color=c, mec="k", mew=0.6, lw=0, zorder=6)[0] for c in rgbs[:-1]]
     dots.append(ax.plot([], [], marker="o", ms=5, color="k", mec="white", mew=0.8, lw=0, zorder=8)[0])
     ticks = [ax.plot([], [], color="k", lw=1.2, zorder=7)[0] for _ in styles]
@@ -320,6 +352,12 @@ def animate_episode(episode: Episode, path, fps: int = 10, trail: int = 12, titl
 
 
 __all__ = [
-    "MAX_RENDER_STEPS", "Episode", "rollout_episode", "random_policy", "go_to_ball_and_shoot_policy",
-    "plot_episode", "animate_episode", "draw_pitch",
+    "MAX_RENDER_STEPS",
+    "Episode",
+    "rollout_episode",
+    "random_policy",
+    "go_to_ball_and_shoot_policy",
+    "plot_episode",
+    "animate_episode",
+    "draw_pitch",
 ]

@@ -57,6 +57,10 @@ def shaped_reward(state, outcome, done, params: EnvParams, sc: Scenario):
     shaped = r_move + r_kick + r_goal
     sparse = jnp.where(goal, 1.0, 0.0) * jnp.ones((a,))
     reward = jnp.where(params.sparse_reward, sparse, shaped).astype(jnp.float32)
-    state = state.replace(prev_ball_prox=prox, prev_kickable=kickable, prev_ball_goal=ball_goal,
-                          got_kick_bonus=state.got_kick_bonus | bonus)
+    state = state.replace(
+        prev_ball_prox=prox,
+        prev_kickable=kickable,
+        prev_ball_goal=ball_goal,
+        got_kick_bonus=state.got_kick_bonus | bonus,
+    )
     return reward, state

@@ -180,7 +180,7 @@ def shot_target(ball_pos, opp_pos, opp_vel, opp_valid, is_goalie, params: EnvPar
     cos_t = dot(t_dir, g_dir) / jnp.maximum(length(t_dir) * length(g_dir), 1e-6)
     dtheta2 = 2.0 * (1.0 - cos_t) * (180.0 / PI) ** 2
     goalie_rate = jnp.where(has_goalie, 1.0 - jnp.exp(-dtheta2 / 200.0), 1.0)
-    y_rate = jnp.exp(-jnp.maximum(0.0, jnp.abs(ys) - 4.0) ** 2 / (2 * 5.51**2))
+    y_rate = jnp.exp(-(jnp.maximum(0.0, jnp.abs(ys) - 4.0) ** 2) / (2 * 5.51**2))
     score = jnp.where(margins > 0, 100.0, 0.0) + jnp.clip(margins, -10, 10) + goalie_rate * y_rate
     best = jnp.argmax(score)
     return targets[best], margins[best], score[best]

@@ -134,8 +134,12 @@ def test_format_constants():
     assert dd.SUPPORTED_FORMAT_VERSIONS == (1, 2)
     assert tuple(dd.FIELDS) == MEMBERS
     assert {n: dt for n, (dt, _) in dd.FIELDS.items()} == {
-        "obs": np.float32, "action": np.int32, "reward": np.float32,
-        "terminated": np.bool_, "truncated": np.bool_, "outcome": np.int32,
+        "obs": np.float32,
+        "action": np.int32,
+        "reward": np.float32,
+        "terminated": np.bool_,
+        "truncated": np.bool_,
+        "outcome": np.int32,
     }
 
 
@@ -558,8 +562,7 @@ def test_non_finite_message_counts(saved):
 
 @pytest.mark.parametrize(
     "kwargs, field",
-    [({"scenario": "3v3"}, "scenario"), ({"obs_dim": D + 1}, "obs_dim"),
-     ({"num_agents": A + 1}, "num_agents")],
+    [({"scenario": "3v3"}, "scenario"), ({"obs_dim": D + 1}, "obs_dim"), ({"num_agents": A + 1}, "num_agents")],
 )
 def test_requested_mismatch(saved, kwargs, field):
     path, _ = saved

@@ -34,8 +34,10 @@ def test_kick_actions_only_with_the_ball(env2v2):
     _, s = jax.vmap(env.reset, in_axes=(0, None))(keys, p)
     # put the ball at attacker 0's feet in every lane, 12 m from goal: it must shoot or pass
     s = s.replace(ball_pos=s.player_pos[:, 0] + jnp.array([0.5, 0.0]))
-    s = s.replace(player_pos=s.player_pos.at[:, 0].set(jnp.array([40.0, 0.0])),
-                  ball_pos=jnp.broadcast_to(jnp.array([40.5, 0.0]), (32, 2)))
+    s = s.replace(
+        player_pos=s.player_pos.at[:, 0].set(jnp.array([40.0, 0.0])),
+        ball_pos=jnp.broadcast_to(jnp.array([40.5, 0.0]), (32, 2)),
+    )
     acts = jax.jit(jax.vmap(lambda s: scripted_actions(None, s, p, env)))(s)
     assert bool(jnp.all((acts[:, 0] == SHOOT) | (acts[:, 0] == AUTOPASS)))
 

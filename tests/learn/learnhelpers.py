@@ -14,9 +14,19 @@ ENV_OVR = {"max_trial_time": 20}  # short episodes so that a tiny chunk ends som
 
 
 def tiny(**kw) -> TrainConfig:
-    base = dict(scenario=SCENARIO, num_lanes=8, rollout_len=8, num_workers=2, policy_lag=1,
-                hidden=(32,), updates_per_chunk=2, demo_batch=16, ppo_epochs=2, ppo_minibatches=2,
-                env_overrides=dict(ENV_OVR))
+    base = dict(
+        scenario=SCENARIO,
+        num_lanes=8,
+        rollout_len=8,
+        num_workers=2,
+        policy_lag=1,
+        hidden=(32,),
+        updates_per_chunk=2,
+        demo_batch=16,
+        ppo_epochs=2,
+        ppo_minibatches=2,
+        env_overrides=dict(ENV_OVR),
+    )
     base.update(kw)
     return TrainConfig(**base)
 

@@ -17,8 +17,11 @@ def test_bc_steps_reduce_the_cross_entropy_and_report_it():
     net = ActorCritic(hidden=(16,), num_actions=12)
     params = jax.vmap(lambda k: net.init(k, jnp.zeros((1, D))))(jax.random.split(jax.random.key(0), A))
     k1, k2 = jax.random.split(jax.random.key(1))
-    demo = (jax.random.uniform(k1, (B, A, D), minval=-1, maxval=1), jax.random.randint(k2, (B, A), 0, 12),
-            jnp.zeros((B, A)))
+    demo = (
+        jax.random.uniform(k1, (B, A, D), minval=-1, maxval=1),
+        jax.random.randint(k2, (B, A), 0, 12),
+        jnp.zeros((B, A)),
+    )
     opt = make_optimizer(1e-2, 40.0)
 
     def ce(p):  # float64 reference of -mean log softmax(logits)[a]

@@ -79,9 +79,16 @@ def test_derived_sizes():
 
 def test_dict_round_trip():
     cfg = TrainConfig(
-        scenario="4v5", algo="ippo", env_steps=123_456, seed=7, hidden=(64, 32), lr=3.3e-4,
+        scenario="4v5",
+        algo="ippo",
+        env_steps=123_456,
+        seed=7,
+        hidden=(64, 32),
+        lr=3.3e-4,
         beta=BetaConfig(schedule="smooth", beta0=0.25, patience=3),
-        demo_mode="sample", share_params=True, env_overrides={"max_trial_time": 200, "sparse_reward": True},
+        demo_mode="sample",
+        share_params=True,
+        env_overrides={"max_trial_time": 200, "sparse_reward": True},
     )
     d = cfg.to_dict()
     back = TrainConfig.from_dict(json.loads(json.dumps(d)))
@@ -91,8 +98,6 @@ def test_dict_round_trip():
     assert TrainConfig.from_dict(TrainConfig().to_dict()) == TrainConfig()
     with pytest.raises(ValueError, match="unknown key"):
         TrainConfig.from_dict({**d, "bogus": 1})
-
-
 
 
 def test_one_patience_default():
@@ -109,12 +114,18 @@ def test_old_run_config_with_per_worker_false_still_loads():
 
 
 def test_apply_overrides():
-    cfg = apply_overrides(TrainConfig(), ["c_e=0.03", "beta.patience=20", "hidden=[64,64]",
-                                          "env_overrides.max_trial_time=200", "demo_mode=sample"])
+    cfg = apply_overrides(
+        TrainConfig(),
+        ["c_e=0.03", "beta.patience=20", "hidden=[64,64]", "env_overrides.max_trial_time=200", "demo_mode=sample"],
+    )
     assert cfg.c_e == 0.03 and cfg.beta.patience == 20 and cfg.hidden == (64, 64)
     assert cfg.env_overrides == {"max_trial_time": 200} and cfg.demo_mode == "sample"
-    for bad, match in (("c_e", "KEY=VALUE"), ("bogus=1", "no field 'bogus'"), ("lr.x=1", "no sub-fields"),
-                       ("beta.bogus=1", "unknown beta key")):
+    for bad, match in (
+        ("c_e", "KEY=VALUE"),
+        ("bogus=1", "no field 'bogus'"),
+        ("lr.x=1", "no sub-fields"),
+        ("beta.bogus=1", "unknown beta key"),
+    ):
         with pytest.raises(ValueError, match=match):
             apply_overrides(TrainConfig(), [bad])
     with pytest.raises(ValueError, match=r"TrainConfig\.env_overrides: unknown EnvParams field\(s\) \['bogus'\]"):

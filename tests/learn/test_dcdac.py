@@ -67,12 +67,27 @@ def lagged():
     logits, values = apply_agents(net, params, obs)
     logp = jnp.take_along_axis(jax.nn.log_softmax(logits), action[..., None], -1)[..., 0]
     logp_mu = logp + jax.random.uniform(k[5], (T, L, A), minval=-1.5, maxval=1.5)
-    traj = Transition(obs=obs, action=action, reward=reward, terminated=term, truncated=jnp.zeros((T, L), bool),
-                      outcome=jnp.zeros((T, L), jnp.int32), final_obs=obs, logp=logp_mu)
+    traj = Transition(
+        obs=obs,
+        action=action,
+        reward=reward,
+        terminated=term,
+        truncated=jnp.zeros((T, L), bool),
+        outcome=jnp.zeros((T, L), jnp.int32),
+        final_obs=obs,
+        logp=logp_mu,
+    )
     _, boot = apply_agents(net, params, last)
     f64 = lambda x: np.asarray(x, np.float64)  # noqa: E731
-    inputs = dict(logits=f64(logits), values=f64(values), boot=f64(boot), action=np.asarray(action),
-                  logp_mu=f64(logp_mu), reward=f64(reward), term=np.asarray(term))
+    inputs = dict(
+        logits=f64(logits),
+        values=f64(values),
+        boot=f64(boot),
+        action=np.asarray(action),
+        logp_mu=f64(logp_mu),
+        reward=f64(reward),
+        term=np.asarray(term),
+    )
     return cfg, net, params, traj, last, inputs
 
 
@@ -81,7 +96,9 @@ def _production_loss(cfg, net, params, traj, last, demo=None, beta=0.0):
 
     rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
     obs_all = jnp.concatenate([traj.obs, last[None]], axis=0)
-    return jax.jit(lambda p: dcdac.loss(cfg, net, p, traj, obs_all, rewards, discounts, demo, jnp.float32(beta)))(params)
+    return jax.jit(lambda p: dcdac.loss(cfg, net, p, traj, obs_all, rewards, discounts, demo, jnp.float32(beta)))(
+        params
+    )
 
 
 def test_loss_matches_float64_vtrace_on_lagged_trajectory(lagged):
@@ -134,8 +151,9 @@ def test_update_is_one_clipped_adam_step_down_the_loss_gradient(lagged):
     cfg, net, params, traj, last, _ = lagged
     lr = 1e-3
     opt = make_optimizer(lr, 40.0)
-    new, _, aux = jax.jit(lambda p, o: dcdac.update(cfg, net, opt, p, o, traj, last, None, jnp.float32(0.0),
-                                                    None))(params, opt.init(params))
+    new, _, aux = jax.jit(lambda p, o: dcdac.update(cfg, net, opt, p, o, traj, last, None, jnp.float32(0.0), None))(
+        params, opt.init(params)
+    )
     from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
 
     rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)

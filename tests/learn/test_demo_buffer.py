@@ -82,10 +82,16 @@ def record6() -> Transition:
     truncated[5, 1] = True
     t, l, a, d = np.meshgrid(*map(np.arange, (T, L, A, D)), indexing="ij")
     obs = (1000 * t + 100 * l + 10 * a + d).astype(np.float32)
-    action = ((np.arange(T)[:, None, None] + np.arange(L)[None, :, None] + np.arange(A)[None, None, :]) % 4)
+    action = (np.arange(T)[:, None, None] + np.arange(L)[None, :, None] + np.arange(A)[None, None, :]) % 4
     outcome = np.where(terminated, 1, np.where(truncated, 4, 0)).astype(np.int32)
-    return Transition(obs=obs, action=action.astype(np.int32), reward=reward, terminated=terminated,
-                      truncated=truncated, outcome=outcome)
+    return Transition(
+        obs=obs,
+        action=action.astype(np.int32),
+        reward=reward,
+        terminated=terminated,
+        truncated=truncated,
+        outcome=outcome,
+    )
 
 
 def _tiny(end_lane0_by: str = "terminated") -> Transition:
@@ -99,8 +105,9 @@ def _tiny(end_lane0_by: str = "terminated") -> Transition:
     (terminated if end_lane0_by == "terminated" else truncated)[1, 0] = True
     truncated[3, 1] = True
     outcome = np.where(terminated, 1, np.where(truncated, 4, 0)).astype(np.int32)
-    return Transition(obs=obs, action=action, reward=reward, terminated=terminated, truncated=truncated,
-                      outcome=outcome)
+    return Transition(
+        obs=obs, action=action, reward=reward, terminated=terminated, truncated=truncated, outcome=outcome
+    )
 
 
 @pytest.fixture
@@ -181,8 +188,9 @@ def test_incomplete_episode_mask(record6, tiny_record):
     done[-1] = True
     assert not incomplete_episode_mask(done).any()
     # The step that ends an episode belongs to it (complete); only the steps after the last end don't.
-    np.testing.assert_array_equal(incomplete_episode_mask(np.array([[0], [1], [0], [1], [0]], bool))[:, 0],
-                                  [False, False, False, False, True])
+    np.testing.assert_array_equal(
+        incomplete_episode_mask(np.array([[0], [1], [0], [1], [0]], bool))[:, 0], [False, False, False, False, True]
+    )
 
 
 def test_incomplete_episode_mask_rejects_bad_rank():
@@ -247,16 +255,18 @@ def test_make_demo_buffer_from_a_loaded_dataset(tmp_path, tiny_record):
 
 def test_make_demo_buffer_accepts_any_record_with_the_fields(tiny_record):
     # Device arrays, and no outcome / extra fields: only obs, action, reward, terminated, truncated.
-    rec = types.SimpleNamespace(**{k: jnp.asarray(getattr(tiny_record, k))
-                                   for k in ("obs", "action", "reward", "terminated", "truncated")})
+    rec = types.SimpleNamespace(
+        **{k: jnp.asarray(getattr(tiny_record, k)) for k in ("obs", "action", "reward", "terminated", "truncated")}
+    )
     buf = make_demo_buffer(rec, GAMMA)
     assert buf.size == 6
     np.testing.assert_allclose(np.asarray(buf.ret), RET4, rtol=1e-6, atol=1e-7)
 
 
 def test_make_demo_buffer_without_complete_episode_raises(tiny_record):
-    rec = tiny_record.replace(terminated=np.zeros_like(tiny_record.terminated),
-                              truncated=np.zeros_like(tiny_record.truncated))
+    rec = tiny_record.replace(
+        terminated=np.zeros_like(tiny_record.terminated), truncated=np.zeros_like(tiny_record.truncated)
+    )
     with pytest.raises(ValueError, match="no complete episode"):
         make_demo_buffer(rec, GAMMA)
 

@@ -42,8 +42,16 @@ def _free_port():
 def _start(nproc):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     port = str(_free_port())
-    return [subprocess.Popen([sys.executable, "-c", WORKER, str(i), port, str(nproc)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, env=env) for i in range(nproc)]
+    return [
+        subprocess.Popen(
+            [sys.executable, "-c", WORKER, str(i), port, str(nproc)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        for i in range(nproc)
+    ]
 
 
 def _collect(procs):

@@ -110,9 +110,7 @@ def test_ppo_clip_loss():
     assert float(L.ppo_clip_loss(logp_new, logp_old, adv, 0.2)) == pytest.approx(expected, rel=1e-6)
     g = jax.grad(lambda lp: L.ppo_clip_loss(lp, logp_old, adv, 0.2))(logp_new)
     np.testing.assert_allclose(g, [0.0, 0.0, -1.0 / 3.0], atol=1e-7)
-    for gi in jax.grad(lambda lo, a: L.ppo_clip_loss(logp_new, lo, a, 0.2), argnums=(0, 1))(
-        logp_old, adv
-    ):
+    for gi in jax.grad(lambda lo, a: L.ppo_clip_loss(logp_new, lo, a, 0.2), argnums=(0, 1))(logp_old, adv):
         np.testing.assert_array_equal(gi, 0.0)
 
 

@@ -25,9 +25,17 @@ def _setup():
     action = jax.random.randint(k[3], (T, L, A), 0, 12)
     logits, values = apply_agents(net, params, obs)
     logp, _ = log_prob_entropy(logits, action)  # behaviour = current parameters
-    traj = Transition(obs=obs, action=action, reward=jax.random.normal(k[4], (T, L, A)),
-                      terminated=jnp.zeros((T, L), bool).at[2, 1].set(True), truncated=jnp.zeros((T, L), bool),
-                      outcome=jnp.zeros((T, L), jnp.int32), final_obs=obs, logp=logp, value=values)
+    traj = Transition(
+        obs=obs,
+        action=action,
+        reward=jax.random.normal(k[4], (T, L, A)),
+        terminated=jnp.zeros((T, L), bool).at[2, 1].set(True),
+        truncated=jnp.zeros((T, L), bool),
+        outcome=jnp.zeros((T, L), jnp.int32),
+        final_obs=obs,
+        logp=logp,
+        value=values,
+    )
     return cfg, net, params, traj, last
 
 
@@ -35,9 +43,18 @@ def test_ppo_update_metrics_and_on_policy_start():
     cfg, net, params, traj, last = _setup()
     opt = make_optimizer(1e-3, 40.0)
     new, _, aux = jax.jit(lambda p, o, k: ppo.update(cfg, net, opt, p, o, traj, last, None, None, k))(
-        params, opt.init(params), jax.random.key(0))
-    assert set(aux) == {"loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho",
-                        "max_abs_log_rho", "mean_rho"}
+        params, opt.init(params), jax.random.key(0)
+    )
+    assert set(aux) == {
+        "loss_total",
+        "loss_pg",
+        "loss_value",
+        "entropy",
+        "grad_norm",
+        "mean_abs_log_rho",
+        "max_abs_log_rho",
+        "mean_rho",
+    }
     # 4 minibatch steps (2 epochs x 2): the ratio starts at 1 and drifts only by the small steps
     assert 0.0 < float(aux["mean_abs_log_rho"]) < 0.05 and float(aux["max_abs_log_rho"]) < 0.2
     assert abs(float(aux["mean_rho"]) - 1.0) < 0.05

@@ -15,11 +15,17 @@ def test_episode_stats_hand_worked():
     reward = jnp.array([[1.0, 2.0, 0.5, 0.0], [1.0, 2.0, 0.5, 4.0], [1.0, 2.0, 0.5, 1.0]])[..., None]
     term = jnp.array([[False, True, False, False], [False, False, False, True], [True, False, False, False]])
     trunc = jnp.array([[False, False, False, False], [False, False, False, False], [False, False, True, False]])
-    outcome = jnp.array([[IN_PLAY, GOAL, IN_PLAY, IN_PLAY], [IN_PLAY, IN_PLAY, IN_PLAY, CAPTURED_BY_DEFENSE],
-                         [GOAL, IN_PLAY, OUT_OF_TIME, IN_PLAY]])
+    outcome = jnp.array(
+        [
+            [IN_PLAY, GOAL, IN_PLAY, IN_PLAY],
+            [IN_PLAY, IN_PLAY, IN_PLAY, CAPTURED_BY_DEFENSE],
+            [GOAL, IN_PLAY, OUT_OF_TIME, IN_PLAY],
+        ]
+    )
     length = jnp.array([[5, 7, 1, 2], [6, 1, 2, 3], [7, 2, 500, 1]])
-    traj = Transition(obs=None, action=None, reward=reward, terminated=term, truncated=trunc, outcome=outcome,
-                      episode_length=length)
+    traj = Transition(
+        obs=None, action=None, reward=reward, terminated=term, truncated=trunc, outcome=outcome, episode_length=length
+    )
     ep_return0 = jnp.array([[10.0], [0.0], [0.0], [3.0]])  # returns so far when the rollout starts
     stats, ep_return = episode_stats(traj, ep_return0, num_workers=2)
     # ended: lane 1 at t0 (goal, return 2, length 7), lane 3 at t1 (captured, 3 + 0 + 4 = 7, length 3),

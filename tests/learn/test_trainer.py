@@ -64,8 +64,9 @@ def runs(demo_buf):
                 "bc": tiny(algo="bc"),
                 "ippo": tiny(algo="ippo"),
                 # two switches in one compile: Bernoulli demo sampling, shared net
-                "dcdac_sample_shared": tiny(algo="dcdac", beta=BetaConfig(beta0=0.5), demo_mode="sample",
-                                            share_params=True),
+                "dcdac_sample_shared": tiny(
+                    algo="dcdac", beta=BetaConfig(beta0=0.5), demo_mode="sample", share_params=True
+                ),
             }[name]
             cache[name] = Run(cfg, demo_buf)
         return cache[name]
@@ -73,19 +74,39 @@ def runs(demo_buf):
     return get
 
 
-RL_METRICS = ("loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho", "mean_rho",
-              "max_abs_log_rho")
+RL_METRICS = (
+    "loss_total",
+    "loss_pg",
+    "loss_value",
+    "entropy",
+    "grad_norm",
+    "mean_abs_log_rho",
+    "mean_rho",
+    "max_abs_log_rho",
+)
 
 
 def _check_metrics(m, cfg, chunks):
     assert int(m["env_steps"]) == chunks * cfg.updates_per_chunk * cfg.steps_per_update
     assert int(m["update"]) == chunks * cfg.updates_per_chunk
-    expected = {"bc": ("loss_total", "loss_demo", "grad_norm"),
-                "impala": RL_METRICS + ("beta_weight",),
-                "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
-                "ippo": RL_METRICS}[cfg.algo]
-    learner_keys = {"loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho",
-                    "mean_rho", "max_abs_log_rho", "beta_weight", "loss_demo"}
+    expected = {
+        "bc": ("loss_total", "loss_demo", "grad_norm"),
+        "impala": RL_METRICS + ("beta_weight",),
+        "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
+        "ippo": RL_METRICS,
+    }[cfg.algo]
+    learner_keys = {
+        "loss_total",
+        "loss_pg",
+        "loss_value",
+        "entropy",
+        "grad_norm",
+        "mean_abs_log_rho",
+        "mean_rho",
+        "max_abs_log_rho",
+        "beta_weight",
+        "loss_demo",
+    }
     assert set(expected) == learner_keys & set(m), sorted(m)  # no placeholder for what it does not have
     for k in expected + ("beta",):
         assert np.isfinite(np.asarray(m[k])).all(), k
@@ -130,7 +151,14 @@ def test_sampled_demo_weight_is_bernoulli_of_beta(runs):
     draws = jax.vmap(lambda k: learner.beta_weight(jnp.float32(0.5), k))(jax.random.split(jax.random.key(0), 4000))
     assert set(np.unique(np.asarray(draws)).tolist()) == {0.0, 1.0}
     assert abs(float(draws.mean()) - 0.5) < 0.03  # 4000 draws: std 0.008
-    assert float(jnp.max(jax.vmap(lambda k: learner.beta_weight(jnp.float32(0.0), k))(jax.random.split(jax.random.key(1), 100)))) == 0.0
+    assert (
+        float(
+            jnp.max(
+                jax.vmap(lambda k: learner.beta_weight(jnp.float32(0.0), k))(jax.random.split(jax.random.key(1), 100))
+            )
+        )
+        == 0.0
+    )
     weight = runs("dcdac_lag3").learner.beta_weight(jnp.float32(0.3), jax.random.key(0))
     assert float(weight) == pytest.approx(0.3)  # weight mode: beta itself
 
@@ -226,9 +254,19 @@ def test_abstract_state_matches_a_real_state(runs):
 
 
 def _learn_1v0(algo, chunks, demo=None, seed=0):
-    cfg = TrainConfig(scenario="1v0", algo=algo, num_lanes=32, rollout_len=16, num_workers=2, policy_lag=2,
-                      hidden=(64,), lr=2e-3, updates_per_chunk=10, demo_batch=64,
-                      env_overrides={"max_trial_time": 100})
+    cfg = TrainConfig(
+        scenario="1v0",
+        algo=algo,
+        num_lanes=32,
+        rollout_len=16,
+        num_workers=2,
+        policy_lag=2,
+        hidden=(64,),
+        lr=2e-3,
+        updates_per_chunk=10,
+        demo_batch=64,
+        env_overrides={"max_trial_time": 100},
+    )
     learner = make_train(cfg, demo)
     step = jax.jit(learner.update_chunk)
     s = learner.init(jax.random.PRNGKey(seed))

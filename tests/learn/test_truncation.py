@@ -34,8 +34,14 @@ def _targets(cfg, net, params, traj, last):
 
 def test_bootstrapped_rewards_hand_worked():
     reward = jnp.ones((2, 1, 1))
-    traj = Transition(obs=None, action=None, reward=reward, terminated=jnp.array([[False], [True]]),
-                      truncated=jnp.array([[True], [True]]), outcome=None)
+    traj = Transition(
+        obs=None,
+        action=None,
+        reward=reward,
+        terminated=jnp.array([[False], [True]]),
+        truncated=jnp.array([[True], [True]]),
+        outcome=None,
+    )
     r, d = bootstrapped_rewards(traj, jnp.full((2, 1, 1), 2.0), 0.5)
     # step 0 truncated: 1 + 0.5 * 2, discount 0; step 1 terminated (and truncated): no bootstrap
     np.testing.assert_allclose(np.asarray(r)[:, 0, 0], [2.0, 1.0])
@@ -52,8 +58,16 @@ def test_truncation_bootstraps_final_obs():
     def run(params):
         logits, _ = apply_agents(net, params, obs)
         logp, _ = log_prob_entropy(logits, action)  # pi == mu: rho = 1, vs = n-step return
-        traj = Transition(obs=obs, action=action, reward=jnp.zeros((T, L, A)), terminated=term, truncated=trunc,
-                          outcome=jnp.zeros((T, L), jnp.int32), final_obs=final, logp=logp)
+        traj = Transition(
+            obs=obs,
+            action=action,
+            reward=jnp.zeros((T, L, A)),
+            terminated=term,
+            truncated=trunc,
+            outcome=jnp.zeros((T, L), jnp.int32),
+            final_obs=final,
+            logp=logp,
+        )
         return _targets(cfg, net, params, traj, last), apply_agents(net, params, final)[1]
 
     vs, v_final = run(params)
@@ -67,9 +81,16 @@ def test_final_obs_only_read_at_truncated_steps():
     term = jnp.zeros((T, L), bool).at[1, 1].set(True)
 
     def targets(final_obs):
-        traj = Transition(obs=obs, action=jnp.zeros((T, L, A), jnp.int32), reward=jnp.ones((T, L, A)),
-                          terminated=term, truncated=jnp.zeros((T, L), bool), outcome=jnp.zeros((T, L), jnp.int32),
-                          final_obs=final_obs, logp=jnp.zeros((T, L, A)))
+        traj = Transition(
+            obs=obs,
+            action=jnp.zeros((T, L, A), jnp.int32),
+            reward=jnp.ones((T, L, A)),
+            terminated=term,
+            truncated=jnp.zeros((T, L), bool),
+            outcome=jnp.zeros((T, L), jnp.int32),
+            final_obs=final_obs,
+            logp=jnp.zeros((T, L, A)),
+        )
         return _targets(cfg, net, params, traj, last)
 
     vs_nan = jax.jit(targets)(jnp.full_like(final, jnp.nan))

@@ -26,7 +26,9 @@ def place(env, params, ball, ball_vel=(0.0, 0.0), players=None, vel=None, body=N
     n = env.num_players
     ball = jnp.asarray(ball, jnp.float32)
     s = s.replace(
-        ball_pos=ball, prev_ball_pos=ball, ball_vel=jnp.asarray(ball_vel, jnp.float32),
+        ball_pos=ball,
+        prev_ball_pos=ball,
+        ball_vel=jnp.asarray(ball_vel, jnp.float32),
         player_pos=jnp.asarray(players, jnp.float32) if players is not None else s.player_pos,
         player_vel=jnp.asarray(vel, jnp.float32) if vel is not None else jnp.zeros((n, 2)),
         player_body=jnp.asarray(body, jnp.float32) if body is not None else jnp.zeros((n,)),

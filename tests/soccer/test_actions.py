@@ -22,9 +22,14 @@ FAR_DEF = [[52.0, -33.0], [52.0, 33.0]]
 def place(ball, players, body=None, vel=None):
     _, s = RESET(ENV2, jax.random.PRNGKey(0), P)
     ball = jnp.asarray(ball, jnp.float32)
-    s = s.replace(ball_pos=ball, prev_ball_pos=ball, ball_vel=jnp.zeros(2), player_pos=jnp.asarray(players, jnp.float32),
-                  player_vel=jnp.zeros((4, 2)) if vel is None else jnp.asarray(vel, jnp.float32),
-                  player_body=jnp.zeros(4) if body is None else jnp.asarray(body, jnp.float32))
+    s = s.replace(
+        ball_pos=ball,
+        prev_ball_pos=ball,
+        ball_vel=jnp.zeros(2),
+        player_pos=jnp.asarray(players, jnp.float32),
+        player_vel=jnp.zeros((4, 2)) if vel is None else jnp.asarray(vel, jnp.float32),
+        player_body=jnp.zeros(4) if body is None else jnp.asarray(body, jnp.float32),
+    )
     prox, kick, bg = shaping_features(s, P, ENV2.scenario)
     return s.replace(prev_ball_prox=prox, prev_kickable=kick, prev_ball_goal=bg)
 

@@ -32,6 +32,11 @@ def test_shot_on_goal():
     # ball (40, 0): with v (2.5, 0) it would stop at 40 + 2.5/0.06 = 81.7 >= 52.5 -> on goal;
     # v (0.5, 0) stops at 48.3 -> not; v (2.5, 1) crosses at y = 1/2.5 * 12.5 = 5 <= 7.51 -> on goal;
     # v (2.5, 2) at y = 10 -> wide; rolling backwards -> no
-    for v, on in (((2.5, 0.0), True), ((0.5, 0.0), False), ((2.5, 1.0), True), ((2.5, 2.0), False),
-                  ((-2.5, 0.0), False)):
+    for v, on in (
+        ((2.5, 0.0), True),
+        ((0.5, 0.0), False),
+        ((2.5, 1.0), True),
+        ((2.5, 2.0), False),
+        ((-2.5, 0.0), False),
+    ):
         assert bool(shot_on_goal(f(40.0, 0.0), f(*v), P)) == on, v

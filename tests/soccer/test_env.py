@@ -13,7 +13,6 @@ from dcdac_jax.soccer.params import START_OFFSETS
 from simtools import RESET, STEP, canon, place
 
 
-
 ENV2 = make_env("2v2")  # static argument: always the default env, params passed explicitly
 ENV1 = make_env("1v0")
 P2 = ENV2.default_params
@@ -24,16 +23,21 @@ FAR2 = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]]
 D = 85.91  # max HFO distance: proximity = 1 - 2 d / D
 
 
-
-
 def random_actions(key, n):
     return jax.random.randint(key, (n,), 0, 12, dtype=jnp.int32)
 
 
 # ----------------------------------------------------------------------------- make_env
-@pytest.mark.parametrize("name,agents,players,obs_dim", [
-    ("1v0", 1, 1, 58), ("1v1", 1, 2, 67), ("2v2", 2, 4, 85), ("2v5", 2, 7, 112), ("4v5", 4, 9, 130),
-])
+@pytest.mark.parametrize(
+    "name,agents,players,obs_dim",
+    [
+        ("1v0", 1, 1, 58),
+        ("1v1", 1, 2, 67),
+        ("2v2", 2, 4, 85),
+        ("2v5", 2, 7, 112),
+        ("4v5", 4, 9, 130),
+    ],
+)
 def test_make_env_sizes(name, agents, players, obs_dim):
     env = make_env(name)
     # obs_dim = 58 + 9 (T + O): T = agents - 1 teammates, O = defense count (goalie included)
@@ -290,10 +294,24 @@ def make_rollout(lanes, steps, short_lanes):
             )
             return (nst, acc), None
 
-        acc0 = dict(finite=True, obs_bounded=True, obs_bounded_exact=True, not_both=True, done_iff_outcome=True, outcome_range=True,
-                    trunc_is_clock=True, length_bound=True, time_consistent=True, time_advances=True,
-                    counts=jnp.zeros(5, jnp.int32), ended=jnp.int32(0), ended_len=jnp.int32(0),
-                    trunc=jnp.int32(0), trunc500=jnp.int32(0), max_len=jnp.int32(0))
+        acc0 = dict(
+            finite=True,
+            obs_bounded=True,
+            obs_bounded_exact=True,
+            not_both=True,
+            done_iff_outcome=True,
+            outcome_range=True,
+            trunc_is_clock=True,
+            length_bound=True,
+            time_consistent=True,
+            time_advances=True,
+            counts=jnp.zeros(5, jnp.int32),
+            ended=jnp.int32(0),
+            ended_len=jnp.int32(0),
+            trunc=jnp.int32(0),
+            trunc500=jnp.int32(0),
+            max_len=jnp.int32(0),
+        )
         acc0 = {n: jnp.asarray(v) for n, v in acc0.items()}
         (st, acc), _ = jax.lax.scan(body, (st, acc0), jax.random.split(k1, steps))
         acc["episodes_counter"] = jnp.sum(st.episode)
@@ -305,8 +323,17 @@ def make_rollout(lanes, steps, short_lanes):
 
 def check_invariants(acc, lanes, steps):
     acc = jax.device_get(acc)
-    for name in ("finite", "obs_bounded", "not_both", "done_iff_outcome", "outcome_range", "trunc_is_clock",
-                 "length_bound", "time_consistent", "time_advances"):
+    for name in (
+        "finite",
+        "obs_bounded",
+        "not_both",
+        "done_iff_outcome",
+        "outcome_range",
+        "trunc_is_clock",
+        "length_bound",
+        "time_consistent",
+        "time_advances",
+    ):
         assert bool(acc[name]), name
     counts = acc["counts"]
     assert counts[IN_PLAY] == 0  # an ended step always has an outcome
@@ -334,8 +361,6 @@ def test_random_rollout_invariants(rollout_small):
     assert int(acc["ended"]) > 500
     assert counts[2] > 0 and counts[4] > 0
     assert int(acc["trunc"]) > 0 and int(acc["trunc"]) <= counts[OUT_OF_TIME]
-
-
 
 
 def test_random_rollout_observations_exactly_within_unit_interval(rollout_small):
@@ -371,7 +396,9 @@ def test_step_is_step_env_plus_reset():
         np.testing.assert_array_equal(r, r_e)
         assert (bool(te), bool(tu)) == (bool(te_e), bool(tu_e))
         assert set(info) == set(info_e) | {"final_obs"}
-        assert int(info["outcome"]) == int(info_e["outcome"]) and int(info["episode_length"]) == int(info_e["episode_length"])
+        assert int(info["outcome"]) == int(info_e["outcome"]) and int(info["episode_length"]) == int(
+            info_e["episode_length"]
+        )
         np.testing.assert_array_equal(info["final_obs"], obs_e)
         if bool(te) or bool(tu):
             ended += 1

@@ -18,7 +18,6 @@ D = 85.91
 SCEN = {"1v0": (1, 0), "1v1": (1, 1), "2v2": (2, 2), "2v5": (2, 5), "4v5": (4, 5)}
 
 
-
 # ----------------------------------------------------------------------------- size
 @pytest.mark.parametrize("name", list(SCEN))
 def test_observation_length(name):
@@ -28,8 +27,9 @@ def test_observation_length(name):
     assert env.obs_dim == expect
     obs, state = jax.eval_shape(lambda k: env.reset(k, env.default_params), jax.random.PRNGKey(0))
     assert obs.shape == (a, expect) and obs.dtype == jnp.float32
-    step_obs = jax.eval_shape(lambda k, s: env.step(k, s, jnp.zeros((a,), jnp.int32), env.default_params),
-                              jax.random.PRNGKey(0), state)
+    step_obs = jax.eval_shape(
+        lambda k, s: env.step(k, s, jnp.zeros((a,), jnp.int32), env.default_params), jax.random.PRNGKey(0), state
+    )
     assert step_obs[0].shape == (a, expect) and step_obs[5]["final_obs"].shape == (a, expect)
     assert step_obs[2].shape == (a,)
 
@@ -44,12 +44,27 @@ def blank_states(env, n):
     p, a = env.num_players, env.num_agents
     z = lambda *shape: np.zeros((n,) + shape, np.float32)
     return EnvState(
-        ball_pos=z(2), ball_vel=z(2), player_pos=z(p, 2), player_vel=z(p, 2), player_body=z(p),
-        stamina=z(p) + 8000.0, effort=z(p) + 1.0, recovery=z(p) + 1.0, capacity=z(p) + 130600.0,
-        collided_ball=np.zeros((n, p), bool), collided_player=np.zeros((n, p), bool),
-        time=np.zeros(n, np.int32), untouched=np.zeros(n, np.int32), turnover=np.zeros(n, np.int32),
-        holder=np.full(n, -1, np.int32), prev_ball_pos=z(2), got_kick_bonus=np.zeros((n, a), bool),
-        prev_ball_prox=z(a), prev_kickable=z(a) - 1.0, prev_ball_goal=z(), episode=np.zeros(n, np.int32),
+        ball_pos=z(2),
+        ball_vel=z(2),
+        player_pos=z(p, 2),
+        player_vel=z(p, 2),
+        player_body=z(p),
+        stamina=z(p) + 8000.0,
+        effort=z(p) + 1.0,
+        recovery=z(p) + 1.0,
+        capacity=z(p) + 130600.0,
+        collided_ball=np.zeros((n, p), bool),
+        collided_player=np.zeros((n, p), bool),
+        time=np.zeros(n, np.int32),
+        untouched=np.zeros(n, np.int32),
+        turnover=np.zeros(n, np.int32),
+        holder=np.full(n, -1, np.int32),
+        prev_ball_pos=z(2),
+        got_kick_bonus=np.zeros((n, a), bool),
+        prev_ball_prox=z(a),
+        prev_kickable=z(a) - 1.0,
+        prev_ball_goal=z(),
+        episode=np.zeros(n, np.int32),
     )
 
 
@@ -66,10 +81,14 @@ def random_states(env, seed, n):
 
     f32 = lambda x: np.asarray(x, np.float32)
     return blank_states(env, n).replace(
-        player_pos=f32(rng.uniform(lo, hi, size=(n, p, 2))), player_vel=disc((n, p), 1.05),
-        player_body=f32(rng.uniform(-math.pi, math.pi, size=(n, p))), ball_pos=f32(rng.uniform(lo, hi, size=(n, 2))),
-        ball_vel=disc((n,), 3.0), stamina=f32(rng.uniform(0.0, 8000.0, size=(n, p))),
-        collided_ball=rng.uniform(size=(n, p)) < 0.3, collided_player=rng.uniform(size=(n, p)) < 0.3,
+        player_pos=f32(rng.uniform(lo, hi, size=(n, p, 2))),
+        player_vel=disc((n, p), 1.05),
+        player_body=f32(rng.uniform(-math.pi, math.pi, size=(n, p))),
+        ball_pos=f32(rng.uniform(lo, hi, size=(n, 2))),
+        ball_vel=disc((n,), 3.0),
+        stamina=f32(rng.uniform(0.0, 8000.0, size=(n, p))),
+        collided_ball=rng.uniform(size=(n, p)) < 0.3,
+        collided_player=rng.uniform(size=(n, p)) < 0.3,
     )
 
 
@@ -91,12 +110,12 @@ def test_observations_finite_and_bounded_on_random_states(random_obs, name):
     assert np.abs(obs).max() <= 1.0 + 1e-6  # see the strict test below for the exact bound
     a, d = SCEN[name]
     t = a - 1
-    unums = obs[..., 58 + 8 * (t + d):]
+    unums = obs[..., 58 + 8 * (t + d) :]
     chex.assert_shape(unums, (512, a, t + d))
     allowed = np.array([u / 100 for u in env.scenario.offense_unums + env.scenario.defense_unums] + [-1.0])
     assert (np.abs(unums[..., None] - allowed).min(axis=-1) < 1e-6).all()
     # a missing slot (unum -1) is all zeros; listed opponents come nearest first
-    blocks = obs[..., 58:58 + 8 * (t + d)].reshape(512, a, t + d, 8)
+    blocks = obs[..., 58 : 58 + 8 * (t + d)].reshape(512, a, t + d, 8)
     missing = unums == -1.0
     np.testing.assert_array_equal(blocks[missing], 0.0)
     for lo, hi in ((0, t), (t, t + d)):
@@ -133,8 +152,9 @@ def test_features_exactly_within_unit_interval_facing_the_goal():
     xs, ys = np.meshgrid(np.arange(1.0, 50.0, 1.0), np.array([0.0, 3.0, -10.0, 20.0]))
     pos = np.stack([xs.ravel(), ys.ravel()], -1).astype(np.float32)
     body = np.arctan2(-pos[:, 1], 52.5 - pos[:, 0]).astype(np.float32)
-    batch = blank_states(env, len(pos)).replace(player_pos=pos[:, None, :], player_body=body[:, None],
-                                                 ball_pos=pos + np.float32([5.0, 0.0]))
+    batch = blank_states(env, len(pos)).replace(
+        player_pos=pos[:, None, :], player_body=body[:, None], ball_pos=pos + np.float32([5.0, 0.0])
+    )
     obs = np.asarray(VOBSERVE(batch, env.default_params, env.scenario))
     np.testing.assert_allclose(obs[:, 0, 13], 0.0, atol=1e-6)  # facing the goal: (sin, cos) = (0, 1)
     np.testing.assert_allclose(obs[:, 0, 14], 1.0, atol=1e-6)
@@ -154,7 +174,8 @@ def scene(**kw):
         player_pos=jnp.array([[40.0, 0.0], [40.0, 5.0], [52.5, 0.0], [45.0, 3.0]]),
         player_vel=jnp.array([[0.0, 0.0], [0.0, 0.375], [0.0, 0.0], [0.3, 0.4]]),
         player_body=jnp.array([0.0, math.pi / 2, 0.0, math.pi]),
-        ball_pos=jnp.array([40.9, 0.0]), ball_vel=jnp.array([1.5, 0.0]),
+        ball_pos=jnp.array([40.9, 0.0]),
+        ball_vel=jnp.array([1.5, 0.0]),
     )
     f.update(kw)
     return s.replace(**f)
@@ -168,24 +189,51 @@ def test_self_and_landmark_features_hand_checked():
     o = obs_of(scene())[0]
     chex.assert_shape(o, (85,))
     expect = {
-        0: 1.0, 1: 1.0, 2: 0.0, 3: 0.0,  # valid flags; body - velocity angle (0, 0) at rest
+        0: 1.0,
+        1: 1.0,
+        2: 0.0,
+        3: 0.0,  # valid flags; body - velocity angle (0, 0) at rest
         4: -1.0,  # speed 0 over [0, 0.46]
-        5: 0.0, 6: 1.0,  # body angle 0: (sin, cos)
+        5: 0.0,
+        6: 1.0,  # body angle 0: (sin, cos)
         7: 1.0,  # stamina 8000 over [0, 8000]
-        8: -1.0, 9: -1.0, 10: -1.0, 11: -1.0,  # not frozen, no collisions
+        8: -1.0,
+        9: -1.0,
+        10: -1.0,
+        11: -1.0,  # not frozen, no collisions
         12: 1.0,  # ball 0.9 m away <= 1.085: kickable
         # goal centre (52.5, 0) straight ahead 12.5 m: (0, 1), 1 - 2 * 12.5 / 85.91 = 0.709000
-        13: 0.0, 14: 1.0, 15: 1 - 25 / D,
+        13: 0.0,
+        14: 1.0,
+        15: 1 - 25 / D,
         # post (52.5, -7.01): d = sqrt(12.5^2 + 7.01^2) = sqrt(205.3901) = 14.33143;
         # sin = -7.01/d = -0.489133, cos = 12.5/d = 0.872208, prox = 1 - 2d/85.91 = 0.666362
-        16: -0.489133, 17: 0.872208, 18: 0.666362,
-        19: 0.489133, 20: 0.872208, 21: 0.666362,  # post (52.5, +7.01)
-        22: 0.0, 23: -1.0, 24: 1 - 8 / D,  # penalty box centre (36, 0) 4 m behind
-        31: 0.0, 32: -1.0, 33: 1 - 80 / D,  # centre (0, 0) 40 m behind
+        16: -0.489133,
+        17: 0.872208,
+        18: 0.666362,
+        19: 0.489133,
+        20: 0.872208,
+        21: 0.666362,  # post (52.5, +7.01)
+        22: 0.0,
+        23: -1.0,
+        24: 1 - 8 / D,  # penalty box centre (36, 0) 4 m behind
+        31: 0.0,
+        32: -1.0,
+        33: 1 - 80 / D,  # centre (0, 0) 40 m behind
         # lines: x = 0 at 40 m (D 57.75), goal line 12.5 m, touch lines 34 m each (D 71.4)
-        46: 1 - 80 / 57.75, 47: 1 - 25 / 57.75, 48: 1 - 68 / 71.4, 49: 1 - 68 / 71.4,
+        46: 1 - 80 / 57.75,
+        47: 1 - 25 / 57.75,
+        48: 1 - 68 / 71.4,
+        49: 1 - 68 / 71.4,
         # ball 0.9 m straight ahead, moving 1.5 m/cycle along +x: speed norm 2*1.5/5 - 1 = -0.4
-        50: 1.0, 51: 0.0, 52: 1.0, 53: 1 - 1.8 / D, 54: 1.0, 55: -0.4, 56: 0.0, 57: 1.0,
+        50: 1.0,
+        51: 0.0,
+        52: 1.0,
+        53: 1 - 1.8 / D,
+        54: 1.0,
+        55: -0.4,
+        56: 0.0,
+        57: 1.0,
     }
     for i, v in expect.items():
         assert o[i] == pytest.approx(v, abs=2e-6), i  # hand values to 6 decimals
@@ -201,8 +249,7 @@ def test_other_player_blocks_hand_checked():
     np.testing.assert_allclose(o0[58:66], [1, 0, 1 - 10 / D, 1, 0, 0, 1, 0], atol=2e-6)
     # opponents nearest first: defender (45, 3) d = sqrt(34) = 5.830952, then the goalie (12.5 m)
     d = math.sqrt(34.0)
-    np.testing.assert_allclose(o0[66:74], [3 / d, 5 / d, 1 - 2 * d / D, 0, -1, 2 * 0.5 / 0.75 - 1, 0.8, 0.6],
-                               atol=2e-6)
+    np.testing.assert_allclose(o0[66:74], [3 / d, 5 / d, 1 - 2 * d / D, 0, -1, 2 * 0.5 / 0.75 - 1, 0.8, 0.6], atol=2e-6)
     np.testing.assert_allclose(o0[74:82], [0, 1, 1 - 25 / D, 0, 1, -1, 0, 1], atol=2e-6)  # goalie at rest
     np.testing.assert_allclose(o0[82:85], [0.07, 0.02, 0.01], atol=1e-7)  # unums / 100
     # attacker 1 (body +90 deg, moving along its body): body - velocity = 0 -> (0, 1)
@@ -227,8 +274,10 @@ def test_goal_proximity_for_placed_players():
     # idx 15 = 1 - 2 d / 85.91 for the goal centre (52.5, 0); the player faces the goal: (0, 1)
     for pos in ((10.0, -20.0), (0.0, 0.0), (30.0, 25.0), (52.0, 1.0)):
         body = math.atan2(-pos[1], 52.5 - pos[0])
-        s = scene(player_pos=jnp.array([pos, [40.0, 5.0], [52.5, 0.0], [45.0, 3.0]]),
-                  player_body=jnp.array([body, 0.0, 0.0, 0.0]))
+        s = scene(
+            player_pos=jnp.array([pos, [40.0, 5.0], [52.5, 0.0], [45.0, 3.0]]),
+            player_body=jnp.array([body, 0.0, 0.0, 0.0]),
+        )
         o = obs_of(s)[0]
         d = math.hypot(52.5 - pos[0], pos[1])
         assert o[15] == pytest.approx(1 - 2 * d / D, abs=2e-6)
@@ -255,8 +304,11 @@ def test_unlisted_players_are_zero_slots():
 
 
 def test_stamina_and_collision_flags():
-    s = scene(stamina=jnp.array([4000.0, 8000.0, 8000.0, 8000.0]), collided_ball=jnp.array([True, False, False, False]),
-              collided_player=jnp.array([False, True, False, False]))
+    s = scene(
+        stamina=jnp.array([4000.0, 8000.0, 8000.0, 8000.0]),
+        collided_ball=jnp.array([True, False, False, False]),
+        collided_player=jnp.array([False, True, False, False]),
+    )
     o = obs_of(s)
     assert o[0, 7] == pytest.approx(0.0, abs=1e-6)  # 4000 over [0, 8000]
     assert (o[0, 9], o[0, 10]) == (1.0, -1.0)

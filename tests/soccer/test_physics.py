@@ -31,20 +31,42 @@ def f32(x):
 
 
 def move_ball(pos, vel, accel=(0.0, 0.0), params=DP, nr=0.0, na=0.0):
-    return ph.move(jnp.asarray(pos, jnp.float32), jnp.asarray(vel, jnp.float32), jnp.asarray(accel, jnp.float32),
-                   params.ball_accel_max, params.ball_speed_max, params.ball_rand, params.ball_decay,
-                   jnp.float32(nr), jnp.float32(na))
+    return ph.move(
+        jnp.asarray(pos, jnp.float32),
+        jnp.asarray(vel, jnp.float32),
+        jnp.asarray(accel, jnp.float32),
+        params.ball_accel_max,
+        params.ball_speed_max,
+        params.ball_rand,
+        params.ball_decay,
+        jnp.float32(nr),
+        jnp.float32(na),
+    )
 
 
 def move_player(pos, vel, accel, params=DP, nr=0.0, na=0.0):
-    return ph.move(jnp.asarray(pos, jnp.float32), jnp.asarray(vel, jnp.float32), jnp.asarray(accel, jnp.float32),
-                   params.player_accel_max, params.player_speed_max, params.player_rand, params.player_decay,
-                   jnp.float32(nr), jnp.float32(na))
+    return ph.move(
+        jnp.asarray(pos, jnp.float32),
+        jnp.asarray(vel, jnp.float32),
+        jnp.asarray(accel, jnp.float32),
+        params.player_accel_max,
+        params.player_speed_max,
+        params.player_rand,
+        params.player_decay,
+        jnp.float32(nr),
+        jnp.float32(na),
+    )
 
 
 def dash(power, direction_deg, body=0.0, stamina=8000.0, effort=1.0, params=DP):
-    a, s = ph.dash_accel(jnp.float32(power), jnp.float32(direction_deg * DEG), jnp.float32(body),
-                         jnp.float32(stamina), jnp.float32(effort), params)
+    a, s = ph.dash_accel(
+        jnp.float32(power),
+        jnp.float32(direction_deg * DEG),
+        jnp.float32(body),
+        jnp.float32(stamina),
+        jnp.float32(effort),
+        params,
+    )
     return np.asarray(a), float(s)
 
 
@@ -213,11 +235,20 @@ def test_turn_with_inertia():
 
 
 # ----------------------------------------------------------------------------- kick
-def kick(power, dir_deg, player=(0.0, 0.0), body=0.0, ball=(0.7, 0.0), ball_vel=(0.0, 0.0), params=DP,
-         nr=0.0, na=0.0):
-    return np.asarray(ph.kick_accel(jnp.float32(power), jnp.float32(dir_deg * DEG), jnp.asarray(player, jnp.float32),
-                                    jnp.float32(body), jnp.asarray(ball, jnp.float32),
-                                    jnp.asarray(ball_vel, jnp.float32), jnp.float32(nr), jnp.float32(na), params))
+def kick(power, dir_deg, player=(0.0, 0.0), body=0.0, ball=(0.7, 0.0), ball_vel=(0.0, 0.0), params=DP, nr=0.0, na=0.0):
+    return np.asarray(
+        ph.kick_accel(
+            jnp.float32(power),
+            jnp.float32(dir_deg * DEG),
+            jnp.asarray(player, jnp.float32),
+            jnp.float32(body),
+            jnp.asarray(ball, jnp.float32),
+            jnp.asarray(ball_vel, jnp.float32),
+            jnp.float32(nr),
+            jnp.float32(na),
+            params,
+        )
+    )
 
 
 def test_kick_efficiency_hand_worked():
@@ -256,12 +287,21 @@ def make_state(ball, ball_vel, players, vel=None, body=None, num_offense=1):
     body = np.zeros(n) if body is None else np.asarray(body)
     full = jnp.ones((n,), jnp.float32)
     return EnvState(
-        ball_pos=jnp.asarray(ball, jnp.float32), ball_vel=jnp.asarray(ball_vel, jnp.float32),
-        player_pos=jnp.asarray(players, jnp.float32), player_vel=jnp.asarray(vel, jnp.float32),
-        player_body=jnp.asarray(body, jnp.float32), stamina=8000.0 * full, effort=full, recovery=full,
-        capacity=130600.0 * full, prev_ball_pos=jnp.asarray(ball, jnp.float32),
-        prev_ball_prox=jnp.zeros((num_offense,)), prev_kickable=-jnp.ones((num_offense,)),
-        prev_ball_goal=jnp.float32(0.0), episode=jnp.int32(0), **zeros_like_players(n, num_offense),
+        ball_pos=jnp.asarray(ball, jnp.float32),
+        ball_vel=jnp.asarray(ball_vel, jnp.float32),
+        player_pos=jnp.asarray(players, jnp.float32),
+        player_vel=jnp.asarray(vel, jnp.float32),
+        player_body=jnp.asarray(body, jnp.float32),
+        stamina=8000.0 * full,
+        effort=full,
+        recovery=full,
+        capacity=130600.0 * full,
+        prev_ball_pos=jnp.asarray(ball, jnp.float32),
+        prev_ball_prox=jnp.zeros((num_offense,)),
+        prev_kickable=-jnp.ones((num_offense,)),
+        prev_ball_goal=jnp.float32(0.0),
+        episode=jnp.int32(0),
+        **zeros_like_players(n, num_offense),
     )
 
 
@@ -288,8 +328,7 @@ def test_two_kicks_are_capped_at_ball_accel_max():
     # Two players kick the touching ball at 2.7 each along +x: summed accel 5.4 -> clipped to 2.7.
     # Player A at (-0.385, 0) body 0; player B at (0, -0.385) body +90 deg (facing the ball), kick
     # direction -90 deg relative -> global +x. Each: dir_diff 0, dist_ball 0 -> 100 * 0.027 = 2.7.
-    s = make_state([0.0, 0.0], [0.0, 0.0], [[-0.385, 0.0], [0.0, -0.385]], body=[0.0, math.pi / 2],
-                   num_offense=2)
+    s = make_state([0.0, 0.0], [0.0, 0.0], [[-0.385, 0.0], [0.0, -0.385]], body=[0.0, math.pi / 2], num_offense=2)
     out = SIM(s, cmd([ph.KICK, ph.KICK], [100.0, 100.0], [0.0, -math.pi / 2]), jax.random.PRNGKey(0), DP)
     np.testing.assert_allclose(out.ball_pos, [2.7, 0.0], atol=1e-5)
     np.testing.assert_allclose(out.ball_vel, [2.7 * 0.94, 0.0], atol=1e-5)
@@ -298,8 +337,7 @@ def test_two_kicks_are_capped_at_ball_accel_max():
 def test_simulate_turn_uses_current_speed_and_dash_stamina():
     # player 0 moving at (0.5, 0) turns 90 deg: body += 90/(1 + 2.5) = 25.714 deg; it drifts 0.5 m
     # (no accel), stored v = 0.2. Player 1 dashes: stamina 8000 - 100 + recovery 45 = 7945.
-    s = make_state([30.0, 30.0], [0.0, 0.0], [[0.0, 0.0], [10.0, 0.0]], vel=[[0.5, 0.0], [0.0, 0.0]],
-                   num_offense=2)
+    s = make_state([30.0, 30.0], [0.0, 0.0], [[0.0, 0.0], [10.0, 0.0]], vel=[[0.5, 0.0], [0.0, 0.0]], num_offense=2)
     out = SIM(s, cmd([ph.TURN, ph.DASH], [math.pi / 2, 100.0], [0.0, 0.0]), jax.random.PRNGKey(0), DP)
     assert float(out.player_body[0]) == pytest.approx(90 / 3.5 * DEG, abs=1e-6)
     np.testing.assert_allclose(out.player_pos, [[0.5, 0.0], [10.6, 0.0]], atol=1e-6)
@@ -333,8 +371,12 @@ def test_move_noise_is_a_disc_of_radius_rand_times_speed():
 def test_player_player_collision_separates_and_reverses():
     # players 0.4 apart (< 0.6): each pushed half the overlap (0.1) apart; v -> -0.1 v
     bp, bv, pp, pv, hb, hp = ph.collide(
-        jnp.array([10.0, 10.0]), jnp.array([1.0, 0.0]), jnp.array([[0.0, 0.0], [0.4, 0.0]]),
-        jnp.array([[0.5, 0.0], [-0.3, 0.1]]), DP)
+        jnp.array([10.0, 10.0]),
+        jnp.array([1.0, 0.0]),
+        jnp.array([[0.0, 0.0], [0.4, 0.0]]),
+        jnp.array([[0.5, 0.0], [-0.3, 0.1]]),
+        DP,
+    )
     np.testing.assert_allclose(pp, [[-0.1, 0.0], [0.5, 0.0]], atol=1e-6)
     assert float(jnp.linalg.norm(pp[1] - pp[0])) == pytest.approx(0.6, abs=1e-6)
     np.testing.assert_allclose(pv, [[-0.05, 0.0], [0.03, -0.01]], atol=1e-7)
@@ -347,8 +389,12 @@ def test_player_player_collision_separates_and_reverses():
 def test_ball_player_collision():
     # ball 0.3 from a player (< 0.385): separated to 0.385, both velocities -> -0.1 v
     bp, bv, pp, pv, hb, hp = ph.collide(
-        jnp.array([0.3, 0.0]), jnp.array([-1.0, 0.5]), jnp.array([[0.0, 0.0], [5.0, 5.0]]),
-        jnp.array([[0.4, 0.0], [0.2, 0.0]]), DP)
+        jnp.array([0.3, 0.0]),
+        jnp.array([-1.0, 0.5]),
+        jnp.array([[0.0, 0.0], [5.0, 5.0]]),
+        jnp.array([[0.4, 0.0], [0.2, 0.0]]),
+        DP,
+    )
     assert float(jnp.linalg.norm(bp - pp[0])) == pytest.approx(0.385, abs=1e-6)
     np.testing.assert_allclose(bv, [0.1, -0.05], atol=1e-7)
     np.testing.assert_allclose(pv, [[-0.04, 0.0], [0.2, 0.0]], atol=1e-7)
@@ -358,8 +404,12 @@ def test_ball_player_collision():
 
 
 def test_no_collision_when_apart():
-    args = (jnp.array([-0.39, 0.0]), jnp.array([1.0, 0.0]), jnp.array([[0.0, 0.0], [0.61, 0.0]]),
-            jnp.array([[0.4, 0.0], [0.2, 0.0]]))
+    args = (
+        jnp.array([-0.39, 0.0]),
+        jnp.array([1.0, 0.0]),
+        jnp.array([[0.0, 0.0], [0.61, 0.0]]),
+        jnp.array([[0.4, 0.0], [0.2, 0.0]]),
+    )
     bp, bv, pp, pv, hb, hp = ph.collide(*args, DP)
     for x, y in zip((bp, bv, pp, pv), args):
         np.testing.assert_array_equal(x, y)
@@ -397,8 +447,13 @@ def test_env_free_ball_matches_closed_form():
     _, s = RESET(env, jax.random.PRNGKey(0), params)
     far = jnp.array([[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]])
     p0, v0 = np.array([20.0, 0.0]), np.array([2.0, 0.5])
-    s = s.replace(ball_pos=jnp.asarray(p0, jnp.float32), prev_ball_pos=jnp.asarray(p0, jnp.float32),
-                  ball_vel=jnp.asarray(v0, jnp.float32), player_pos=far, player_vel=jnp.zeros((4, 2)))
+    s = s.replace(
+        ball_pos=jnp.asarray(p0, jnp.float32),
+        prev_ball_pos=jnp.asarray(p0, jnp.float32),
+        ball_vel=jnp.asarray(v0, jnp.float32),
+        player_pos=far,
+        player_vel=jnp.zeros((4, 2)),
+    )
     idle = jnp.array([11, 11], jnp.int32)  # SHOOT without the ball: no command
     for n in range(1, 11):
         _, s, _, te, tr, info = STEP(env, jax.random.PRNGKey(n), s, idle, params)

@@ -11,12 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.soccer import (CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME, deterministic,
-                              make_env)
+from dcdac_jax.soccer import CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME, deterministic, make_env
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.referee import analyse, crossed_goal
 from simtools import STEP, place
-
 
 
 ANALYSE = jax.jit(analyse, static_argnums=2)
@@ -30,8 +28,6 @@ IDLE2 = jnp.array([11, 11], jnp.int32)  # SHOOT without the ball: no command (ki
 IDLE1 = jnp.array([11], jnp.int32)
 # 2v2 player order: attacker 0, attacker 1, goalkeeper, defender
 FAR2 = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]]
-
-
 
 
 def run_until_done(env, params, s, actions, max_steps, key=0):
@@ -107,8 +103,9 @@ def test_analyse_capture_by_turnover_counter():
 def test_analyse_possession_update():
     # defender (index 3) within 1.085 of the ball, no attacker: turnover += 1, holder 3, untouched 0
     players = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [30.0, 1.0]]
-    s, outcome, _, _ = judge(post([30.0, 0.0], [30.0, 0.0], players=players, untouched=jnp.int32(7),
-                                  turnover=jnp.int32(0)))
+    s, outcome, _, _ = judge(
+        post([30.0, 0.0], [30.0, 0.0], players=players, untouched=jnp.int32(7), turnover=jnp.int32(0))
+    )
     assert outcome == IN_PLAY
     assert (int(s.turnover), int(s.holder), int(s.untouched)) == (1, 3, 0)
     # an attacker near as well: offense possession resets the counter and takes the holder
@@ -122,8 +119,7 @@ def test_analyse_possession_update():
     assert int(s.holder) == 1
     # 1.09 m is outside the kickable area 1.085: nothing changes but the untouched counter
     players = [[31.09, 0.0], [1.0, 33.0], [52.0, -33.0], [30.0, 1.09]]
-    s, _, _, _ = judge(post([30.0, 0.0], [30.0, 0.0], players=players, untouched=jnp.int32(7),
-                            holder=jnp.int32(-1)))
+    s, _, _, _ = judge(post([30.0, 0.0], [30.0, 0.0], players=players, untouched=jnp.int32(7), holder=jnp.int32(-1)))
     assert (int(s.turnover), int(s.holder), int(s.untouched)) == (0, -1, 8)
 
 

@@ -16,8 +16,7 @@ MAX_STEPS = 20
 @pytest.fixture(scope="module")
 def episode():
     env = make_env("1v1")
-    return render.rollout_episode(env, render.random_policy(env.num_agents), jax.random.PRNGKey(3),
-                                  max_steps=MAX_STEPS)
+    return render.rollout_episode(env, render.random_policy(env.num_agents), jax.random.PRNGKey(3), max_steps=MAX_STEPS)
 
 
 def test_rollout_shapes_and_end(episode):

@@ -19,6 +19,7 @@ IDLE2 = jnp.array([11, 11], jnp.int32)  # SHOOT without the ball: no command
 FAR2 = [[1.0, -33.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]]
 D = 85.91  # max HFO distance: proximity = 1 - 2 d / D
 
+
 def test_goal_reward_scorer_and_teammate():
     # last holder attacker 0, ball (51, 0) v (2.5, 0) crosses on this cycle; shaping deltas are 0
     # on the terminal cycle, so the reward is exactly 5 for the scorer and 1 for the teammate
@@ -36,8 +37,13 @@ def test_goal_reward_scorer_and_teammate():
 
 def test_sparse_reward_is_zero_without_goal():
     # attacker 0 drifts 0.5 m toward the ball: the shaped reward is positive, the sparse one 0
-    s = place(ENV2, DP2, [30.0, 0.0], players=[[20.0, 0.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]],
-              vel=[[0.5, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    s = place(
+        ENV2,
+        DP2,
+        [30.0, 0.0],
+        players=[[20.0, 0.0], [1.0, 33.0], [52.0, -33.0], [52.0, 33.0]],
+        vel=[[0.5, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+    )
     _, _, r, _, _, info = STEP(ENV2, jax.random.PRNGKey(0), s, IDLE2, DP2.replace(sparse_reward=True))
     assert int(info["outcome"]) == IN_PLAY
     np.testing.assert_array_equal(r, [0.0, 0.0])
@@ -57,8 +63,15 @@ def test_ball_to_goal_shaping_for_holder_and_teammate():
     d1 = math.hypot(30, 33)
     r0 = 3 * 2 * 1.0 / D - 2 * (d1 - d0) / D
     for bonus1, r1 in ((False, 0.0), (True, 0.2 * 3 * 2 * 1.0 / D)):
-        s = place(ENV2, DP2, [30.0, 0.0], [1.0, 0.0], players=FAR2, holder=jnp.int32(0),
-                  got_kick_bonus=jnp.array([True, bonus1]))
+        s = place(
+            ENV2,
+            DP2,
+            [30.0, 0.0],
+            [1.0, 0.0],
+            players=FAR2,
+            holder=jnp.int32(0),
+            got_kick_bonus=jnp.array([True, bonus1]),
+        )
         _, s2, r, _, _, info = STEP(ENV2, jax.random.PRNGKey(0), s, IDLE2, DP2)
         assert int(info["outcome"]) == IN_PLAY
         np.testing.assert_allclose(s2.ball_pos, [31.0, 0.0], atol=1e-6)

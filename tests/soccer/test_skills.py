@@ -91,8 +91,9 @@ def test_intercept_ball_rolling_at_player():
 def test_reach_cycles():
     pts = jnp.array([[20.0, 0.0], [0.0, 0.0], [10.5, 0.0]])
     # 10 m ahead minus radius 1 at 1 m/cycle: 9; 10 m behind: 9 + 1 turn cycle; within radius: 0
-    np.testing.assert_allclose(sk.reach_cycles(f(10.0, 0.0), f(0.0, 0.0), f(0.0), pts, 1.0, P), [9.0, 10.0, 0.0],
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        sk.reach_cycles(f(10.0, 0.0), f(0.0, 0.0), f(0.0), pts, 1.0, P), [9.0, 10.0, 0.0], atol=1e-5
+    )
 
 
 def test_intercept_all_shapes():
@@ -172,11 +173,13 @@ def test_ball_travel_cycles_and_pass_speed():
 def test_dribble_velocity_and_rolling():
     # ball (0.5, 0.3) from a resting player, dribbling along +x: ahead 0.5, lateral 0.3 removed over
     # 3 cycles; along = max(1.0, 0.8 + 0 - 0.5) = 1.0 -> want (1.0, -0.1)
-    np.testing.assert_allclose(sk.dribble_velocity(f(0.0, 0.0), f(0.0, 0.0), f(0.5, 0.3), f(0.0), P),
-                               [1.0, -0.1], atol=1e-6)
+    np.testing.assert_allclose(
+        sk.dribble_velocity(f(0.0, 0.0), f(0.0, 0.0), f(0.5, 0.3), f(0.0), P), [1.0, -0.1], atol=1e-6
+    )
     # a running player (lead 0.6) with the ball 0.2 ahead: along = max(1.0, 0.8 + 0.6 - 0.2) = 1.2
-    np.testing.assert_allclose(sk.dribble_velocity(f(0.0, 0.0), f(0.6, 0.0), f(0.2, 0.0), f(0.0), P),
-                               [1.2, 0.0], atol=1e-6)
+    np.testing.assert_allclose(
+        sk.dribble_velocity(f(0.0, 0.0), f(0.6, 0.0), f(0.2, 0.0), f(0.0), P), [1.2, 0.0], atol=1e-6
+    )
     assert bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.6, 0.0), f(0.0)))
     assert not bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.4, 0.0), f(0.0)))
     assert not bool(sk.dribble_rolling(f(0.0, 0.0), f(-0.5, 0.0), f(0.6, 0.0), f(0.0)))
@@ -185,8 +188,9 @@ def test_dribble_velocity_and_rolling():
 def test_shot_target_on_goal_mouth_away_from_goalie():
     # ball (40, 0), goalie at (50, -3): the chosen target is on the goal line inside the mouth,
     # on the far side from the goalie. Targets: y = k/3 * (7.01 - m), m = 0.6 + 0.042 * 14.3314
-    target, margin, score = SHOT_TARGET(f(40.0, 0.0), jnp.array([[50.0, -3.0]]), jnp.zeros((1, 2)),
-                                           jnp.array([True]), jnp.array([True]), P)
+    target, margin, score = SHOT_TARGET(
+        f(40.0, 0.0), jnp.array([[50.0, -3.0]]), jnp.zeros((1, 2)), jnp.array([True]), jnp.array([True]), P
+    )
     m = 0.6 + 0.042 * math.hypot(12.5, 7.01)
     ys = np.linspace(-1, 1, 7) * (7.01 - m)
     assert float(target[0]) == 52.5
