@@ -100,8 +100,7 @@ def cmd_demo(args):
 def cmd_render(args):
     import jax
 
-    from dcdac_jax.soccer import make_env
-    from dcdac_jax.soccer import render
+    from dcdac_jax.soccer import make_env, render
 
     env = make_env(args.scenario)
     policy, _ = _policy(env, args.policy)
@@ -242,7 +241,7 @@ def main(argv=None):
     try:
         args.fn(args)
     except (ValueError, FileNotFoundError) as err:  # bad config / input: a message, not a traceback
-        raise SystemExit(f"dcdac {args.cmd}: error: {err}")
+        raise SystemExit(f"dcdac {args.cmd}: error: {err}") from None
     return 0
 
 

@@ -14,7 +14,8 @@ learning agent's behaviour policy, or nothing). :func:`lane_policy` lifts a one-
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

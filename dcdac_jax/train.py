@@ -26,8 +26,8 @@ import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.demo_buffer import make_demo_buffer
-from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.networks import ActorCritic
+from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.trainer import abstract_state, make_train
 
 STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time

@@ -43,8 +43,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.beta import DEFAULT_PATIENCE
+from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, run_training
 
@@ -304,7 +303,8 @@ def write_outputs(exp, out: Path, results, iterations, quick: bool = False):
         lines.append(f"| {name} | 0 | not run | not run | - | - |")
     lo, hi = demo["ci95_low"], demo["ci95_high"]
     lines.append(
-        f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) | {demo['episodes']} | - |"
+        f"| demonstrator (scripted) | - | - | {demo['goal_rate']:.3f} (95% CI {lo:.3f}-{hi:.3f}) "
+        f"| {demo['episodes']} | - |"
     )
     if "demonstrator" in PAPER[exp]:
         lines += [
@@ -333,7 +333,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.exp == "table2":
         lines = [
-            "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
+            "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) "
+            "| DCDAC (paper) |",
             "| --- | --- | --- | --- | --- | --- |",
         ]
         for exp in ("fig5", "fig6"):
@@ -343,7 +344,8 @@ def main(argv=None):
                     r = json.loads(p.read_text())
                     d = np.array([x["goal_rate"] for x in r.get("dcdac", [])])
                     lines.append(
-                        f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} | "
+                        f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} "
+                        f"| {r['demonstrator']['goal_rate']:.3f} | "
                         f"{mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |"
                     )
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")

@@ -20,8 +20,7 @@ from pathlib import Path
 
 import jax
 
-from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.learn.config import apply_overrides
+from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.train import DEMO_EPISODES, final_goal_rate, run_training
 
 

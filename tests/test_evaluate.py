@@ -1,8 +1,8 @@
 """Policy evaluation (dcdac_jax/evaluate.py): episode counting without length bias, Wilson intervals."""
 
 import jax
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from dcdac_jax.evaluate import evaluate, format_result, wilson_interval

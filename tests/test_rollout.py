@@ -39,7 +39,7 @@ def test_rollout_equals_a_python_loop_of_env_step():
         ]
         np.testing.assert_allclose(tr.obs[t], obs, rtol=1e-5, atol=1e-6)  # vmapped vs one lane: last-bit rounding
         np.testing.assert_array_equal(tr.action[t], act)
-        for lane, (nobs, nst, r, te, tu, info) in enumerate(outs):
+        for lane, (_, _, r, te, tu, info) in enumerate(outs):
             np.testing.assert_allclose(tr.reward[t, lane], r, rtol=1e-6, atol=1e-6)
             assert bool(tr.terminated[t, lane]) == bool(te) and bool(tr.truncated[t, lane]) == bool(tu)
             assert int(tr.outcome[t, lane]) == int(info["outcome"])

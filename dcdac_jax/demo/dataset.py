@@ -36,7 +36,8 @@ import pathlib
 import tempfile
 import zipfile
 import zlib
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

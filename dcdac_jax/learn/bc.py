@@ -22,9 +22,9 @@ def update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_we
     def loss_fn(p):
         d_obs, d_act, _ = demo
         logits_d, _ = apply_agents(net, p, d_obs)
-        l = L.bc_loss(logits_d, d_act)
-        return l, l
+        ce = L.bc_loss(logits_d, d_act)
+        return ce, ce
 
-    grads, l = jax.grad(loss_fn, has_aux=True)(params)
+    grads, ce = jax.grad(loss_fn, has_aux=True)(params)
     params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
-    return params, opt_state, dict(loss_total=l, loss_demo=l, grad_norm=gnorm)
+    return params, opt_state, dict(loss_total=ce, loss_demo=ce, grad_norm=gnorm)

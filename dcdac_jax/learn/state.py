@@ -41,7 +41,7 @@ class EpisodeStats:
     outcome_counts: jax.Array
 
     @classmethod
-    def zeros(cls, num_workers: int, num_agents: int) -> "EpisodeStats":
+    def zeros(cls, num_workers: int, num_agents: int) -> EpisodeStats:
         return cls(
             goals=jnp.zeros((), jnp.int32),
             episodes=jnp.zeros((), jnp.int32),
@@ -52,7 +52,7 @@ class EpisodeStats:
             outcome_counts=jnp.zeros((NUM_OUTCOMES,), jnp.int32),
         )
 
-    def __add__(self, other: "EpisodeStats") -> "EpisodeStats":
+    def __add__(self, other: EpisodeStats) -> EpisodeStats:
         return jax.tree.map(lambda a, b: a + b, self, other)
 
 

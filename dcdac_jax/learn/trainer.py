@@ -27,7 +27,8 @@ data); the same seed gives bit-identical chunks on the same machine.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp

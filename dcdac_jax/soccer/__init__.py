@@ -7,9 +7,9 @@ from dcdac_jax.soccer.referee import (
     CAPTURED_BY_DEFENSE,
     GOAL,
     IN_PLAY,
+    NUM_OUTCOMES,
     OUT_OF_BOUNDS,
     OUT_OF_TIME,
-    NUM_OUTCOMES,
     OUTCOME_NAMES,
 )
 from dcdac_jax.soccer.state import EnvState

@@ -15,9 +15,8 @@ into range (documented clipping; ``Env.step`` checks shape and dtype).
 
 from __future__ import annotations
 
-from typing import Any
-
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp

@@ -37,7 +37,7 @@ class Command:
     direction: jax.Array
 
     @staticmethod
-    def noop(n: int) -> "Command":
+    def noop(n: int) -> Command:
         z = jnp.zeros((n,), jnp.float32)
         return Command(jnp.zeros((n,), jnp.int32), z, z)
 

@@ -1,7 +1,8 @@
 """Episode pictures for the half-field-offense simulator: trajectory PNGs and animated GIFs.
 
 A visualisation tool, not a hot path: ``rollout_episode`` runs one lane with a jitted
-single-lane ``Env.step_env`` (no auto-reset) in a Python loop over cycles (at most ``MAX_RENDER_STEPS``), ``plot_episode``
+single-lane ``Env.step_env`` (no auto-reset) in a Python loop over cycles (at most
+``MAX_RENDER_STEPS``), ``plot_episode``
 draws the whole episode on the half pitch (trajectories fade in from faint at the start to
 strong at the end, like Fig. 4 of the paper) and ``animate_episode`` plays it cycle by cycle
 with short trails.
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -35,8 +36,11 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Arc, Rectangle  # noqa: E402
 
-from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT  # noqa: E402
-from dcdac_jax.soccer.actions import random_policy  # noqa: E402,F401  (re-exported: render.random_policy)
+from dcdac_jax.soccer.actions import (  # noqa: E402
+    GO_TO_BALL,
+    SHOOT,
+    random_policy,  # noqa: E402,F401  (re-exported: render.random_policy)
+)
 from dcdac_jax.soccer.params import EnvParams  # noqa: E402
 from dcdac_jax.soccer.referee import OUTCOME_NAMES  # noqa: E402
 

@@ -134,7 +134,8 @@ def course_margin(start, targets, speeds, opp_pos, opp_vel, opp_radius, opp_vali
     """Safety of kick courses: min over opponents and path samples of (opponent time - ball time).
 
     start [2]; targets [K, 2]; speeds [K]; opp_pos, opp_vel [O, 2]; opp_radius, opp_valid [O].
-    Returns [K]; positive = no opponent reaches the ball on the way (agent2d ``ShootGenerator`` / ``StrictCheckPassGenerator`` opponent check).
+    Returns [K]; positive = no opponent reaches the ball on the way (the opponent check of agent2d's
+    ``ShootGenerator`` / ``StrictCheckPassGenerator``).
     Written on x / y components with an explicit [K, S, O] layout (fast on CPU).
     """
     frac = jnp.arange(1, PATH_SAMPLES + 1, dtype=jnp.float32) / PATH_SAMPLES  # [S]

@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 
 import pytest
+from learnhelpers import tiny
 
 from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.trainer import make_train
-
-from learnhelpers import tiny
 
 BAD = [
     (dict(env_steps=0), "env_steps"),

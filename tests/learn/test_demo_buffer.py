@@ -80,8 +80,8 @@ def record6() -> Transition:
     terminated[2, 0] = terminated[1, 1] = True
     truncated = np.zeros((T, L), bool)
     truncated[5, 1] = True
-    t, l, a, d = np.meshgrid(*map(np.arange, (T, L, A, D)), indexing="ij")
-    obs = (1000 * t + 100 * l + 10 * a + d).astype(np.float32)
+    t, ln, a, d = np.meshgrid(*map(np.arange, (T, L, A, D)), indexing="ij")
+    obs = (1000 * t + 100 * ln + 10 * a + d).astype(np.float32)
     action = (np.arange(T)[:, None, None] + np.arange(L)[None, :, None] + np.arange(A)[None, None, :]) % 4
     outcome = np.where(terminated, 1, np.where(truncated, 4, 0)).astype(np.int32)
     return Transition(
@@ -96,9 +96,9 @@ def record6() -> Transition:
 
 def _tiny(end_lane0_by: str = "terminated") -> Transition:
     T, L = 4, 2  # A = 1 attacker, D = 2 observation entries
-    t, l = np.meshgrid(np.arange(T), np.arange(L), indexing="ij")
-    obs = np.stack([t / 4, -l / 2], axis=-1)[:, :, None, :].astype(np.float32)  # [T, L, 1, 2], in [-1, 1]
-    action = (2 * t + l)[:, :, None].astype(np.int32)  # 0..7, distinct per (t, lane)
+    t, ln = np.meshgrid(np.arange(T), np.arange(L), indexing="ij")
+    obs = np.stack([t / 4, -ln / 2], axis=-1)[:, :, None, :].astype(np.float32)  # [T, L, 1, 2], in [-1, 1]
+    action = (2 * t + ln)[:, :, None].astype(np.int32)  # 0..7, distinct per (t, lane)
     reward = np.array([[1, 0.5], [2, 0], [4, -1], [8, 2]], np.float32)[:, :, None]
     terminated = np.zeros((T, L), bool)
     truncated = np.zeros((T, L), bool)

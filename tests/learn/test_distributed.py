@@ -63,7 +63,7 @@ def _collect(procs):
         for p in procs:
             p.kill()
             p.wait()
-    for p, (o, e) in zip(procs, outs):
+    for p, (_, e) in zip(procs, outs):
         assert p.returncode == 0, e[-3000:]
     return json.loads(outs[0][0].split("RESULT", 1)[1])
 

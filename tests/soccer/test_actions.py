@@ -7,10 +7,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import RESET, STEP
 
 from dcdac_jax.soccer import deterministic, make_env
 from dcdac_jax.soccer.reward import shaping_features
-from simtools import RESET, STEP
 
 P = deterministic(make_env("2v2").default_params)
 ENV2 = make_env("2v2")

@@ -7,11 +7,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import RESET, STEP, canon, place
 
 from dcdac_jax.soccer import IN_PLAY, OUT_OF_TIME, SCENARIOS, Env, deterministic, make_env
 from dcdac_jax.soccer.params import START_OFFSETS
-from simtools import RESET, STEP, canon, place
-
 
 ENV2 = make_env("2v2")  # static argument: always the default env, params passed explicitly
 ENV1 = make_env("1v0")

@@ -1,4 +1,5 @@
-"""HFO low-level features (``LowLevelFeatureExtractor`` without the last-action flag): size, range, hand-checked values."""
+"""HFO low-level features (``LowLevelFeatureExtractor`` without the last-action flag): size, range,
+hand-checked values."""
 
 import math
 
@@ -7,10 +8,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import RESET, STEP
 
 from dcdac_jax.soccer import EnvState, deterministic, make_env
 from dcdac_jax.soccer.observe import observe
-from simtools import RESET, STEP
 
 OBSERVE = jax.jit(observe, static_argnums=2)
 VOBSERVE = jax.jit(jax.vmap(observe, in_axes=(0, None, None)), static_argnums=2)

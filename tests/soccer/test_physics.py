@@ -12,11 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import RESET, STEP
 
 from dcdac_jax.soccer import EnvParams, EnvState, deterministic, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer.state import zeros_like_players
-from simtools import RESET, STEP
 
 P = EnvParams()  # rcssserver defaults
 DP = deterministic(P)

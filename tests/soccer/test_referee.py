@@ -10,12 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import STEP, place
 
 from dcdac_jax.soccer import CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME, deterministic, make_env
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.referee import analyse, crossed_goal
-from simtools import STEP, place
-
 
 ANALYSE = jax.jit(analyse, static_argnums=2)
 OBSERVE = jax.jit(observe, static_argnums=2)

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dcdac_jax.soccer import NUM_ACTIONS, make_env
-from dcdac_jax.soccer import render
+from dcdac_jax.soccer import NUM_ACTIONS, make_env, render
 
 MAX_STEPS = 20
 

@@ -7,9 +7,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import STEP, place
 
 from dcdac_jax.soccer import GOAL, IN_PLAY, OUT_OF_TIME, deterministic, make_env
-from simtools import STEP, place
 
 ENV2 = make_env("2v2")
 ENV1 = make_env("1v0")

@@ -6,11 +6,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from simtools import RESET
 
 from dcdac_jax.soccer import deterministic, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer import skills as sk
-from simtools import RESET
 
 P = deterministic(make_env("2v2").default_params)
 DEG = math.pi / 180.0
