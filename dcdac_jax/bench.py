@@ -4,7 +4,7 @@ Prints compile time and steady-state env-steps/s (lane-steps per second) for eac
 lane count, and writes them to JSON. Lanes are sharded over all local devices with a
 ``jax.sharding.Mesh`` (data axis over lanes). On CPU, XLA runs one program on one core, so by
 default the CPU is split into one host device per core (``--host-devices``, set before JAX
-starts): on 2 cores that is ~1.7x the single-device figure.
+starts); docs/benchmarks.md has the figures.
 
     python experiments/bench_env.py                       # 2v2 and 4v5 at 1, 64, 1024, 4096 lanes
     python experiments/bench_env.py --scenarios 2v2 --lanes 4096 --steps 200 --host-devices 1

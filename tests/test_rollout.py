@@ -27,26 +27,22 @@ def test_rollout_equals_a_python_loop_of_env_step():
     chex.assert_shape((tr.terminated, tr.truncated, tr.outcome, tr.episode_length), (STEPS, LANES))
     assert tr.logp is None and tr.value is None  # a policy without extras stores none
 
-    pol = random_policy(ENV.num_agents)
-    step = jax.jit(ENV.step)
+    pol = jax.vmap(random_policy(ENV.num_agents))
+    step = jax.jit(jax.vmap(ENV.step))  # all lanes at once, one Python iteration per cycle
     obs, st = obs0, st0
     for t, k in enumerate(jax.random.split(jax.random.key(1), STEPS)):  # the documented key schedule
         k_act, k_env = jax.random.split(k)
-        act = jnp.stack([pol(kk, None, None) for kk in jax.random.split(k_act, LANES)]).astype(jnp.int32)
-        outs = [
-            step(kk, jax.tree.map(lambda x: x[lane], st), act[lane])
-            for lane, kk in enumerate(jax.random.split(k_env, LANES))
-        ]
-        np.testing.assert_allclose(tr.obs[t], obs, rtol=1e-5, atol=1e-6)  # vmapped vs one lane: last-bit rounding
+        act = pol(jax.random.split(k_act, LANES), st, obs).astype(jnp.int32)
+        nobs, nst, r, te, tu, info = step(jax.random.split(k_env, LANES), st, act)
+        np.testing.assert_allclose(tr.obs[t], obs, rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(tr.action[t], act)
-        for lane, (_, _, r, te, tu, info) in enumerate(outs):
-            np.testing.assert_allclose(tr.reward[t, lane], r, rtol=1e-6, atol=1e-6)
-            assert bool(tr.terminated[t, lane]) == bool(te) and bool(tr.truncated[t, lane]) == bool(tu)
-            assert int(tr.outcome[t, lane]) == int(info["outcome"])
-            assert int(tr.episode_length[t, lane]) == int(info["episode_length"])
-            np.testing.assert_allclose(tr.final_obs[t, lane], info["final_obs"], rtol=1e-5, atol=1e-6)
-        obs = jnp.stack([o[0] for o in outs])
-        st = jax.tree.map(lambda *xs: jnp.stack(xs), *[o[1] for o in outs])
+        np.testing.assert_allclose(tr.reward[t], r, rtol=1e-6, atol=1e-6)
+        np.testing.assert_array_equal(tr.terminated[t], te)
+        np.testing.assert_array_equal(tr.truncated[t], tu)
+        np.testing.assert_array_equal(tr.outcome[t], info["outcome"])
+        np.testing.assert_array_equal(tr.episode_length[t], info["episode_length"])
+        np.testing.assert_allclose(tr.final_obs[t], info["final_obs"], rtol=1e-5, atol=1e-6)
+        obs, st = nobs, nst
     np.testing.assert_allclose(obs_end, obs, rtol=1e-5, atol=1e-6)  # the carry continues the lanes
     np.testing.assert_array_equal(st_end.time, st.time)
     assert int(jnp.sum(tr.done)) > 0  # 9 cycles with a 6-cycle clock: every lane ended once

@@ -60,7 +60,7 @@ def dot(u, v):
     """u . v over the last axis of size 2 [..., 2] -> [...].
 
     Written with explicit components: XLA on CPU handles a reduction over a trailing axis of
-    size 2 far more slowly than two slices (measured 4-5x on the intercept search).
+    size 2 far more slowly than two slices (docs/benchmarks.md).
     """
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
 

@@ -16,29 +16,35 @@ def env2v2():
     return make_env("2v2")
 
 
-def test_actions_valid_and_batched(env2v2):
+@pytest.fixture(scope="module")
+def scripted_batch(env2v2):
+    """The demonstrator over a batch of 64 lanes: one compile shared by the tests."""
+    return jax.jit(jax.vmap(lambda s: scripted_actions(None, s, env2v2.default_params, env2v2)))
+
+
+def test_actions_valid_and_batched(env2v2, scripted_batch):
     env = env2v2
     keys = jax.random.split(jax.random.key(0), 64)
     _, states = jax.vmap(env.reset, in_axes=(0, None))(keys, env.default_params)
-    acts = jax.jit(jax.vmap(lambda s: scripted_actions(None, s, env.default_params, env)))(states)
+    acts = scripted_batch(states)
     chex.assert_shape(acts, (64, env.num_agents))
     assert acts.dtype == jnp.int32
     assert bool(jnp.all((acts >= 0) & (acts < env.num_actions)))
 
 
-def test_kick_actions_only_with_the_ball(env2v2):
+def test_kick_actions_only_with_the_ball(env2v2, scripted_batch):
     """AUTOPASS / SHOOT are chosen only when the attacker can kick (the rule checks kickable)."""
     env = env2v2
     p = env.default_params
-    keys = jax.random.split(jax.random.key(1), 32)
+    keys = jax.random.split(jax.random.key(1), 64)
     _, s = jax.vmap(env.reset, in_axes=(0, None))(keys, p)
     # put the ball at attacker 0's feet in every lane, 12 m from goal: it must shoot or pass
     s = s.replace(ball_pos=s.player_pos[:, 0] + jnp.array([0.5, 0.0]))
     s = s.replace(
         player_pos=s.player_pos.at[:, 0].set(jnp.array([40.0, 0.0])),
-        ball_pos=jnp.broadcast_to(jnp.array([40.5, 0.0]), (32, 2)),
+        ball_pos=jnp.broadcast_to(jnp.array([40.5, 0.0]), (64, 2)),
     )
-    acts = jax.jit(jax.vmap(lambda s: scripted_actions(None, s, p, env)))(s)
+    acts = scripted_batch(s)
     assert bool(jnp.all((acts[:, 0] == SHOOT) | (acts[:, 0] == AUTOPASS)))
 
 

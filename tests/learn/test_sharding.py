@@ -70,6 +70,7 @@ RESUME = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # two subprocesses, ~40 s; the save / restore path itself is in tests/test_train.py
 def test_checkpoint_restores_on_another_device_count(tmp_path):
     """Saved from a 2-device run, continued on 1 device: same metrics as a 1-device run."""
     import csv
