@@ -19,7 +19,7 @@ def test_cpu_model_names_a_processor():
 
 def test_tiny_bench_counts_steps_and_episodes():
     row = bench("1v0", lanes=2, steps=520, repeats=1)
-    assert row["lanes"] == 2 and row["steps"] == 600 and row["env_steps_per_s"] > 0
+    assert row["lanes"] == 2 and row["steps"] == 520 and row["env_steps_per_s"] > 0
     assert row["compile_s"] > 0 and row["run_s"] > 0
     # 2 x 520 cycles (warm-up and timed run) of 2 lanes with the 500-cycle clock: each lane ends at least one episode
     assert row["episodes_ended"] >= 2
