@@ -33,6 +33,32 @@ def _progress_printer(label: str):
     return show
 
 
+def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrite: bool = True) -> Path:
+    """``path`` checked before any work: not a directory, one of ``suffixes`` (when given), not an
+    existing file unless ``overwrite``, and its directory writable (made if missing)."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{flag} {out}: is a directory; give a file name")
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise ValueError(f"{flag} {out}: the file name must end in {' or '.join(suffixes)}")
+    if out.exists() and not overwrite:
+        raise ValueError(f"{flag} {out}: exists already; remove it or pass --force to overwrite")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        probe = out.parent / f".{out.name}.write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
+    return out
+
+
+def positive(name: str, value) -> None:
+    """``ValueError`` unless ``value`` is an integer >= 1 (``--lanes``, ``--episodes``, ...)."""
+    if not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+
+
 def _policy(env, spec: str):
     from dcdac_jax import evaluate as ev
 
@@ -52,12 +78,20 @@ def cmd_eval(args):
     import jax
 
     from dcdac_jax.evaluate import evaluate, format_result
+    from dcdac_jax.rollout import check_lane_memory
     from dcdac_jax.soccer import make_env
 
+    positive("--episodes", args.episodes)
+    positive("--lanes", args.lanes)
+    if args.json:
+        writable_output(args.json, "--json", suffixes=(".json",))
     scenario = args.scenario
     if scenario is None and Path(args.policy).is_dir():
-        scenario = json.loads((Path(args.policy) / "config.json").read_text())["scenario"]
+        from dcdac_jax.run_dir import read_run
+
+        scenario = read_run(args.policy)[0].scenario
     env = make_env(scenario or "2v2")
+    check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
     policy, name = _policy(env, args.policy)
     res = evaluate(
         env,
@@ -70,7 +104,6 @@ def cmd_eval(args):
     )
     print(format_result(res))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res.as_row(), indent=2))
     return res
 
@@ -81,6 +114,9 @@ def cmd_demo(args):
     from dcdac_jax.demo.collect import collect_to_file
     from dcdac_jax.soccer import make_env
 
+    positive("--episodes", args.episodes)
+    positive("--lanes", args.lanes)
+    writable_output(args.out, "--out", suffixes=(".npz",), overwrite=args.force)
     env = make_env(args.scenario)
     path, st = collect_to_file(
         env,
@@ -102,6 +138,9 @@ def cmd_render(args):
 
     from dcdac_jax.soccer import make_env, render
 
+    writable_output(args.out, "--out", suffixes=(".png",))
+    if args.gif:
+        writable_output(args.gif, "--gif", suffixes=(".gif",))
     env = make_env(args.scenario)
     policy, _ = _policy(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
@@ -130,16 +169,21 @@ def cmd_bench(args):
 
 
 def start_jax(args):
-    """Before JAX starts: split the CPU into host devices, join a multi-process run."""
-    if getattr(args, "host_devices", None):
+    """Before JAX starts its backend: split the CPU into host devices, join a multi-process run.
+
+    Nothing here may touch the backend before ``jax.distributed.initialize``.
+    """
+    host_devices = getattr(args, "host_devices", None)
+    if host_devices is not None:
+        positive("--host-devices", host_devices)
         from dcdac_jax.bench import with_host_devices
 
-        with_host_devices(os.environ, args.host_devices)
+        with_host_devices(os.environ, host_devices)
     if getattr(args, "coordinator", None) or os.environ.get("DCDAC_DISTRIBUTED"):
         import jax
 
-        if getattr(args, "host_devices", None) or jax.default_backend() == "cpu":
-            jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        # CPU collectives across processes (ignored by accelerator backends)
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
         # explicit flags, else JAX's own detection (SLURM, Open MPI, TPU pods, ...)
         jax.distributed.initialize(
             coordinator_address=args.coordinator, num_processes=args.num_processes, process_id=args.process_id
@@ -147,10 +191,10 @@ def start_jax(args):
 
 
 def cmd_train(args):
-    start_jax(args)
     from dcdac_jax.train import config_from_args, run_training
 
-    config, out_dir, resume = config_from_args(args)
+    config, out_dir, resume = config_from_args(args)  # checked before JAX starts
+    start_jax(args)
     run_training(config, out_dir, resume=resume, demo_path=args.demos, progress=not args.quiet, devices=args.devices)
 
 
@@ -200,7 +244,8 @@ def build_parser():
     d.add_argument("--episodes", type=int, default=1000)
     d.add_argument("--lanes", type=int, default=256)
     d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--out", required=True)
+    d.add_argument("--out", required=True, help="the dataset file (.npz)")
+    d.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     d.set_defaults(fn=cmd_demo)
 
     r = sub.add_parser("render", help="draw one episode (PNG, optional GIF)")
@@ -240,8 +285,12 @@ def main(argv=None):
     use_compilation_cache()
     try:
         args.fn(args)
-    except (ValueError, FileNotFoundError) as err:  # bad config / input: a message, not a traceback
-        raise SystemExit(f"dcdac {args.cmd}: error: {err}") from None
+    except Exception as err:  # bad config / input, or a run that stopped: a message, not a traceback
+        from dcdac_jax.train import TrainingStopped
+
+        if isinstance(err, (ValueError, FileNotFoundError, TrainingStopped)):
+            raise SystemExit(f"dcdac {args.cmd}: error: {err}") from None
+        raise
     return 0
 
 

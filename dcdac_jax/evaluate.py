@@ -108,8 +108,10 @@ def evaluate(
     ``j`` = the fewest any lane finished in that round (at least 1: an episode lasts at most
     ``max_trial_time`` cycles); the episodes of one lane are independent draws.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if not isinstance(lanes, int) or lanes < 1:
+        raise ValueError(f"lanes must be an integer >= 1, got {lanes!r}")
     params = env.default_params if params is None else params
     steps = int(params.max_trial_time)
     run = make_episode_rounds(env, policy, lanes, steps, params)

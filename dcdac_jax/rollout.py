@@ -14,6 +14,7 @@ learning agent's behaviour policy, or nothing). :func:`lane_policy` lifts a one-
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -23,7 +24,7 @@ from flax import struct
 
 from dcdac_jax.soccer.env import Env
 
-__all__ = ["Transition", "lane_policy", "reset_lanes", "rollout"]
+__all__ = ["Transition", "check_lane_memory", "lane_policy", "reset_lanes", "rollout"]
 
 BatchedPolicy = Callable[[jax.Array, Any, jax.Array], tuple[jax.Array, dict]]
 
@@ -75,6 +76,24 @@ def lane_policy(policy: Callable, lanes: int) -> BatchedPolicy:
         return vpol(jax.random.split(key, lanes), env_state, obs).astype(jnp.int32), {}
 
     return batched
+
+
+def check_lane_memory(env: Env, lanes: int, steps: int, what: str = "--lanes", fraction: float = 0.5) -> None:
+    """``ValueError`` unless ``lanes >= 1`` and a record of ``steps`` cycles of ``lanes`` lanes
+    (observations twice: before acting and final) fits in ``fraction`` of the memory free now."""
+    if not isinstance(lanes, int) or lanes < 1:
+        raise ValueError(f"{what} must be an integer >= 1, got {lanes!r}")
+    per_step = env.num_agents * (2 * env.obs_dim * 4 + 4 + 4 + 1) + 16  # obs, final_obs, action, reward, ...
+    need = lanes * max(int(steps), 1) * per_step
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return  # no way to tell on this platform
+    if need > fraction * free:
+        raise ValueError(
+            f"{what} {lanes:,}: {steps} cycles of that many {env.name} lanes need about {need / 2**30:.1f} GiB, "
+            f"more than {fraction:.0%} of the {free / 2**30:.1f} GiB free; use fewer lanes"
+        )
 
 
 def reset_lanes(env: Env, key, lanes: int, params=None):

@@ -14,21 +14,21 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import jax
 import numpy as np
 
+from dcdac_jax.checkpoint import Checkpoints
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.demo_buffer import make_demo_buffer
 from dcdac_jax.learn.networks import ActorCritic
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
-from dcdac_jax.learn.trainer import abstract_state, make_train
+from dcdac_jax.learn.trainer import abstract_state, first_nonfinite, make_train
+from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
 
 STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time
 CSV_FIRST = ["env_steps", "iteration", "goal_rate", "beta", "episodes", "sps"]
@@ -39,15 +39,39 @@ def steps_per_chunk(config) -> int:
     return config.steps_per_update * config.updates_per_chunk
 
 
+CONFIG_FLAGS = (
+    ("scenario", "--scenario"),
+    ("algo", "--algo"),
+    ("seed", "--seed"),
+    ("lanes", "--lanes"),
+    ("workers", "--workers"),
+    ("policy_lag", "--policy-lag"),
+    ("beta", "--beta"),
+    ("beta0", "--beta0"),
+    ("demo_mode", "--demo-mode"),
+    ("set", "--set"),
+    ("out", "--out"),
+)
+"""``dcdac train`` flags that define a run: refused with ``--resume`` (the run's are in its config.json)."""
+
+
 def config_from_args(args):
-    """TrainConfig, run directory and resume flag from ``dcdac train`` arguments."""
+    """TrainConfig, run directory and resume flag from ``dcdac train`` arguments.
+
+    With ``--resume DIR`` the configuration is the run's own; ``--env-steps`` may extend it (saved
+    in its config.json once the resumed start-up succeeds) and the flags of :data:`CONFIG_FLAGS`
+    are refused.
+    """
     if args.resume:
         out = Path(args.resume)
-        cfg_path = out / "config.json"
-        if not cfg_path.exists():
-            raise FileNotFoundError(f"--resume {out}: no config.json there (not a training run directory)")
-        config = TrainConfig.from_dict(json.loads(cfg_path.read_text()))
-        if args.env_steps is not None:  # allow extending a finished run
+        given = [flag for name, flag in CONFIG_FLAGS if getattr(args, name, None) not in (None, [])]
+        if given:
+            raise ValueError(
+                f"--resume {out}: {', '.join(given)} cannot be changed on an existing run (its settings are in "
+                f"{out / RUN_FILE}); only --env-steps can extend it. Start a new run with --out for other settings"
+            )
+        config, _ = read_run(out)
+        if args.env_steps is not None:
             config = dataclasses.replace(config, env_steps=args.env_steps)
         config.validate()
         return config, out, True
@@ -68,11 +92,14 @@ def config_from_args(args):
     config = TrainConfig(**kw)
     if args.beta is not None or args.beta0 is not None:
         beta = config.beta
-        beta = dataclasses.replace(
-            beta,
-            **({"schedule": args.beta} if args.beta else {}),
-            **({"beta0": args.beta0} if args.beta0 is not None else {}),
-        )
+        try:
+            beta = dataclasses.replace(
+                beta,
+                **({"schedule": args.beta} if args.beta else {}),
+                **({"beta0": args.beta0} if args.beta0 is not None else {}),
+            )
+        except ValueError as e:
+            raise ValueError(f"TrainConfig.beta: {e}") from None
         config = dataclasses.replace(config, beta=beta)
     config = apply_overrides(config, getattr(args, "set", None) or [])
     config.validate()
@@ -80,58 +107,46 @@ def config_from_args(args):
     return config, out, False
 
 
-def prepare_demos(config, out_dir: Path, demo_path=None, log=print):
-    """Load (or collect once into ``out_dir/demos.npz``) the dataset and build the device buffer.
+def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print, resume: bool = False):
+    """The demonstration buffer and its record ``{"path", "sha256"}`` for ``config.json``.
 
-    In a multi-process run every process other than 0 collects its own identical copy (same key)
-    into ``out_dir/demos.p<process>.npz``, so no process reads a file another is writing.
+    ``demo_path`` given: that file. Otherwise a resumed run (``record`` given) reads the dataset it
+    recorded, and a new run collects :data:`DEMO_EPISODES` episodes into ``out_dir/demos.npz``. A
+    resumed run refuses a dataset whose arrays differ from the recorded ones. In a multi-process run
+    every process other than 0 collects (or reads) its own identical copy ``demos.p<process>.npz``.
     """
-    from dcdac_jax.demo.dataset import load_dataset
+    from dcdac_jax.demo.dataset import content_hash, load_dataset
 
     env = config.make_env()
-    if demo_path is None:
-        i = jax.process_index()
-        demo_path = out_dir / ("demos.npz" if i == 0 else f"demos.p{i}.npz")
+    i = jax.process_index()
+    own_copy = out_dir / ("demos.npz" if i == 0 else f"demos.p{i}.npz")
+    if demo_path is None and record is None and resume and own_copy.exists():
+        demo_path = own_copy  # a run from before config.json recorded its dataset
+    if demo_path is None and record is not None:
+        demo_path = Path(record["path"]) if i == 0 else own_copy
         if not demo_path.exists():
-            from dcdac_jax.demo.collect import collect_to_file
-
-            log(f"collecting {DEMO_EPISODES} demonstration episodes of {config.scenario} -> {demo_path}")
-            _, st = collect_to_file(env, DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
-            log(
-                f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
-                f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
+            raise ValueError(
+                f"--resume {out_dir}: the run's demonstration dataset {demo_path} is gone; pass the same data "
+                "with --demos FILE"
             )
+    if demo_path is None:
+        from dcdac_jax.demo.collect import collect_to_file
+
+        demo_path = own_copy
+        log(f"collecting {DEMO_EPISODES} demonstration episodes of {config.scenario} -> {demo_path}")
+        _, st = collect_to_file(env, DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
+        log(
+            f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
+            f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
+        )
     ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
-    return make_demo_buffer(ds.transitions, config.gamma)
-
-
-class _Checkpoints:
-    """orbax CheckpointManager over the TrainState pytree (atomic: written to a temp dir, renamed)."""
-
-    def __init__(self, directory: Path, keep: int = 2):
-        import orbax.checkpoint as ocp
-
-        self._ocp = ocp
-        self.mgr = ocp.CheckpointManager(directory.resolve(), options=ocp.CheckpointManagerOptions(max_to_keep=keep))
-
-    def latest(self):
-        return self.mgr.latest_step()
-
-    def save(self, step: int, state):
-        self.mgr.save(step, args=self._ocp.args.StandardSave(state))
-        self.mgr.wait_until_finished()
-
-    def restore(self, step: int, like) -> Any:
-        """The checkpoint of ``step`` restored into the shapes, dtypes and shardings of ``like``
-        (arrays or ``ShapeDtypeStruct``; no sharding means the first local device)."""
-        device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
-
-        def target(x):
-            sharding = getattr(x, "sharding", None) or device
-            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
-
-        abstract = jax.tree.map(target, like)
-        return self.mgr.restore(step, args=self._ocp.args.StandardRestore(abstract))
+    digest = content_hash(ds.transitions)
+    if record is not None and digest != record["sha256"]:
+        raise ValueError(
+            f"--resume {out_dir}: the demonstration dataset {demo_path} is not the one the run trained on "
+            f"(sha256 {digest[:12]}... against {str(record['sha256'])[:12]}... in {out_dir / RUN_FILE})"
+        )
+    return make_demo_buffer(ds.transitions, config.gamma), {"path": str(Path(demo_path).resolve()), "sha256": digest}
 
 
 def _scalar_metrics(metrics) -> dict:
@@ -211,6 +226,10 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     os.replace(tmp, png_path)
 
 
+class TrainingStopped(RuntimeError):
+    """A run stopped on a non-finite loss, gradient or parameter; its last good checkpoint is kept."""
+
+
 def run_training(
     config: TrainConfig,
     out_dir,
@@ -227,6 +246,9 @@ def run_training(
     ``devices``: shard lanes over this many devices (all of them, across every process after
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
     ``config.json``, ``metrics.csv`` and ``curves.png``; every process takes part in checkpoints.
+    A new run's directory must be new, empty or left by a failed start (``run_dir``); its
+    ``config.json`` is written once start-up has succeeded. A chunk with a non-finite loss,
+    gradient or parameter stops the run (:class:`TrainingStopped`) before it is checkpointed.
     """
     config.validate()
     out_dir = Path(out_dir)
@@ -234,20 +256,27 @@ def run_training(
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not lead:
         log, progress = (lambda *a: None), False
+    if devices is not None and not (isinstance(devices, int) and devices >= 1):
+        raise ValueError(f"--devices must be an integer >= 1, got {devices!r}")
     n_dev = len(jax.devices()) if devices is None else devices
     mesh = make_mesh(n_dev) if n_dev > 1 else None
     if mesh is not None:
         check_fits_devices(config, n_dev)  # before any demonstration collection or compile
-    cfg_path = out_dir / "config.json"
-    if not resume and cfg_path.exists():
-        raise ValueError(f"{out_dir} already holds a run (config.json); use --resume {out_dir} or another --out")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if not resume and lead:
-        tmp = cfg_path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(config.to_dict(), indent=2))
-        os.replace(tmp, cfg_path)
+    record = None
+    if resume:
+        saved, record = read_run(out_dir)
+        if dataclasses.replace(saved, env_steps=config.env_steps) != config:
+            raise ValueError(f"--resume {out_dir}: only env_steps may differ from the run's {RUN_FILE}")
+    elif lead:
+        check_new_run_dir(out_dir)
+    else:
+        out_dir.mkdir(parents=True, exist_ok=True)
 
-    demos = prepare_demos(config, out_dir, demo_path, log) if config.uses_demo else None
+    demos = None
+    if config.uses_demo:
+        demos, record = prepare_demos(config, out_dir, demo_path, record, log, resume=resume)
+    elif demo_path is not None:
+        log(f"note: --demos is not used by algo={config.algo}")
     learner = make_train(config, demos)
     if mesh is not None:
         log(
@@ -258,25 +287,34 @@ def run_training(
     else:
         state = learner.init(jax.random.key(config.seed))
     update_chunk = jit_update_chunk(learner, mesh, state)
-    ckpt = _Checkpoints(out_dir / "checkpoints")
+    ckpt = Checkpoints(out_dir / "checkpoints")
     csv_path = out_dir / "metrics.csv"
-    rows, fields = _read_csv(csv_path)
+    rows, fields = _read_csv(csv_path) if resume else ([], None)
     start_chunk = 0
-    latest = ckpt.latest() if resume else None
-    if latest is not None:
-        start_chunk = int(latest)
-        state = ckpt.restore(start_chunk, state)  # any device count: restored onto the state's shardings
+    if resume:
+        latest, restored = ckpt.restore_newest_good(state, log)  # restored onto the state's shardings
+        if latest is not None:
+            start_chunk, state = int(latest), restored
+            log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")
         rows = rows[:start_chunk]
-        log(f"resumed {out_dir} at chunk {start_chunk} ({start_chunk * steps_per_chunk(config):,} env steps)")
-    elif resume:
-        rows = []
+    elif ckpt.steps():
+        raise ValueError(f"--out {out_dir}: holds checkpoints but no {RUN_FILE}; choose a new or empty directory")
+    if start_chunk > config.num_chunks:
+        raise ValueError(
+            f"--resume {out_dir}: the run is at chunk {start_chunk}, past the {config.num_chunks} chunks of "
+            f"--env-steps {config.env_steps:,}"
+        )
+    if lead:
+        write_run(out_dir, config, record if config.uses_demo else None)  # start-up succeeded: now a run
     total = config.num_chunks
     t_start = time.perf_counter()
     t0 = time.perf_counter()
     compile_s = None
+    last_saved = start_chunk
     for chunk in range(start_chunk, total):
         state, metrics = update_chunk(state, learner.inputs)
         metrics = jax.device_get(metrics)
+        bad = first_nonfinite(metrics.pop("finite"))
         now = time.perf_counter()
         dt = now - t0
         t0 = now
@@ -293,8 +331,18 @@ def run_training(
             fields = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
         if lead:
             _write_csv(csv_path, rows, fields)
+        if bad is not None:
+            if progress:
+                sys.stderr.write("\n")
+            kept = f"the last good checkpoint (chunk {last_saved}) is kept" if last_saved else "no checkpoint was saved"
+            raise TrainingStopped(
+                f"chunk {chunk + 1} ({env_steps:,} env steps): {bad} is not finite (NaN or inf), so the run "
+                f"stopped; {kept}. Its metrics are the last row of {csv_path}. Resuming would repeat it: "
+                "change the settings (e.g. a lower lr) in a new run"
+            )
         if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
             ckpt.save(chunk + 1, state)
+            last_saved = chunk + 1
         if progress:
             frac = (chunk + 1) / total
             g = row.get("goal_rate", float("nan"))
@@ -313,17 +361,24 @@ def run_training(
 
 
 def load_policy(run_dir: Path, env, greedy: bool = False):
-    """One-lane policy ``(key, state, obs) -> actions`` from a run's latest checkpoint."""
+    """One-lane policy ``(key, state, obs) -> actions`` from a run's newest good checkpoint;
+    ``ValueError`` when its parameters are not finite."""
     from dcdac_jax.evaluate import network_policy
 
-    config = TrainConfig.from_dict(json.loads((Path(run_dir) / "config.json").read_text()))
+    config, _ = read_run(run_dir)
     if config.scenario != env.name:
         raise ValueError(f"run {run_dir} trained on {config.scenario}, not {env.name}")
-    ckpt = _Checkpoints(Path(run_dir) / "checkpoints")
-    step = ckpt.latest()
+    ckpt = Checkpoints(Path(run_dir) / "checkpoints")
+    like = abstract_state(config)  # the TrainState layout does not depend on the demonstrations
+    step, state = ckpt.restore_newest_good(like, lambda msg: print(msg, file=sys.stderr))
     if step is None:
         raise FileNotFoundError(f"run {run_dir} has no checkpoint yet")
-    like = abstract_state(config)  # the TrainState layout does not depend on the demonstrations
-    state = ckpt.restore(step, like)
+    bad = [
+        jax.tree_util.keystr(p)
+        for p, x in jax.tree_util.tree_leaves_with_path(state.params)
+        if not np.all(np.isfinite(np.asarray(x)))
+    ]
+    if bad:
+        raise ValueError(f"run {run_dir}: checkpoint {step} has non-finite parameters ({', '.join(bad[:3])})")
     net = ActorCritic(hidden=tuple(config.hidden), num_actions=env.num_actions)
     return network_policy(net, state.params, greedy=greedy)

@@ -45,6 +45,7 @@ import numpy as np
 
 from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
 from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.run_dir import read_run
 from dcdac_jax.train import DEMO_EPISODES, STEPS_PER_ITERATION, _read_csv, final_goal_rate, run_training
 
 PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
@@ -176,7 +177,7 @@ def run_config(exp: str, name: str, seed: int, iterations: int) -> TrainConfig:
 
 def config_diff(run_dir: Path, expected: TrainConfig) -> str:
     """Fields in which ``run_dir/config.json`` differs from ``expected`` ("" when none)."""
-    saved = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    saved, _ = read_run(run_dir)
     return ", ".join(
         f"{f.name}={getattr(saved, f.name)!r}, expected {getattr(expected, f.name)!r}"
         for f in dataclasses.fields(TrainConfig)

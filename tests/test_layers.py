@@ -18,6 +18,8 @@ LAYERS = {
     "evaluate": 4,
     "train": 4,
     "bench": 4,
+    "checkpoint": 4,
+    "run_dir": 4,
     "cli": 5,
 }
 

@@ -11,7 +11,7 @@ import numpy as np
 import dcdac_jax
 from dcdac_jax.demo.dataset import FIELDS, save_dataset
 from dcdac_jax.demo.policy import scripted_actions
-from dcdac_jax.rollout import Transition, lane_policy, reset_lanes, rollout
+from dcdac_jax.rollout import Transition, check_lane_memory, lane_policy, reset_lanes, rollout
 from dcdac_jax.soccer import GOAL, Env
 
 
@@ -22,8 +22,9 @@ def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps
     Returns ``(transitions, meta, stats)``: a host ``Transition`` ``[T, L, ...]`` of the dataset
     fields, the dataset meta, and counts with ``compile_s`` and ``run_s`` apart.
     """
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    check_lane_memory(env, lanes, chunk_steps, "--lanes")
     params = env.default_params if params is None else params
     policy = lane_policy(lambda k, s, o: scripted_actions(k, s, params, env), lanes)
 

@@ -30,6 +30,7 @@ Every problem raises :class:`DatasetError` (a ``ValueError``) naming the file an
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import pathlib
@@ -45,7 +46,16 @@ import dcdac_jax
 from dcdac_jax.rollout import Transition
 from dcdac_jax.soccer.referee import NUM_OUTCOMES
 
-__all__ = ["FIELDS", "FORMAT_NAME", "FORMAT_VERSION", "DatasetError", "DemoDataset", "load_dataset", "save_dataset"]
+__all__ = [
+    "FIELDS",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "DatasetError",
+    "DemoDataset",
+    "content_hash",
+    "load_dataset",
+    "save_dataset",
+]
 
 FORMAT_NAME = "dcdac-demo"
 FORMAT_VERSION = 2
@@ -87,6 +97,17 @@ class DemoDataset:
     @property
     def num_episodes(self) -> int:
         return int(np.count_nonzero(self.transitions.done))
+
+
+def content_hash(transitions: Transition) -> str:
+    """sha256 of a dataset's six arrays (names, dtypes, shapes, bytes): the same data gives the same
+    hash whatever file (or ZIP timestamps) it came from."""
+    h = hashlib.sha256()
+    for name in FIELDS:
+        a = np.ascontiguousarray(np.asarray(getattr(transitions, name)))
+        h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def _is_int(x: Any) -> bool:

@@ -35,6 +35,8 @@ e.g. with :func:`goal_rate_from_counts`).
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -70,20 +72,28 @@ class BetaConfig:
     horizon: int = 1000
 
     def __post_init__(self):
+        def is_int(x):
+            return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+        def is_num(x):
+            return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+
         if self.schedule not in SCHEDULES:
             raise ValueError(f"BetaConfig.schedule: unknown schedule {self.schedule!r}; expected one of {SCHEDULES}")
+        for name in ("beta0", "min_delta", "decay_rate", "floor"):
+            if not is_num(getattr(self, name)):
+                raise ValueError(f"BetaConfig.{name} must be a finite number, got {getattr(self, name)!r}")
+        for name in ("patience", "horizon"):
+            if not is_int(getattr(self, name)) or getattr(self, name) < 1:
+                raise ValueError(f"BetaConfig.{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if not (0.0 <= float(self.beta0) <= 1.0):
             raise ValueError(f"BetaConfig.beta0 must be in [0, 1], got {self.beta0}")
-        if int(self.patience) != self.patience or self.patience < 1:
-            raise ValueError(f"BetaConfig.patience must be an integer >= 1, got {self.patience}")
         if not (float(self.min_delta) >= 0.0):
             raise ValueError(f"BetaConfig.min_delta must be >= 0, got {self.min_delta}")
         if not (0.0 < float(self.decay_rate) <= 1.0):
             raise ValueError(f"BetaConfig.decay_rate must be in (0, 1], got {self.decay_rate}")
         if not (float(self.floor) >= 0.0):
             raise ValueError(f"BetaConfig.floor must be >= 0, got {self.floor}")
-        if int(self.horizon) != self.horizon or self.horizon < 1:
-            raise ValueError(f"BetaConfig.horizon must be an integer >= 1, got {self.horizon}")
 
 
 @struct.dataclass

@@ -27,6 +27,8 @@ ALGOS = ("dcdac", "impala", "bc", "ippo")
 DEMO_ALGOS = ("dcdac", "bc")
 """The algorithms that train on a demonstration buffer."""
 DEMO_MODES = ("weight", "sample")
+MAX_ENV_STEPS = 2**31
+"""The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
 
 
 def _is_int(x) -> bool:
@@ -211,8 +213,17 @@ class TrainConfig:
             bad("env_overrides", f"must be a dict of EnvParams field names, got {self.env_overrides!r}")
         try:
             check_env_overrides(self.env_overrides)
-        except TypeError as e:
+        except (TypeError, ValueError) as e:
             bad("env_overrides", str(e))
+        if not -(2**63) <= self.seed < 2**63:
+            bad("seed", f"must fit a signed 64-bit integer (the PRNG seed), got {self.seed}")
+        last = self.num_chunks * self.updates_per_chunk * self.steps_per_update
+        if last >= MAX_ENV_STEPS:
+            bad(
+                "env_steps",
+                f"{self.env_steps:,} rounds up to {last:,} env steps in whole chunks; the on-device "
+                f"counter (int32) holds at most {MAX_ENV_STEPS - 1:,}",
+            )
         return self
 
     def make_env(self) -> Env:
@@ -242,7 +253,9 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"TrainConfig.from_dict: unknown key(s) {unknown}")
         kw = dict(d)
-        if "beta" in kw and isinstance(kw["beta"], Mapping):
+        if "beta" in kw and not isinstance(kw["beta"], Mapping):
+            raise ValueError(f"TrainConfig.beta: must be a JSON object of BetaConfig fields, got {kw['beta']!r}")
+        if "beta" in kw:
             beta = dict(kw["beta"])
             # runs written before per-worker controllers were removed say per_worker: false
             if beta.get("per_worker", False) is not False:
@@ -254,10 +267,19 @@ class TrainConfig:
             bunknown = sorted(set(beta) - bnames)
             if bunknown:
                 raise ValueError(f"TrainConfig.from_dict: unknown beta key(s) {bunknown}")
-            kw["beta"] = BetaConfig(**beta)
+            try:
+                kw["beta"] = BetaConfig(**beta)
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"TrainConfig.beta: {e}") from None
         if "hidden" in kw:
+            if not isinstance(kw["hidden"], (list, tuple)):
+                raise ValueError(f"TrainConfig.hidden: must be a list of positive integers, got {kw['hidden']!r}")
             kw["hidden"] = tuple(kw["hidden"])
         if "env_overrides" in kw:
+            if kw["env_overrides"] is not None and not isinstance(kw["env_overrides"], Mapping):
+                raise ValueError(
+                    f"TrainConfig.env_overrides: must be a JSON object of EnvParams fields, got {kw['env_overrides']!r}"
+                )
             kw["env_overrides"] = dict(kw["env_overrides"] or {})
         return cls(**kw)
 

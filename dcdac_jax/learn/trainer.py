@@ -47,7 +47,16 @@ from dcdac_jax.rollout import rollout
 from dcdac_jax.soccer.env import Env
 from dcdac_jax.soccer.params import EnvParams
 
-__all__ = ["LEARNERS", "ChunkInputs", "Learner", "abstract_state", "make_train", "to_key_data"]
+__all__ = [
+    "LEARNERS",
+    "ChunkInputs",
+    "Learner",
+    "abstract_state",
+    "finite_checks",
+    "first_nonfinite",
+    "make_train",
+    "to_key_data",
+]
 
 LEARNERS: dict[str, Callable] = {"dcdac": dcdac.update, "impala": dcdac.update, "bc": bc.update, "ippo": ppo.update}
 """``algo -> update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_weight, key)``."""
@@ -218,12 +227,13 @@ class Learner:
         )
         return new, aux
 
-    def update_chunk(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict[str, jax.Array]]:
+    def update_chunk(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict[str, Any]]:
         """``updates_per_chunk`` updates, then one beta-controller step -> ``(state, metrics)``.
 
         Metrics: counters and rates of the episodes that ended in the chunk (``goal_rate`` NaN if
         none), the beta now in force, the learner's losses averaged over the chunk's updates
-        (``max_abs_log_rho`` their max) and ``per_update_*`` arrays ``[updates_per_chunk]``.
+        (``max_abs_log_rho`` their max), ``per_update_*`` arrays ``[updates_per_chunk]`` and
+        ``finite``, the dict of :func:`finite_checks`.
         """
         cfg = self.config
         state = state.replace(stats=EpisodeStats.zeros(cfg.num_workers, self.env.num_agents))
@@ -235,7 +245,7 @@ class Learner:
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)
         nan = jnp.float32(jnp.nan)
         has = st.episodes > 0
-        metrics = {
+        metrics: dict[str, Any] = {
             "env_steps": state.env_steps,
             "update": state.update,
             "goals": st.goals,
@@ -256,6 +266,7 @@ class Learner:
         for k in ("mean_abs_log_rho", "loss_total", "goal_rate"):
             if k in per:
                 metrics[f"per_update_{k}"] = per[k]
+        metrics["finite"] = finite_checks(per, state)
         return state, metrics
 
 
@@ -269,6 +280,22 @@ def _build(cfg: TrainConfig, demo_buffer: DemoBuffer | None) -> Learner:
         beta_config=controller_config(cfg),
         inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer),
     )
+
+
+def finite_checks(per_update: dict[str, jax.Array], state: TrainState) -> dict[str, jax.Array]:
+    """bool scalars: every update's value of each learner metric (losses, gradient norm, ...) is
+    finite, and so is every parameter after the chunk. The host stops a run on the first False."""
+    checks = {k: jnp.all(jnp.isfinite(v)) for k, v in per_update.items() if k != "goal_rate"}
+    checks["params"] = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(state.params)]))
+    return checks
+
+
+def first_nonfinite(checks) -> str | None:
+    """The name of the first failed :func:`finite_checks` entry (host values), or None."""
+    for name, ok in checks.items():
+        if not bool(ok):
+            return name
+    return None
 
 
 def make_train(config: TrainConfig, demo_buffer: DemoBuffer | None = None) -> Learner:

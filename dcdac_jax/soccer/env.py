@@ -16,6 +16,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands
@@ -141,6 +142,10 @@ class Env:
         return observe(state, params, self.scenario), state
 
     def _check_actions(self, actions):
+        if not isinstance(actions, Tracer):
+            host = np.asarray(actions)
+            if np.issubdtype(host.dtype, np.integer):  # clip before any int32 cast could wrap (2**40 -> 0)
+                actions = np.clip(host, 0, NUM_ACTIONS - 1).astype(np.int32)
         actions = jnp.asarray(actions)
         if actions.shape != (self.num_agents,):
             raise ValueError(

@@ -14,6 +14,7 @@ import dataclasses
 import math
 
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 # Roster orders (HFO:bin/Teams.py, bin/Trainer.py): offense 11, 7, 8, 9, 10, ...;
@@ -104,12 +105,33 @@ class EnvParams(struct.PyTreeNode):
 
 
 def check_env_overrides(overrides) -> None:
-    """``TypeError`` naming every key of ``overrides`` that is not an :class:`EnvParams` field
-    (the one check behind ``make_env(**overrides)`` and ``TrainConfig.env_overrides``)."""
-    fields = {f.name for f in dataclasses.fields(EnvParams)}
-    unknown = sorted(set(overrides) - fields)
+    """The one check of ``make_env(**overrides)`` and ``TrainConfig.env_overrides``: every key an
+    :class:`EnvParams` field (``TypeError`` naming the unknown ones), every value of the field's
+    kind (bool / integer / finite number) and the clocks ``max_*_time`` at least 1 cycle
+    (``ValueError``)."""
+    fields = {f.name: f for f in dataclasses.fields(EnvParams)}
+    unknown = sorted(set(overrides) - set(fields))
     if unknown:
         raise TypeError(f"unknown EnvParams field(s) {unknown}; known: {sorted(fields)}")
+    defaults = EnvParams()
+    for name, value in overrides.items():
+        default = getattr(defaults, name)
+        if hasattr(value, "shape") and getattr(value, "ndim", 0) > 0:
+            continue  # per-lane arrays (vmapped parameters) are the caller's business
+        if isinstance(default, bool):
+            ok = isinstance(value, (bool, np.bool_))
+            kind = "a bool"
+        elif isinstance(default, int):
+            ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+            kind = "an integer"
+        else:
+            ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+            ok = ok and math.isfinite(float(value))
+            kind = "a finite number"
+        if not ok:
+            raise ValueError(f"EnvParams.{name} must be {kind} (default {default!r}), got {value!r}")
+        if name.startswith("max_") and name.endswith("_time") and value < 1:
+            raise ValueError(f"EnvParams.{name} must be at least 1 cycle, got {value!r}")
 
 
 def deterministic(params: EnvParams) -> EnvParams:

@@ -1,36 +1,20 @@
-"""Two processes joined by jax.distributed on localhost (loopback coordinator, gloo CPU
-collectives) train a few updates data-parallel and agree with the single-process run."""
+"""Two processes started through the CLI itself (``dcdac train --coordinator ... --process-id``),
+joined by jax.distributed on localhost (loopback coordinator, gloo CPU collectives), train
+data-parallel and agree with the single-process run of the same command."""
 
-import json
+import csv
 import os
 import socket
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 
-WORKER = textwrap.dedent("""
-    import sys, json
-    import jax
-    pid, port, nproc = int(sys.argv[1]), sys.argv[2], int(sys.argv[3])
-    if nproc > 1:
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        jax.distributed.initialize(coordinator_address="127.0.0.1:" + port, num_processes=nproc, process_id=pid)
-    import numpy as np
-    from dcdac_jax.learn import TrainConfig, make_train
-    from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
-    cfg = TrainConfig(scenario="1v1", algo="impala", env_steps=10**6, num_lanes=16, rollout_len=4,
-                      num_workers=4, policy_lag=2, hidden=(16,), updates_per_chunk=2)
-    learner = make_train(cfg)
-    mesh = make_mesh() if nproc > 1 else None
-    s = learner.init(jax.random.key(3)) if mesh is None else init_on_mesh(learner, jax.random.key(3), mesh)
-    step = jit_update_chunk(learner, mesh, s)
-    for _ in range(2):
-        s, m = step(s, learner.inputs)
-    if pid == 0:
-        print("RESULT" + json.dumps({k: np.asarray(v).tolist() for k, v in m.items() if np.ndim(v) == 0}))
-""")
+TRAIN = [
+    "train", "--scenario", "1v1", "--algo", "impala", "--env-steps", "256", "--lanes", "16", "--workers", "4",
+    "--policy-lag", "2", "--seed", "3", "--quiet",
+    "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
+]  # fmt: skip
 
 
 def _free_port():
@@ -39,44 +23,36 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _start(nproc):
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+def _cli(args):
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # one CPU device per process
+    return subprocess.Popen([sys.executable, "-m", "dcdac_jax.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+
+
+def _last_row(run_dir):
+    with open(run_dir / "metrics.csv") as f:
+        return list(csv.DictReader(f))[-1]
+
+
+def test_two_process_cli_run_matches_single_process(tmp_path):
     port = str(_free_port())
-    return [
-        subprocess.Popen(
-            [sys.executable, "-c", WORKER, str(i), port, str(nproc)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=env,
-        )
-        for i in range(nproc)
-    ]
-
-
-def _collect(procs):
-    outs = []
-    try:
-        for p in procs:
-            outs.append(p.communicate(timeout=400))
-    finally:
-        for p in procs:
-            p.kill()
-            p.wait()
-    for p, (_, e) in zip(procs, outs):
-        assert p.returncode == 0, e[-3000:]
-    return json.loads(outs[0][0].split("RESULT", 1)[1])
-
-
-def test_two_process_run_matches_single_process():
+    two_dir, one_dir = tmp_path / "two", tmp_path / "one"
+    dist = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
     # all three interpreters at once: their (mostly single-threaded) compiles overlap on 2 cores
-    two_procs, one_procs = _start(2), _start(1)
+    procs = [_cli([*TRAIN, "--out", str(two_dir), *dist, "--process-id", str(i)]) for i in range(2)]
+    procs.append(_cli([*TRAIN, "--out", str(one_dir), "--devices", "1"]))
     try:
-        two, one = _collect(two_procs), _collect(one_procs)
+        outs = [p.communicate(timeout=400) for p in procs]
     finally:
-        for p in two_procs + one_procs:
+        for p in procs:
             p.kill()
             p.wait()
-    assert two["env_steps"] == one["env_steps"] == 256 and two["update"] == one["update"] == 4
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-3000:]
+    assert "data parallel over 2 devices (2 process(es))" in outs[0][1]
+    two, one = _last_row(two_dir), _last_row(one_dir)
+    assert two["env_steps"] == one["env_steps"] == "256" and two["update"] == one["update"] == "4"
+    assert two["episodes"] == one["episodes"] and two["goals"] == one["goals"]
     for k in ("loss_total", "loss_pg", "loss_value", "entropy", "grad_norm", "mean_abs_log_rho"):
-        np.testing.assert_allclose(two[k], one[k], rtol=1e-4, atol=1e-6, err_msg=k)
+        np.testing.assert_allclose(float(two[k]), float(one[k]), rtol=1e-4, atol=1e-6, err_msg=k)
+    assert (two_dir / "config.json").exists() and sorted(p.name for p in (two_dir / "checkpoints").iterdir())

@@ -1,0 +1,81 @@
+"""The run directory of ``dcdac train``: what makes a directory a run, and its ``config.json``.
+
+A directory is a run of this project when it holds ``config.json``: the :class:`TrainConfig`
+fields plus ``demos``, the demonstration dataset the run trains on (its absolute path and the
+sha256 of its arrays), so that ``--resume`` trains on the same data or refuses. ``config.json``
+is written last, once start-up has succeeded (data loaded, state built); until then a directory
+holds at most the start-up's own files (a collected ``demos*.npz``) and may be used again.
+A directory that holds anything else is not a run and is refused before any work.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from dcdac_jax.learn.config import TrainConfig
+
+__all__ = ["RUN_FILE", "check_new_run_dir", "read_run", "write_run"]
+
+RUN_FILE = "config.json"
+_START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
+
+
+def read_run(run_dir) -> tuple[TrainConfig, dict[str, Any] | None]:
+    """``(config, demos record or None)`` of a run directory; ``FileNotFoundError`` when it is not
+    a run, ``ValueError`` naming the file when ``config.json`` is malformed."""
+    path = Path(run_dir) / RUN_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no {RUN_FILE} there (not a training run directory)")
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: not a readable JSON run configuration ({e})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: must hold a JSON object, got {type(d).__name__}")
+    demos = d.pop("demos", None)
+    if demos is not None and not (isinstance(demos, dict) and {"path", "sha256"} <= set(demos)):
+        raise ValueError(f"{path}: 'demos' must be an object with 'path' and 'sha256', got {demos!r}")
+    try:
+        return TrainConfig.from_dict(d), demos
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def write_run(run_dir, config: TrainConfig, demos: dict[str, Any] | None) -> None:
+    """Write ``config.json`` atomically (temporary file, then ``os.replace``)."""
+    path = Path(run_dir) / RUN_FILE
+    d = config.to_dict()
+    if demos is not None:
+        d["demos"] = demos
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(d, indent=2))
+    os.replace(tmp, path)
+
+
+def check_new_run_dir(out_dir) -> Path:
+    """The directory for a new run, made if missing; ``ValueError`` when it is a file, already a
+    run, holds anything but a failed start's own files, or cannot be written."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a directory")
+    if (out / RUN_FILE).exists():
+        raise ValueError(f"{out} already holds a run ({RUN_FILE}); use --resume {out} or another --out")
+    if out.is_dir():
+        others = sorted(p.name for p in out.iterdir() if not any(p.match(g) for g in _START_UP_FILES))
+        if others:
+            shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+            raise ValueError(
+                f"--out {out}: the directory is not empty and is not a run of this project (it holds {shown}); "
+                "choose a new or empty directory"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
+    return out
