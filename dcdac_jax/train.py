@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import os
 import sys
 import time
@@ -25,9 +26,8 @@ import numpy as np
 from dcdac_jax.checkpoint import Checkpoints
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.demo_buffer import make_demo_buffer
-from dcdac_jax.learn.networks import ActorCritic
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
-from dcdac_jax.learn.trainer import abstract_state, first_nonfinite, make_train
+from dcdac_jax.learn.trainer import first_nonfinite, make_train
 from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
 
 STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time
@@ -188,8 +188,9 @@ def _write_csv(path: Path, rows, fields):
     os.replace(tmp, path)
 
 
-def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
-    """Goal rate (and beta) against env steps, with the paper's iterations on a second axis."""
+def plot_curves(csv_path: Path, png_path: Path, title: str = "", demonstrator=None):
+    """Goal rate (and beta) against env steps, with the paper's iterations on a second axis and,
+    when given, the demonstrator's evaluated goal rate ``(rate, (low, high))`` as a line and band."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,6 +204,10 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     b = np.array([float(r["beta"]) for r in rows])
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(x, g, color="tab:blue", label="goal rate (training)")
+    if demonstrator is not None:
+        rate, (lo, hi) = demonstrator
+        ax.axhline(rate, color="tab:green", ls="--", lw=1.2, label=f"demonstrator (evaluated) {rate:.3f}")
+        ax.axhspan(lo, hi, color="tab:green", alpha=0.12, lw=0)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("goal rate")
     ax.set_ylim(0, 1)
@@ -226,6 +231,40 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = ""):
     os.replace(tmp, png_path)
 
 
+class TensorBoardLog:
+    """TensorBoard event files under ``run_dir/tensorboard`` (``tensorboardX``, the
+    ``tensorboard`` extra): every ``metrics.csv`` column as a scalar at ``env_steps``, the
+    configuration as text, the final evaluation. ``metrics.csv`` stays the source of truth; a
+    resumed run purges the events past its checkpoint, as the CSV drops its rows."""
+
+    def __init__(self, run_dir: Path, config: TrainConfig | None = None, start_env_steps: int = 0):
+        try:
+            from tensorboardX import SummaryWriter
+        except ImportError:
+            raise ValueError("--tensorboard needs tensorboardX: pip install 'dcdac-jax[tensorboard]'") from None
+        self.writer = SummaryWriter(str(Path(run_dir) / "tensorboard"), purge_step=start_env_steps or None)
+        if config is not None:
+            self.writer.add_text("config", "```\n" + json.dumps(config.to_dict(), indent=2) + "\n```", 0)
+
+    def row(self, row: dict) -> None:
+        step = int(row["env_steps"])
+        for k, v in row.items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "env_steps":
+                self.writer.add_scalar(f"train/{k}", float(v), step)
+        self.writer.flush()
+
+    def evaluation(self, results: dict, env_steps: int) -> None:
+        for who, r in results.items():
+            self.writer.add_scalar(f"eval/{who}/goal_rate", r["goal_rate"], env_steps)
+            self.writer.add_scalar(f"eval/{who}/ci95_low", r["ci95_low"], env_steps)
+            self.writer.add_scalar(f"eval/{who}/ci95_high", r["ci95_high"], env_steps)
+        self.writer.add_text("evaluation", json.dumps(results, indent=2), env_steps)
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()
+
+
 class TrainingStopped(RuntimeError):
     """A run stopped on a non-finite loss, gradient or parameter; its last good checkpoint is kept."""
 
@@ -240,8 +279,11 @@ def run_training(
     checkpoint_every: int = 1,
     log=None,
     devices: int | None = None,
+    tensorboard: bool = False,
 ):
     """Train to ``config.env_steps``; returns (final TrainState, list of metric rows).
+
+    ``tensorboard``: also write TensorBoard event files (:class:`TensorBoardLog`).
 
     ``devices``: shard lanes over this many devices (all of them, across every process after
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
@@ -304,6 +346,7 @@ def run_training(
             f"--resume {out_dir}: the run is at chunk {start_chunk}, past the {config.num_chunks} chunks of "
             f"--env-steps {config.env_steps:,}"
         )
+    tb = TensorBoardLog(out_dir, config, start_chunk * steps_per_chunk(config)) if tensorboard and lead else None
     if lead:
         write_run(out_dir, config, record if config.uses_demo else None)  # start-up succeeded: now a run
     total = config.num_chunks
@@ -331,6 +374,8 @@ def run_training(
             fields = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
         if lead:
             _write_csv(csv_path, rows, fields)
+        if tb is not None:
+            tb.row(row)
         if bad is not None:
             if progress:
                 sys.stderr.write("\n")
@@ -355,30 +400,61 @@ def run_training(
         sys.stderr.write("\n")
     if lead:
         plot_curves(csv_path, out_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}")
+    if tb is not None:
+        tb.close()
     wall = time.perf_counter() - t_start
     log(f"done: {out_dir} ({wall:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
     return state, rows
 
 
 def load_policy(run_dir: Path, env, greedy: bool = False):
-    """One-lane policy ``(key, state, obs) -> actions`` from a run's newest good checkpoint;
-    ``ValueError`` when its parameters are not finite."""
-    from dcdac_jax.evaluate import network_policy
+    """One-lane policy ``(key, state, obs) -> actions`` of a run's newest good checkpoint (or an
+    exported policy file) for ``env``; ``ValueError`` when its parameters are not finite or it
+    was trained on another scenario."""
+    from dcdac_jax.policy import load_policy as load
 
+    policy = load(run_dir)
+    if policy.scenario != env.name:
+        raise ValueError(f"{run_dir}: trained on {policy.scenario}, not {env.name}")
+    return policy.lane_policy(greedy)
+
+
+def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False) -> dict:
+    """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
+    episodes each; write ``eval.json`` and redraw ``curves.png`` with the demonstrator's line.
+    Returns ``{"policy": row, "demonstrator": row}`` (``EvalResult.as_row``)."""
+    from dcdac_jax.evaluate import evaluate, scripted_policy
+
+    log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
+    run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
-    if config.scenario != env.name:
-        raise ValueError(f"run {run_dir} trained on {config.scenario}, not {env.name}")
-    ckpt = Checkpoints(Path(run_dir) / "checkpoints")
-    like = abstract_state(config)  # the TrainState layout does not depend on the demonstrations
-    step, state = ckpt.restore_newest_good(like, lambda msg: print(msg, file=sys.stderr))
-    if step is None:
-        raise FileNotFoundError(f"run {run_dir} has no checkpoint yet")
-    bad = [
-        jax.tree_util.keystr(p)
-        for p, x in jax.tree_util.tree_leaves_with_path(state.params)
-        if not np.all(np.isfinite(np.asarray(x)))
-    ]
-    if bad:
-        raise ValueError(f"run {run_dir}: checkpoint {step} has non-finite parameters ({', '.join(bad[:3])})")
-    net = ActorCritic(hidden=tuple(config.hidden), num_actions=env.num_actions)
-    return network_policy(net, state.params, greedy=greedy)
+    env = config.make_env()
+    key = jax.random.key(seed)
+    k_pol, k_demo = jax.random.split(key)
+    pol = evaluate(env, load_policy(run_dir, env), episodes, k_pol, name=f"trained:{run_dir}")
+    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, k_demo, name="scripted")
+    results = {"policy": pol.as_row(), "demonstrator": demo.as_row()}
+    tmp = run_dir / "eval.json.tmp"
+    tmp.write_text(json.dumps(results, indent=2))
+    os.replace(tmp, run_dir / "eval.json")
+    plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}",
+                demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
+    if tensorboard:
+        rows, _ = _read_csv(run_dir / "metrics.csv")
+        tb = TensorBoardLog(run_dir)
+        tb.evaluation(results, int(float(rows[-1]["env_steps"])) if rows else 0)
+        tb.close()
+    return results
+
+
+def format_comparison(results: dict) -> str:
+    """One line: the trained team's goal rate and interval beside the demonstrator's."""
+    p, d = results["policy"], results["demonstrator"]
+    verdict = ("above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"]
+               else "level with")  # fmt: skip
+    return (
+        f"{p['scenario']}: trained team goal rate {p['goal_rate']:.3f} "
+        f"(95% CI {p['ci95_low']:.3f}-{p['ci95_high']:.3f}), "
+        f"demonstrator {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}), over {p['episodes']} episodes "
+        f"each: {verdict} the demonstrator"
+    )

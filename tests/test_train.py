@@ -4,6 +4,7 @@ import csv
 import json
 import shutil
 
+import numpy as np
 import pytest
 
 from dcdac_jax.learn.config import TrainConfig
@@ -58,3 +59,36 @@ def test_resume_after_a_kill_equals_uninterrupted(full_run, tmp_path):
 def test_refuses_to_overwrite_a_run(full_run):
     with pytest.raises(ValueError, match="already holds a run"):
         run_training(CFG, full_run, progress=False, log=lambda *a: None)
+
+
+def test_tensorboard_events_read_back_equal_the_csv(tmp_path):
+    pytest.importorskip("tensorboardX")
+    from tbparse import SummaryReader
+
+    out = tmp_path / "tb"
+    cfg = TrainConfig(**{**CFG.to_dict(), "env_steps": 2 * 2 * 16 * 4})
+    run_training(cfg, out, progress=False, log=lambda *a: None, tensorboard=True)
+    csv_rows = rows(out / "metrics.csv")
+    scalars = SummaryReader(str(out / "tensorboard")).scalars
+    for col in ("goal_rate", "loss_total", "beta", "episodes", "grad_norm", "iteration"):
+        got = scalars[scalars.tag == f"train/{col}"].sort_values("step")
+        assert got.step.tolist() == [int(r["env_steps"]) for r in csv_rows], col
+        np.testing.assert_allclose(got.value.to_numpy(), [float(r[col]) for r in csv_rows], rtol=1e-6, err_msg=col)
+    texts = SummaryReader(str(out / "tensorboard"), pivot=False).text
+    assert any("num_lanes" in v for v in texts.value)  # the config as text
+
+
+def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
+    from dcdac_jax.train import final_evaluation, format_comparison
+
+    run = tmp_path / "copy"
+    shutil.copytree(full_run, run)
+    res = final_evaluation(run, episodes=16, log=lambda *a: None)
+    saved = json.loads((run / "eval.json").read_text())
+    assert saved == res and saved["policy"]["episodes"] == saved["demonstrator"]["episodes"] == 16
+    assert saved["demonstrator"]["policy"] == "scripted" and 0 <= saved["policy"]["goal_rate"] <= 1
+    line = format_comparison(res)
+    assert "trained team goal rate" in line and "demonstrator" in line and "over 16 episodes" in line
+    p, d = res["policy"], res["demonstrator"]
+    expect = "above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"] else "level"
+    assert expect in line

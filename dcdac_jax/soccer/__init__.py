@@ -12,6 +12,7 @@ from dcdac_jax.soccer.referee import (
     OUT_OF_TIME,
     OUTCOME_NAMES,
 )
+from dcdac_jax.soccer.registry import SIM_VERSION, env_id, make, registered_ids
 from dcdac_jax.soccer.state import EnvState
 
 __all__ = [
@@ -33,4 +34,8 @@ __all__ = [
     "NUM_OUTCOMES",
     "OUTCOME_NAMES",
     "EnvState",
+    "SIM_VERSION",
+    "env_id",
+    "make",
+    "registered_ids",
 ]

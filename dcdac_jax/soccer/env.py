@@ -33,6 +33,7 @@ from dcdac_jax.soccer.params import (
 from dcdac_jax.soccer.physics import concat_commands, simulate
 from dcdac_jax.soccer.referee import analyse
 from dcdac_jax.soccer.reward import shaped_reward, shaping_features
+from dcdac_jax.soccer.spaces import Box, Discrete
 from dcdac_jax.soccer.state import EnvState, zeros_like_players
 
 
@@ -135,6 +136,25 @@ class Env:
     def num_actions(self) -> int:
         return NUM_ACTIONS
 
+    @property
+    def agents(self) -> tuple[str, ...]:
+        """Agent names, ``agent_0 ... agent_{A-1}`` (attacker order of the arrays)."""
+        return tuple(f"agent_{i}" for i in range(self.num_agents))
+
+    def observation_space(self, agent: str | None = None) -> Box:
+        """Every attacker's observation: ``Box(-1, 1, (obs_dim,))`` (the same for all agents)."""
+        self._check_agent(agent)
+        return Box(-1.0, 1.0, (self.obs_dim,))
+
+    def action_space(self, agent: str | None = None) -> Discrete:
+        """Every attacker's action: ``Discrete(12)`` high-level actions."""
+        self._check_agent(agent)
+        return Discrete(NUM_ACTIONS)
+
+    def _check_agent(self, agent) -> None:
+        if agent is not None and agent not in self.agents:
+            raise ValueError(f"{self.name}: unknown agent {agent!r}; agents are {list(self.agents)}")
+
     def reset(self, key, params: EnvParams | None = None):
         """-> (obs [A, obs_dim] float32, state)."""
         params = self.default_params if params is None else params
@@ -163,7 +183,8 @@ class Env:
 
         ``actions`` int32 [A]; values outside [0, 11] are clipped into range. After an ending
         step the returned state and observation are the terminal ones (the episode is not
-        replaced). ``info``: ``outcome`` int32 (0 IN_PLAY ... 4 OUT_OF_TIME),
+        replaced). ``info``: ``terminated`` / ``truncated`` (as returned), ``outcome`` int32
+        (0 IN_PLAY ... 4 OUT_OF_TIME),
         ``episode_length`` int32 (cycles of the episode so far, this step included),
         ``kick_fault`` [A] bool (a kick action without the ball).
         """
@@ -180,7 +201,13 @@ class Env:
         done = terminated | truncated
         reward, nxt = shaped_reward(nxt, outcome, done, params, sc)
         obs = observe(nxt, params, sc)
-        info = {"outcome": outcome, "episode_length": nxt.time, "kick_fault": kick_fault}
+        info = {
+            "outcome": outcome,
+            "episode_length": nxt.time,
+            "kick_fault": kick_fault,
+            "terminated": terminated,
+            "truncated": truncated,
+        }
         return obs, nxt, reward, terminated, truncated, info
 
     def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
@@ -189,7 +216,7 @@ class Env:
         A finished episode is replaced by a fresh one (the players keep their body directions
         and the episode counter advances); ``info`` is that of :meth:`step_env` plus
         ``final_obs`` [A, obs_dim], the observation before the reset (equal to ``obs`` on steps
-        that did not end an episode).
+        that did not end an episode; Gymnasium's same-step auto-reset calls it ``final_obs`` too).
         """
         params = self.default_params if params is None else params
         sc = self.scenario
