@@ -8,7 +8,7 @@ from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "load_policy", "make"]
+__all__ = ["__version__", "load_policy", "make"]  # pyright: ignore[reportUnsupportedDunderAll]  (lazy, below)
 
 
 def __getattr__(name: str) -> Any:

@@ -85,6 +85,9 @@ def cmd_eval(args):
     positive("--lanes", args.lanes)
     if args.json:
         writable_output(args.json, "--json", suffixes=(".json",))
+    if args.rcg:
+        positive("--rcg-episodes", args.rcg_episodes)
+        writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
     scenario = args.scenario
     if scenario is None and Path(args.policy).is_dir():
         from dcdac_jax.run_dir import read_run
@@ -105,6 +108,13 @@ def cmd_eval(args):
     print(format_result(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res.as_row(), indent=2))
+    if args.rcg:  # replays of a few fresh episodes of the same policy (a key apart from the evaluation's)
+        from dcdac_jax.soccer import rcg, render
+
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(args.seed), 1), args.rcg_episodes)
+        episodes = [render.rollout_episode(env, policy, k) for k in keys]
+        rcg.write_rcg(args.rcg, episodes, params=env.default_params)
+        print(f"wrote {args.rcg}: {env.name} {name}, {rcg.describe(episodes)}")
     return res
 
 
@@ -136,19 +146,27 @@ def cmd_demo(args):
 def cmd_render(args):
     import jax
 
-    from dcdac_jax.soccer import make_env, render
+    from dcdac_jax.soccer import make_env, rcg, render
 
-    writable_output(args.out, "--out", suffixes=(".png",))
+    png = args.out if args.out is not None or args.rcg else "episode.png"  # --rcg alone draws no picture
+    if png:
+        writable_output(png, "--out", suffixes=(".png",))
     if args.gif:
         writable_output(args.gif, "--gif", suffixes=(".gif",))
+    if args.rcg:
+        writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
     env = make_env(args.scenario)
     policy, _ = _policy(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
-    render.plot_episode(ep, args.out)
-    print(f"wrote {args.out}: {env.name} {args.policy}, {ep.outcome_name} after {ep.length} cycles")
+    if png:
+        render.plot_episode(ep, png)
+        print(f"wrote {png}: {env.name} {args.policy}, {ep.outcome_name} after {ep.length} cycles")
     if args.gif:
         render.animate_episode(ep, args.gif)
         print(f"wrote {args.gif}")
+    if args.rcg:
+        rcg.write_rcg(args.rcg, [ep], params=env.default_params)
+        print(f"wrote {args.rcg}: {env.name} {args.policy}, {rcg.describe([ep])}")
 
 
 def cmd_bench(args):
@@ -191,15 +209,41 @@ def start_jax(args):
 
 
 def cmd_train(args):
-    from dcdac_jax.train import config_from_args, run_training
+    from dcdac_jax.train import config_from_args, final_evaluation, format_comparison, run_training
 
     config, out_dir, resume = config_from_args(args)  # checked before JAX starts
+    if not isinstance(args.eval_episodes, int) or args.eval_episodes < 0:
+        raise ValueError(f"--eval-episodes must be an integer >= 0, got {args.eval_episodes!r}")
     start_jax(args)
-    run_training(config, out_dir, resume=resume, demo_path=args.demos, progress=not args.quiet, devices=args.devices)
+    run_training(
+        config,
+        out_dir,
+        resume=resume,
+        demo_path=args.demos,
+        progress=not args.quiet,
+        devices=args.devices,
+        tensorboard=args.tensorboard,
+    )
+    import jax
+
+    if args.eval_episodes and jax.process_index() == 0:
+        sys.stderr.write(f"evaluating the trained team and the demonstrator on {args.eval_episodes} episodes each\n")
+        results = final_evaluation(out_dir, args.eval_episodes, seed=config.seed, tensorboard=args.tensorboard)
+        print(format_comparison(results))
+        print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, checkpoints)")
+
+
+def version_string() -> str:
+    """``dcdac-jax X (simulator vN: HFO-<n>v<m>-vN ids)``."""
+    from dcdac_jax import __version__
+    from dcdac_jax.soccer.registry import SIM_VERSION
+
+    return f"dcdac-jax {__version__} (simulator v{SIM_VERSION}: environment ids HFO-<offense>v<defense>-v{SIM_VERSION})"
 
 
 def build_parser():
     ap = argparse.ArgumentParser(prog="dcdac", description="DCDAC soccer agents in JAX")
+    ap.add_argument("--version", action="version", version=version_string())
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo)")
@@ -223,6 +267,15 @@ def build_parser():
         help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)",
     )
     t.add_argument("--quiet", action="store_true")
+    t.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=1000,
+        help="evaluate the trained team and the demonstrator on N episodes each at the end (0: skip)",
+    )
+    t.add_argument(
+        "--tensorboard", action="store_true", help="also write TensorBoard event files (run_dir/tensorboard)"
+    )
     t.add_argument("--devices", type=int, default=None, help="shard lanes over N devices (default: all)")
     t.add_argument("--host-devices", type=int, default=None, help="CPU: split the CPU into N devices (one per core)")
     t.add_argument("--coordinator", default=None, help="multi-host: coordinator address host:port (process 0)")
@@ -237,6 +290,8 @@ def build_parser():
     e.add_argument("--lanes", type=int, default=256)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", default=None, help="also write the result as JSON here")
+    e.add_argument("--rcg", default=None, help="also write replays of the policy here (RoboCup game log .rcg, ULG5)")
+    e.add_argument("--rcg-episodes", type=int, default=3, help="episodes in the --rcg replay file (default 3)")
     e.set_defaults(fn=cmd_eval)
 
     d = sub.add_parser("demo", help="collect a demonstration dataset from the scripted demonstrator")
@@ -248,12 +303,13 @@ def build_parser():
     d.add_argument("--force", action="store_true", help="overwrite --out if it exists")
     d.set_defaults(fn=cmd_demo)
 
-    r = sub.add_parser("render", help="draw one episode (PNG, optional GIF)")
+    r = sub.add_parser("render", help="draw one episode (PNG, optional GIF, optional .rcg replay)")
     r.add_argument("--scenario", default="2v2")
     r.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")
     r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--out", default="episode.png")
+    r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)
+    r.add_argument("--rcg", default=None, help="RoboCup game log (.rcg, ULG5) for soccerwindow2 / rcssmonitor")
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="environment throughput benchmark")

@@ -89,7 +89,7 @@ class Policy:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.tmp")
         with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
+            np.savez(f, **{**arrays})  # pyright: ignore[reportArgumentType]
         os.replace(tmp, path)
         return path
 

@@ -32,7 +32,7 @@ def test_eval_prints_rate(capsys):
     [
         (["eval", "--scenario", "3x3", "--episodes", "5"], "unknown scenario"),
         (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
-        (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "episodes must be >= 1"),
+        (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "--episodes must be an integer >= 1"),
     ],
 )
 def test_bad_input_gives_message(argv, msg, capsys):

@@ -24,7 +24,8 @@ from dcdac_jax.soccer import make_env
 
 # one tiny run shape for every training case: 64 env steps per chunk
 TINY = ["--scenario", "1v1", "--lanes", "8", "--workers", "2", "--quiet",
-        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2"]  # fmt: skip
+        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
+        "--eval-episodes", "0"]  # fmt: skip
 CHUNK = 8 * 4 * 2
 
 
@@ -150,7 +151,7 @@ def test_corrupt_newest_checkpoint_resumes_from_the_older_one(finished_run, tmp_
         for p in metas:
             p.write_text("")
     # extend by one chunk: resumes from chunk 1, recomputes chunk 2 and runs chunk 3
-    assert main(["train", "--resume", str(run), "--env-steps", str(3 * CHUNK), "--quiet"]) == 0
+    assert main(["train", "--resume", str(run), "--env-steps", str(3 * CHUNK), "--quiet", "--eval-episodes", "0"]) == 0
     err = capsys.readouterr().err
     assert "checkpoint 2" in err and "trying the previous checkpoint" in err and "resumed" in err
     assert "Traceback" not in err
@@ -165,10 +166,10 @@ def test_resume_uses_the_recorded_dataset_and_refuses_another(tmp_path, demos_1v
     rec = json.loads((out / "config.json").read_text())["demos"]
     assert rec["path"] == str(path.resolve()) and len(rec["sha256"]) == 64
     # plain --resume with a larger budget reads the recorded file and saves the new budget
-    assert main(["train", "--resume", str(out), "--env-steps", str(2 * CHUNK), "--quiet"]) == 0
+    assert main(["train", "--resume", str(out), "--env-steps", str(2 * CHUNK), "--quiet", "--eval-episodes", "0"]) == 0
     assert json.loads((out / "config.json").read_text())["env_steps"] == 2 * CHUNK
     # a later plain --resume does not stop early at the old budget: nothing left, exit 0, same rows
-    assert main(["train", "--resume", str(out), "--quiet"]) == 0
+    assert main(["train", "--resume", str(out), "--quiet", "--eval-episodes", "0"]) == 0
     assert len((out / "metrics.csv").read_text().strip().splitlines()) == 1 + 2
     # another dataset is refused
     other = tmp_path / "other.npz"
@@ -183,7 +184,23 @@ def test_resume_uses_the_recorded_dataset_and_refuses_another(tmp_path, demos_1v
     cfg["demos"]["path"] = str(tmp_path / "gone.npz")
     (out / "config.json").write_text(json.dumps(cfg))
     fails(["train", "--resume", str(out), "--env-steps", str(3 * CHUNK)], "is gone; pass the same data with --demos")
-    assert main(["train", "--resume", str(out), "--demos", str(moved), "--env-steps", str(3 * CHUNK), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--resume",
+                str(out),
+                "--demos",
+                str(moved),
+                "--env-steps",
+                str(3 * CHUNK),
+                "--quiet",
+                "--eval-episodes",
+                "0",
+            ]
+        )
+        == 0
+    )
 
 
 @pytest.mark.parametrize("flag", [["--seed", "4"], ["--algo", "bc"], ["--set", "lr=1e-4"], ["--lanes", "16"],

@@ -12,7 +12,8 @@ from dcdac_jax.cli import main
 from dcdac_jax.policy import Policy, load_policy
 
 TINY = ["--scenario", "2v2", "--algo", "impala", "--env-steps", "128", "--lanes", "8", "--workers", "2", "--quiet",
-        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2", "--eval-episodes", "0"]  # fmt: skip
+        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
+        "--eval-episodes", "0"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,9 @@ def test_five_lines_play_an_episode(run_dir):
     act = jax.jit(policy.act)
     step = jax.jit(env.step)
     for t in range(500):  # one episode: at most the 500-cycle clock
-        obs, state, reward, terminated, truncated, info = step(jax.random.key(t + 1), state, act(jax.random.key(t), obs))
+        obs, state, reward, terminated, truncated, info = step(
+            jax.random.key(t + 1), state, act(jax.random.key(t), obs)
+        )
         if bool(terminated | truncated):
             break
     assert bool(terminated | truncated) and int(info["outcome"]) > 0

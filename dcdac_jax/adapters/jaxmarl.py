@@ -57,7 +57,12 @@ class HFOJaxMARL(MultiAgentEnv):
 
     def step_env(self, key, state, actions):
         acts = jnp.stack([jnp.asarray(actions[a]) for a in self.agents]).astype(jnp.int32)
-        obs, state, reward, terminated, truncated, info = self.hfo.step_env(key, state, acts, self.params)
+        obs, state, reward, terminated, truncated, info = self.hfo.step_env(
+            key,
+            state,  # pyright: ignore[reportArgumentType]  (jaxmarl types it as its base State)
+            acts,
+            self.params,
+        )
         done = terminated | truncated
         dones = {a: done for a in self.agents}
         dones["__all__"] = done

@@ -74,6 +74,12 @@ class Episode:
     Players are ordered attackers (``num_offense``), then the goalkeeper, then the other
     defenders (``num_defense`` counts the goalkeeper). ``outcome`` is the referee's code
     (``OUTCOME_NAMES``; 0 IN_PLAY when the rollout hit ``max_steps`` before the episode ended).
+
+    Optional per-cycle state for replay files (:mod:`dcdac_jax.soccer.rcg`), None when not
+    recorded (older callers): ``ball_vel`` [T+1, 2] and ``player_vel`` [T+1, P, 2] in m/cycle,
+    ``stamina``, ``effort``, ``recovery`` and ``capacity`` [T+1, P] (rcssserver's stamina model
+    units), ``collided_ball`` and ``collided_player`` [T+1, P] bool (collisions of the cycle that
+    led to the frame).
     """
 
     scenario: str
@@ -86,6 +92,14 @@ class Episode:
     length: int
     num_offense: int
     num_defense: int
+    ball_vel: np.ndarray | None = None
+    player_vel: np.ndarray | None = None
+    stamina: np.ndarray | None = None
+    effort: np.ndarray | None = None
+    recovery: np.ndarray | None = None
+    capacity: np.ndarray | None = None
+    collided_ball: np.ndarray | None = None
+    collided_player: np.ndarray | None = None
 
     @property
     def outcome_name(self) -> str:
@@ -125,7 +139,8 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None, m
         ``min(params.max_trial_time, MAX_RENDER_STEPS)``).
 
     Returns an ``Episode`` with T = number of steps run: ``ball`` [T+1, 2], ``players``
-    [T+1, P, 2], ``body`` [T+1, P], ``actions`` [T, A], ``rewards`` [T, A]. Stops at the first
+    [T+1, P, 2], ``body`` [T+1, P], ``actions`` [T, A], ``rewards`` [T, A], and per frame the
+    velocities, stamina model and collision flags the replay files need. Stops at the first
     done (terminated | truncated); the last frame is the terminal state (``Env.step_env`` does
     not reset). Each cycle steps with the first half of ``split(k_step)``, as ``Env.step`` does,
     so the episode is the one the auto-resetting lanes of training and evaluation would play.
@@ -136,36 +151,63 @@ def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None, m
     a = env.num_agents
     step = jax.jit(lambda k, s, act, p: env.step_env(jax.random.split(k)[0], s, act, p))
 
+    # Episode field <- EnvState field, recorded once per frame (host copies)
+    fields = {
+        "ball": "ball_pos",
+        "players": "player_pos",
+        "body": "player_body",
+        "ball_vel": "ball_vel",
+        "player_vel": "player_vel",
+        "stamina": "stamina",
+        "effort": "effort",
+        "recovery": "recovery",
+        "capacity": "capacity",
+        "collided_ball": "collided_ball",
+        "collided_player": "collided_player",
+    }
+    frames = {name: [] for name in fields}
+
+    def record(state):
+        for name, value in jax.device_get({name: getattr(state, f) for name, f in fields.items()}).items():
+            frames[name].append(np.asarray(value))
+
     key, k_reset = jax.random.split(key)
     obs, state = env.reset(k_reset, params)
-    balls, players, bodies, actions_l, rewards_l = [], [], [], [], []
+    actions_l, rewards_l = [], []
     outcome = 0
     for _ in range(max_steps):
         key, k_pol, k_step = jax.random.split(key, 3)
         actions = jnp.asarray(policy(k_pol, state, obs), jnp.int32).reshape(a)
-        balls.append(np.asarray(state.ball_pos))
-        players.append(np.asarray(state.player_pos))
-        bodies.append(np.asarray(state.player_body))
+        record(state)
         obs, state, reward, term, trunc, info = step(k_step, state, actions, params)
         actions_l.append(np.asarray(actions))
         rewards_l.append(np.asarray(reward))
         if bool(term) or bool(trunc):
             outcome = int(info["outcome"])
             break
-    balls.append(np.asarray(state.ball_pos))
-    players.append(np.asarray(state.player_pos))
-    bodies.append(np.asarray(state.player_body))
+    record(state)
+    stacked = {
+        name: np.stack(v).astype(bool if name.startswith("collided") else np.float32) for name, v in frames.items()
+    }
     return Episode(
         scenario=env.name,
-        ball=np.stack(balls).astype(np.float32),
-        players=np.stack(players).astype(np.float32),
-        body=np.stack(bodies).astype(np.float32),
+        ball=stacked["ball"],
+        players=stacked["players"],
+        body=stacked["body"],
         actions=np.stack(actions_l).astype(np.int32),
         rewards=np.stack(rewards_l).astype(np.float32),
         outcome=outcome,
         length=len(actions_l),
         num_offense=env.scenario.num_offense,
         num_defense=env.scenario.num_defense,
+        ball_vel=stacked["ball_vel"],
+        player_vel=stacked["player_vel"],
+        stamina=stacked["stamina"],
+        effort=stacked["effort"],
+        recovery=stacked["recovery"],
+        capacity=stacked["capacity"],
+        collided_ball=stacked["collided_ball"],
+        collided_player=stacked["collided_player"],
     )
 
 
