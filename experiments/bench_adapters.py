@@ -11,6 +11,8 @@ own as ``compile_s``). Rows:
 - ``pettingzoo``: ``HFOParallelEnv``, one lane, dict actions in and numpy dicts out, ``reset()``
   when the agents have left (its time counts, its cycles do not).
 - ``gymnasium single``: ``HFOSingleAgentEnv`` (``--single-scenario``, default 1v0), likewise.
+- ``jaxmarl scan``: JaxMARL's ``LogWrapper(HFOJaxMARL)``, vmapped, in a ``lax.scan`` (compile time
+  includes the first call).
 - ``gymnasium vector``: ``HFOVectorEnv``, ``--lanes`` lanes (same-step auto-reset), numpy actions
   ``[L, A]`` in and numpy arrays out.
 
@@ -105,6 +107,40 @@ def bench_rollout(scenario: str, lanes: int, steps: int) -> dict:
     return row("raw rollout scan", scenario, lanes, r["compile_s"], steps, r["run_s"])
 
 
+def bench_jaxmarl(scenario: str, lanes: int, steps: int) -> dict:
+    """JaxMARL's ``LogWrapper`` over ``HFOJaxMARL``, vmapped over lanes, in a ``lax.scan`` of
+    ``steps`` cycles (random actions drawn inside), as a JaxMARL training script runs it."""
+    from jaxmarl.wrappers.baselines import LogWrapper
+
+    from dcdac_jax.adapters.jaxmarl import HFOJaxMARL
+
+    env = LogWrapper(HFOJaxMARL(scenario))
+    agents = env.agents
+
+    @jax.jit
+    def run(key, state):
+        def body(state, k):
+            ka, ks = jax.random.split(k)
+            acts = {
+                a: jax.random.randint(kk, (lanes,), 0, 12) for a, kk in zip(agents, jax.random.split(ka, len(agents)))
+            }
+            _, state, _, dones, _ = jax.vmap(env.step)(jax.random.split(ks, lanes), state, acts)
+            return state, jnp.sum(dones["__all__"])
+
+        return jax.lax.scan(body, state, jax.random.split(key, steps))
+
+    _, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(0), lanes))
+    t0 = time.perf_counter()
+    state, _ = jax.block_until_ready(run(jax.random.key(1), state))
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for i in range(3):
+        t0 = time.perf_counter()
+        state, _ = jax.block_until_ready(run(jax.random.key(2 + i), state))
+        best = min(best, time.perf_counter() - t0)
+    return row("jaxmarl scan", scenario, lanes, compile_s, steps, best)
+
+
 def bench_pettingzoo(scenario: str, seconds: float) -> dict:
     env = HFOParallelEnv(scenario)
     acts = np.random.default_rng(0).integers(0, 12, size=(ACTION_TABLE, env.hfo.num_agents))
@@ -174,6 +210,7 @@ def main(argv=None):
     runs = [
         lambda: bench_raw_loop(sc, lanes, sec),
         lambda: bench_rollout(sc, lanes, args.rollout_steps),
+        lambda: bench_jaxmarl(sc, lanes, args.rollout_steps),
         lambda: bench_vector(sc, lanes, sec),
         lambda: bench_raw_loop(sc, 1, sec),
         lambda: bench_pettingzoo(sc, sec),
