@@ -17,7 +17,7 @@ def __getattr__(name: str) -> Any:
 
         return make
     if name == "load_policy":
-        from dcdac_jax.policy import load_policy
+        from dcdac_jax.policies import load_policy
 
         return load_policy
     raise AttributeError(f"module 'dcdac_jax' has no attribute {name!r}")

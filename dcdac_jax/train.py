@@ -411,7 +411,7 @@ def load_policy(run_dir: Path, env, greedy: bool = False):
     """One-lane policy ``(key, state, obs) -> actions`` of a run's newest good checkpoint (or an
     exported policy file) for ``env``; ``ValueError`` when its parameters are not finite or it
     was trained on another scenario."""
-    from dcdac_jax.policy import load_policy as load
+    from dcdac_jax.policies import load_policy as load
 
     policy = load(run_dir)
     if policy.scenario != env.name:

@@ -20,7 +20,7 @@ LAYERS = {
     "bench": 4,
     "checkpoint": 4,
     "run_dir": 4,
-    "policy": 4,
+    "policies": 4,
     "adapters": 4,
     "cli": 5,
 }

@@ -1,4 +1,4 @@
-"""The policy API (dcdac_jax/policy.py): load a run or an exported file, act, export."""
+"""The policy API (dcdac_jax/policies.py): load a run or an exported file, act, export."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 import dcdac_jax
 from dcdac_jax.cli import main
-from dcdac_jax.policy import Policy, load_policy
+from dcdac_jax.policies import Policy, load_policy
 
 TINY = ["--scenario", "2v2", "--algo", "impala", "--env-steps", "128", "--lanes", "8", "--workers", "2", "--quiet",
         "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
