@@ -233,6 +233,19 @@ def cmd_train(args):
         print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, checkpoints)")
 
 
+def cmd_sweep(args):
+    from dcdac_jax.sweep import plan, run_sweep
+
+    sweep = plan(args.out, args.scenario, args.algo, args.env_steps, args.grid or [], args.set or [], args.seeds)
+    if not isinstance(args.eval_episodes, int) or args.eval_episodes < 1:
+        raise ValueError(f"--eval-episodes must be an integer >= 1, got {args.eval_episodes!r}")
+    n = sum(1 for _ in sweep.runs())
+    sys.stderr.write(f"sweep: {len(sweep.variants)} variant(s) x {args.seeds} seed(s) = {n} runs -> {args.out}\n")
+    results = run_sweep(sweep, eval_episodes=args.eval_episodes, progress=not args.quiet)
+    print((Path(args.out) / "results.md").read_text())
+    print(f"wrote {args.out}/results.csv, results.json, results.md, results.png ({len(results['runs'])} runs)")
+
+
 def version_string() -> str:
     """``dcdac-jax X (simulator vN: HFO-<n>v<m>-vN ids)``."""
     from dcdac_jax import __version__
@@ -282,6 +295,19 @@ def build_parser():
     t.add_argument("--num-processes", type=int, default=None, help="multi-host: number of processes")
     t.add_argument("--process-id", type=int, default=None, help="multi-host: this process's id")
     t.set_defaults(fn=cmd_train)
+
+    w = sub.add_parser("sweep", help="train and evaluate a grid of configurations over seeds (resumable)")
+    w.add_argument("--scenario", default="2v2")
+    w.add_argument("--algo", default="dcdac")
+    w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                   help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
+    w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")
+    w.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 of every variant")
+    w.add_argument("--env-steps", type=int, default=None)
+    w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")
+    w.add_argument("--out", required=True, help="sweep directory (runs/, results.*)")
+    w.add_argument("--quiet", action="store_true")
+    w.set_defaults(fn=cmd_sweep)
 
     e = sub.add_parser("eval", help="evaluate a policy over N episodes")
     e.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")

@@ -22,7 +22,8 @@ LAYERS = {
     "run_dir": 4,
     "policies": 4,
     "adapters": 4,
-    "cli": 5,
+    "sweep": 5,
+    "cli": 6,
 }
 
 

@@ -42,8 +42,8 @@ def test_step_env_is_the_simulators_step_and_auto_reset_is_jaxmarls():
     env = HFOJaxMARL("1v1", max_trial_time=3)
     hfo = make_env("1v1", max_trial_time=3)
     obs, state = env.reset(jax.random.key(0))
-    o2, s2, r2, d2, i2 = env.step_env(jax.random.key(1), state, {"agent_0": jnp.int32(5)})
-    o_ref, s_ref, r_ref, te, tr, _ = hfo.step_env(jax.random.key(1), state, jnp.array([5], jnp.int32))
+    o2, s2, r2, d2, i2 = jax.jit(env.step_env)(jax.random.key(1), state, {"agent_0": jnp.int32(5)})
+    o_ref, s_ref, r_ref, te, tr, _ = jax.jit(hfo.step_env)(jax.random.key(1), state, jnp.array([5], jnp.int32))
     np.testing.assert_array_equal(o2["agent_0"], o_ref[0])
     np.testing.assert_array_equal(r2["agent_0"], r_ref[0])
     # JaxMARL's step: after the 3-cycle clock ends the episode, the state is a fresh reset

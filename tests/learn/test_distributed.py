@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 TRAIN = [
     "train", "--scenario", "1v1", "--algo", "impala", "--env-steps", "256", "--lanes", "16", "--workers", "4",
@@ -34,6 +35,7 @@ def _last_row(run_dir):
         return list(csv.DictReader(f))[-1]
 
 
+@pytest.mark.slow  # three interpreters, ~35 s: run with python -m pytest -q -m slow
 def test_two_process_cli_run_matches_single_process(tmp_path):
     port = str(_free_port())
     two_dir, one_dir = tmp_path / "two", tmp_path / "one"

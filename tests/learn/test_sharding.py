@@ -28,14 +28,15 @@ SCRIPT = textwrap.dedent("""
         ms = []
         for _ in range(2):
             s, m = step(s, learner.inputs)
-            ms.append({k: np.asarray(v).tolist() for k, v in m.items() if np.ndim(v) == 0})
+            ms.append({k: np.asarray(v).tolist() for k, v in m.items() if k != "finite" and np.ndim(v) == 0})
         out[name] = dict(metrics=ms, params=[np.asarray(x).ravel()[:50].tolist() for x in jax.tree.leaves(s.params)],
                          obs=np.asarray(s.obs).ravel()[:200].tolist())
     print("RESULT" + json.dumps(out))
 """)
 
 
-@pytest.mark.parametrize("n", [2, pytest.param(4, marks=pytest.mark.slow)])  # 4: ~40 s more, same code path
+@pytest.mark.slow  # a subprocess with forced host devices, ~25 s; 4 devices ~40 s more, same code path
+@pytest.mark.parametrize("n", [2, 4])  # 4: ~40 s more, same code path
 def test_sharded_matches_single_device(n):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)

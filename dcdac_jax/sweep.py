@@ -1,0 +1,278 @@
+"""``dcdac sweep``: train and evaluate a grid of configurations over seeds, resumably.
+
+A sweep is a base configuration (``--scenario``, ``--algo``, ``--env-steps``, ``--set`` pairs), a
+grid (``--grid KEY=V1,V2,...``, dotted keys and JSON values as in ``--set``; the cartesian product
+of all grids) and ``--seeds N``. Every variant x seed is an ordinary run directory
+``OUT/runs/<variant>-s<seed>`` (``dcdac train``'s files, resumable with ``dcdac train --resume``),
+then its final policy is evaluated (``eval.json``); the demonstrator is evaluated once. The
+results land in ``OUT/results.csv`` / ``results.json`` / ``results.md`` (mean +- sample std over
+seeds, each seed's goal rate with its 95% interval, env steps and wall time of every run) and
+``OUT/results.png`` (training curves, seed bands, the demonstrator's line).
+
+Run again with the same arguments, a sweep continues where it stopped: finished runs are not
+retrained, an unfinished one resumes from its checkpoint, a run directory whose configuration is
+not the sweep's is named and left alone (not reported). Every configuration is validated before
+anything is compiled.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcdac_jax.learn.config import TrainConfig, apply_overrides
+from dcdac_jax.run_dir import read_run
+
+__all__ = ["Sweep", "parse_grid", "run_sweep"]
+
+
+def parse_grid(pairs) -> dict[str, list[Any]]:
+    """``["beta.beta0=0,0.1,0.5"]`` -> ``{"beta.beta0": [0, 0.1, 0.5]}`` (values JSON, a bare word a
+    string; a JSON list value is written ``[64,64]`` and kept whole)."""
+    grid: dict[str, list[Any]] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key or not text:
+            raise ValueError(f"--grid {pair!r}: expected KEY=V1,V2,..., e.g. --grid beta.beta0=0,0.1")
+        if key in grid:
+            raise ValueError(f"--grid {key}: given twice")
+        values, depth, cur = [], 0, ""
+        for ch in text:  # split on commas outside brackets
+            depth += ch in "[{"
+            depth -= ch in "]}"
+            if ch == "," and depth == 0:
+                values.append(cur)
+                cur = ""
+            else:
+                cur += ch
+        values.append(cur)
+        parsed = []
+        for v in values:
+            try:
+                parsed.append(json.loads(v))
+            except json.JSONDecodeError:
+                parsed.append(v)
+        if len({json.dumps(v) for v in parsed}) != len(parsed):
+            raise ValueError(f"--grid {key}: repeated values {values}")
+        grid[key] = parsed
+    return grid
+
+
+def _label(key: str, value) -> str:
+    text = json.dumps(value).replace(" ", "").replace('"', "")
+    short = key.split(".")[-1]
+    return f"{short}{text}".replace("/", "_")
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """The validated plan: ``variants`` = ``[(name, {key: value}, TrainConfig without seed)]``."""
+
+    out: Path
+    base: TrainConfig
+    grid: dict
+    sets: tuple[str, ...]
+    seeds: int
+    variants: list
+
+    def runs(self):
+        """``(variant name, seed, overrides, config)`` of every run, variant-major."""
+        for name, overrides, cfg in self.variants:
+            for seed in range(self.seeds):
+                yield name, seed, overrides, dataclasses.replace(cfg, seed=seed)
+
+    def spec(self) -> dict:
+        return dict(base=self.base.to_dict(), grid=self.grid, sets=list(self.sets), seeds=self.seeds)
+
+
+def plan(out, scenario: str, algo: str, env_steps: int | None, grid_pairs, set_pairs, seeds: int) -> Sweep:
+    """Every run's configuration, validated (``ValueError`` naming the grid value) before any work."""
+    if not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"--seeds must be an integer >= 1, got {seeds!r}")
+    kw: dict[str, Any] = dict(scenario=scenario, algo=algo)
+    if env_steps is not None:
+        kw["env_steps"] = env_steps
+    base = apply_overrides(TrainConfig(**kw), list(set_pairs)).validate()
+    grid = parse_grid(grid_pairs)
+    fixed = {p.partition("=")[0] for p in set_pairs}
+    for key in grid:
+        if key == "seed":
+            raise ValueError("--grid seed: use --seeds N")
+        if key in fixed:
+            raise ValueError(f"--grid {key}: also fixed by --set")
+    variants = []
+    keys = list(grid)
+    for values in itertools.product(*(grid[k] for k in keys)) if keys else [()]:
+        overrides = dict(zip(keys, values))
+        pairs = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
+        try:
+            cfg = apply_overrides(base, pairs).validate()
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"--grid {', '.join(pairs)}: {e}") from None
+        name = "-".join(_label(k, v) for k, v in overrides.items()) or "base"
+        variants.append((name, overrides, cfg))
+    return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants)
+
+
+def _finished(run_dir: Path, cfg: TrainConfig) -> bool:
+    path = run_dir / "metrics.csv"
+    if not path.exists() or not (run_dir / "eval.json").exists():
+        return False
+    with path.open() as f:
+        return sum(1 for _ in csv.DictReader(f)) >= cfg.num_chunks
+
+
+def _mean_std(x) -> str:
+    x = np.asarray(x, float)
+    if len(x) == 0:
+        return "-"
+    if len(x) == 1:
+        return f"{x[0]:.3f}"
+    return f"{x.mean():.3f} +- {x.std(ddof=1):.3f}"
+
+
+def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False) -> dict:
+    """Train, evaluate and report every run of ``sweep``; returns the results dict."""
+    import jax
+
+    from dcdac_jax.evaluate import evaluate, scripted_policy
+    from dcdac_jax.train import load_policy, run_training
+
+    log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
+    if not isinstance(eval_episodes, int) or eval_episodes < 1:
+        raise ValueError(f"--eval-episodes must be an integer >= 1, got {eval_episodes!r}")
+    out = sweep.out
+    out.mkdir(parents=True, exist_ok=True)
+    spec_path = out / "sweep.json"
+    spec = sweep.spec()
+    if spec_path.exists() and json.loads(spec_path.read_text()) != spec:
+        raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
+    spec_path.write_text(json.dumps(spec, indent=2))
+    env = sweep.base.make_env()
+    demo_path = out / "demonstrator.json"
+    if not demo_path.exists():
+        res = evaluate(
+            env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted"
+        )
+        demo_path.write_text(json.dumps(res.as_row(), indent=2))
+    demonstrator = json.loads(demo_path.read_text())
+    rows, skipped = [], []
+    runs = list(sweep.runs())
+    for i, (name, seed, overrides, cfg) in enumerate(runs):
+        run_dir = out / "runs" / f"{name}-s{seed}"
+        if (run_dir / "config.json").exists():
+            saved, _ = read_run(run_dir)
+            if dataclasses.replace(saved, env_steps=cfg.env_steps) != cfg:
+                skipped.append(str(run_dir))
+                log(f"[{i + 1}/{len(runs)}] {run_dir}: its config.json is not this sweep's; left alone")
+                continue
+        if not _finished(run_dir, cfg):
+            log(f"[{i + 1}/{len(runs)}] training {name} seed {seed} -> {run_dir}")
+            t0 = time.perf_counter()
+            run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(), progress=progress,
+                         log=lambda *a: None)  # fmt: skip
+            wall = time.perf_counter() - t0
+            res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed), name=name)
+            row = res.as_row()
+            row["train_wall_s"] = round(wall, 1)
+            tmp = run_dir / "eval.json.tmp"
+            tmp.write_text(json.dumps(row, indent=2))
+            os.replace(tmp, run_dir / "eval.json")
+        else:
+            log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
+        ev = json.loads((run_dir / "eval.json").read_text())
+        with (run_dir / "metrics.csv").open() as f:
+            last = list(csv.DictReader(f))[-1]
+        rows.append(dict(variant=name, seed=seed, **{k: json.dumps(v) for k, v in overrides.items()},
+                         goal_rate=ev["goal_rate"], ci95_low=ev["ci95_low"], ci95_high=ev["ci95_high"],
+                         episodes=ev["episodes"], env_steps=int(float(last["env_steps"])),
+                         wall_s=float(last.get("wall_s", "nan")), run_dir=str(run_dir)))  # fmt: skip
+    results = dict(spec=spec, demonstrator=demonstrator, runs=rows, left_alone=skipped)
+    _write_results(out, sweep, results)
+    return results
+
+
+def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
+    rows = results["runs"]
+    keys = list(sweep.grid)
+    fields = ["variant", "seed", *keys, "goal_rate", "ci95_low", "ci95_high", "episodes", "env_steps", "wall_s",
+              "run_dir"]  # fmt: skip
+    with (out / "results.csv.tmp").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(out / "results.csv.tmp", out / "results.csv")
+    (out / "results.json.tmp").write_text(json.dumps(results, indent=2))
+    os.replace(out / "results.json.tmp", out / "results.json")
+    d = results["demonstrator"]
+    lines = [
+        f"# Sweep: {sweep.base.scenario} {sweep.base.algo}, {sweep.seeds} seed(s), "
+        f"{sweep.base.env_steps:,} env steps per run",
+        "",
+        f"Fixed: {', '.join(sweep.sets) or 'the defaults'}; grid: "
+        + (", ".join(f"{k} in {v}" for k, v in sweep.grid.items()) or "none")
+        + f". Evaluated goal rate over {d['episodes']} episodes per final policy (95% Wilson intervals); "
+        "mean +- sample std (ddof 1) over seeds.",
+        "",
+        "| variant | goal rate | per seed (95% CI) | env steps | wall s |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for name, _, _ in sweep.variants:
+        rs = [r for r in rows if r["variant"] == name]
+        per = "; ".join(f"s{r['seed']} {r['goal_rate']:.3f} ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" for r in rs)
+        steps = ", ".join(sorted({f"{r['env_steps']:,}" for r in rs}))
+        walls = ", ".join(f"{r['wall_s']:.0f}" for r in rs if not math.isnan(r["wall_s"]))
+        lines.append(f"| {name} | {_mean_std([r['goal_rate'] for r in rs])} | {per or 'not run'} | {steps} | {walls} |")
+    lines += ["", f"Demonstrator (scripted): {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}).", ""]
+    if results["left_alone"]:
+        lines += ["Left alone (another configuration in the directory): " + ", ".join(results["left_alone"]), ""]
+    (out / "results.md").write_text("\n".join(lines))
+    _plot(out, sweep, rows, d)
+
+
+def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for k, (name, _, _) in enumerate(sweep.variants):
+        curves = []
+        for r in (r for r in rows if r["variant"] == name):
+            with open(Path(r["run_dir"]) / "metrics.csv") as f:
+                m = list(csv.DictReader(f))
+            x = np.array([float(v["env_steps"]) for v in m])
+            g = np.array([float(v["goal_rate"]) if v["goal_rate"] not in ("", "nan") else np.nan for v in m])
+            curves.append((x, g))
+        if not curves:
+            continue
+        n = min(len(c[0]) for c in curves)
+        x = curves[0][0][:n]
+        g = np.stack([c[1][:n] for c in curves])
+        mean = np.nanmean(g, axis=0)
+        colour = plt.get_cmap("tab10")(k % 10)
+        ax.plot(x, mean, color=colour, label=f"{name} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
+        if len(curves) > 1:
+            ax.fill_between(x, np.nanmin(g, axis=0), np.nanmax(g, axis=0), color=colour, alpha=0.15, lw=0)
+    rate = demonstrator["goal_rate"]
+    ax.axhline(rate, color="black", ls="--", lw=1, label=f"demonstrator {rate:.3f}")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("goal rate (training)")
+    ax.set_title(f"{sweep.base.scenario} {sweep.base.algo}: mean over seeds, band = min-max")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    fig.savefig(out / "results.tmp.png", dpi=110)
+    plt.close(fig)
+    os.replace(out / "results.tmp.png", out / "results.png")

@@ -1,0 +1,109 @@
+"""``dcdac sweep`` (dcdac_jax/sweep.py): a grid over seeds, results files, resume, bad grids."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+
+import pytest
+
+from dcdac_jax.cli import main
+from dcdac_jax.sweep import parse_grid, plan
+
+BASE = ["--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
+        "--quiet", "--set", "num_lanes=8", "--set", "num_workers=2", "--set", "rollout_len=4",
+        "--set", "hidden=[16]", "--set", "updates_per_chunk=2"]  # fmt: skip
+GRID = ["--grid", "lr=0.001,0.003"]
+
+
+def read_rows(out):
+    with open(out / "results.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "s"
+    main(["sweep", *BASE, *GRID, "--out", str(out)])
+    return out
+
+
+def test_sweep_writes_every_run_and_the_results(swept):
+    rows = read_rows(swept)
+    assert [(r["variant"], r["seed"]) for r in rows] == [("lr0.001", "0"), ("lr0.001", "1"), ("lr0.003", "0"),
+                                                         ("lr0.003", "1")]  # fmt: skip
+    for r in rows:
+        cfg = json.loads((swept / "runs" / f"{r['variant']}-s{r['seed']}" / "config.json").read_text())
+        assert cfg["lr"] == float(r["lr"]) and cfg["seed"] == int(r["seed"]) and cfg["num_lanes"] == 8
+        assert int(r["env_steps"]) == 128 and int(r["episodes"]) == 8
+        assert float(r["ci95_low"]) <= float(r["goal_rate"]) <= float(r["ci95_high"])
+    res = json.loads((swept / "results.json").read_text())
+    assert res["demonstrator"]["policy"] == "scripted" and len(res["runs"]) == 4 and res["left_alone"] == []
+    md = (swept / "results.md").read_text()
+    assert "| lr0.001 |" in md and "| lr0.003 |" in md and "+-" in md and "Demonstrator (scripted)" in md
+    assert (swept / "results.png").stat().st_size > 0
+    # seeds differ, variants differ: the runs are really distinct
+    a = (swept / "runs" / "lr0.001-s0" / "metrics.csv").read_text()
+    assert a != (swept / "runs" / "lr0.001-s1" / "metrics.csv").read_text()
+
+
+def test_killed_sweep_continues_and_keeps_finished_runs(swept, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(swept, out)
+    # a kill in the middle of the last run: its evaluation and its last chunk are gone
+    victim = out / "runs" / "lr0.003-s1"
+    (victim / "eval.json").unlink()
+    lines = (victim / "metrics.csv").read_text().splitlines()
+    (victim / "metrics.csv").write_text("\n".join(lines[:-1]) + "\n")
+    shutil.rmtree(victim / "checkpoints" / "2")
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.csv") if "lr0.003-s1" not in str(p)}
+    time.sleep(0.01)
+    main(["sweep", *BASE, *GRID, "--out", str(out)])
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # finished runs were not retrained
+    before, after = read_rows(swept), read_rows(out)
+    for b, a in zip(before, after):
+        assert (b["variant"], b["seed"], b["goal_rate"], b["env_steps"]) == (a["variant"], a["seed"], a["goal_rate"],
+                                                                            a["env_steps"])  # fmt: skip
+
+
+def test_a_run_with_another_config_is_named_and_left_alone(swept, tmp_path):
+    out = tmp_path / "other"
+    shutil.copytree(swept, out)
+    cfg_path = out / "runs" / "lr0.001-s1" / "config.json"
+    cfg = json.loads(cfg_path.read_text())
+    cfg["c_e"] = 0.5
+    cfg_path.write_text(json.dumps(cfg))
+    main(["sweep", *BASE, *GRID, "--out", str(out)])
+    res = json.loads((out / "results.json").read_text())
+    assert res["left_alone"] == [str(out / "runs" / "lr0.001-s1")]
+    assert [(r["variant"], r["seed"]) for r in res["runs"]] == [("lr0.001", 0), ("lr0.003", 0), ("lr0.003", 1)]
+    assert "Left alone" in (out / "results.md").read_text()
+
+
+@pytest.mark.parametrize("grid, match", [
+    (["--grid", "bogus=1,2"], "no field 'bogus'"),
+    (["--grid", "lr=fast,0.1"], r"TrainConfig\.lr: must be a finite number"),
+    (["--grid", "beta.patience=1.5,2"], r"BetaConfig\.patience must be an integer"),
+    (["--grid", "seed=1,2"], "use --seeds"),
+    (["--grid", "lr"], "expected KEY=V1,V2"),
+    (["--grid", "lr=0.1,0.1"], "repeated values"),
+])  # fmt: skip
+def test_bad_grid_stops_before_anything_compiles(grid, match, tmp_path):
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", *BASE, *grid, "--out", str(tmp_path / "x")])
+    assert __import__("re").search(match, str(e.value.code)), e.value.code
+    assert time.perf_counter() - t0 < 5 and not (tmp_path / "x").exists()
+
+
+def test_parse_grid_keeps_json_lists_whole():
+    assert parse_grid(["hidden=[64,64],[128]", "beta.schedule=fixed,plateau"]) == {
+        "hidden": [[64, 64], [128]],
+        "beta.schedule": ["fixed", "plateau"],
+    }
+    sweep = plan("o", "2v2", "dcdac", 40960, ["beta.beta0=0,0.5", "hidden=[32],[64]"], ["beta.schedule=fixed"], 1)
+    assert [v[0] for v in sweep.variants] == ["beta00-hidden[32]", "beta00-hidden[64]", "beta00.5-hidden[32]",
+                                              "beta00.5-hidden[64]"]  # fmt: skip
+    assert sweep.variants[2][2].beta.beta0 == 0.5 and sweep.variants[3][2].hidden == (64,)
