@@ -81,6 +81,16 @@ def seed_key(seed) -> jax.Array:
     return key
 
 
+def stream_key(current, seed, np_random, device):
+    """The key stream after ``reset(seed=...)``: a new stream from ``seed``, the current one
+    without a seed, or one drawn from the env's ``np_random`` before the first reset."""
+    if seed is not None:
+        return on_device(seed_key(seed), device)
+    if current is None:
+        return on_device(seed_key(int(np_random.integers(2**32))), device)
+    return current
+
+
 def gymnasium_space(space, lead: tuple[int, ...] = ()) -> spaces.Space:
     """The Gymnasium space of a simulator space (``soccer.spaces``): ``Box`` -> float32 ``Box`` of
     shape ``lead + shape``, ``Discrete(n)`` -> ``Discrete(n)`` (``MultiDiscrete`` of shape ``lead``)."""
@@ -289,10 +299,7 @@ class HFOSingleAgentEnv(gymnasium.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """-> (obs float32 [obs_dim], {}). ``options`` are accepted and ignored."""
         super().reset(seed=seed)
-        if seed is not None:
-            self._key = on_device(seed_key(seed), self._device)
-        elif self._key is None:
-            self._key = on_device(seed_key(int(self.np_random.integers(2**32))), self._device)
+        self._key = stream_key(self._key, seed, self.np_random, self._device)
         self._key, self._state, obs = self._reset_fn(self._key)
         self._ended = False
         return np.array(obs[0]), {}
@@ -371,10 +378,7 @@ class HFOVectorEnv(VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """-> (obs float32 [N, A, obs_dim], {}). ``seed`` an int (one stream for all lanes) or None."""
         super().reset(seed=seed)
-        if seed is not None:
-            self._key = on_device(seed_key(seed), self._device)
-        elif self._key is None:
-            self._key = on_device(seed_key(int(self.np_random.integers(2**32))), self._device)
+        self._key = stream_key(self._key, seed, self.np_random, self._device)
         mask = None if options is None else options.get("reset_mask")
         if mask is not None:
             mask = np.asarray(mask)

@@ -95,18 +95,7 @@ def _check_metrics(m, cfg, chunks):
         "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
         "ippo": RL_METRICS,
     }[cfg.algo]
-    learner_keys = {
-        "loss_total",
-        "loss_pg",
-        "loss_value",
-        "entropy",
-        "grad_norm",
-        "mean_abs_log_rho",
-        "mean_rho",
-        "max_abs_log_rho",
-        "beta_weight",
-        "loss_demo",
-    }
+    learner_keys = set(RL_METRICS) | {"beta_weight", "loss_demo"}
     assert set(expected) == learner_keys & set(m), sorted(m)  # no placeholder for what it does not have
     for k in expected + ("beta",):
         assert np.isfinite(np.asarray(m[k])).all(), k

@@ -45,7 +45,7 @@ def test_spaces_per_agent():
 
 def test_step_info_keys():
     env = make("HFO-1v0-v0")
-    obs, s = env.reset(jax.random.key(0))
-    _, _, _, te, tr, info = env.step(jax.random.key(1), s, jnp.array([0], jnp.int32))
+    obs, s = jax.jit(env.reset)(jax.random.key(0))
+    _, _, _, te, tr, info = jax.jit(env.step)(jax.random.key(1), s, jnp.array([0], jnp.int32))
     assert {"terminated", "truncated", "final_obs", "outcome", "episode_length", "kick_fault"} <= set(info)
     assert bool(info["terminated"]) == bool(te) and bool(info["truncated"]) == bool(tr)
