@@ -145,8 +145,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
     """Train, evaluate and report every run of ``sweep``; returns the results dict."""
     import jax
 
-    from dcdac_jax.evaluate import evaluate, scripted_policy
-    from dcdac_jax.train import load_policy, run_training
+    from dcdac_jax.train import evaluate_demonstrator, evaluate_run, run_training
 
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not isinstance(eval_episodes, int) or eval_episodes < 1:
@@ -158,14 +157,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
     if spec_path.exists() and json.loads(spec_path.read_text()) != spec:
         raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
     spec_path.write_text(json.dumps(spec, indent=2))
-    env = sweep.base.make_env()
-    demo_path = out / "demonstrator.json"
-    if not demo_path.exists():
-        res = evaluate(
-            env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted"
-        )
-        demo_path.write_text(json.dumps(res.as_row(), indent=2))
-    demonstrator = json.loads(demo_path.read_text())
+    demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
     rows, skipped = [], []
     runs = list(sweep.runs())
     for i, (name, seed, overrides, cfg) in enumerate(runs):
@@ -182,12 +174,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
             run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(), progress=progress,
                          log=lambda *a: None)  # fmt: skip
             wall = time.perf_counter() - t0
-            res = evaluate(env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed), name=name)
-            row = res.as_row()
-            row["train_wall_s"] = round(wall, 1)
-            tmp = run_dir / "eval.json.tmp"
-            tmp.write_text(json.dumps(row, indent=2))
-            os.replace(tmp, run_dir / "eval.json")
+            evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {"train_wall_s": round(wall, 1)})
         else:
             log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
         ev = json.loads((run_dir / "eval.json").read_text())

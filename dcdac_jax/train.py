@@ -419,37 +419,64 @@ def load_policy(run_dir: Path, env, greedy: bool = False):
     return policy.lane_policy(greedy)
 
 
-def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False) -> dict:
-    """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
-    episodes each; write ``eval.json`` and redraw ``curves.png`` with the demonstrator's line.
-    Returns ``{"policy": row, "demonstrator": row}`` (``EvalResult.as_row``)."""
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2))
+    os.replace(tmp, path)
+
+
+def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = None) -> dict:
+    """Evaluate a run's newest good checkpoint on ``episodes`` fresh episodes and write its
+    ``eval.json``: the ``EvalResult.as_row()`` of the policy, plus ``extra``. Returns the row."""
+    from dcdac_jax.evaluate import evaluate
+
+    run_dir = Path(run_dir)
+    env = read_run(run_dir)[0].make_env()
+    row = evaluate(env, load_policy(run_dir, env), episodes, key, name=name).as_row() | (extra or {})
+    _write_json(run_dir / "eval.json", row)
+    return row
+
+
+def evaluate_demonstrator(env, episodes: int, path) -> dict:
+    """The scripted demonstrator's ``EvalResult.as_row()`` on ``env`` (key 999), computed once and
+    kept in ``path`` (a sweep's or experiment's ``demonstrator.json``)."""
     from dcdac_jax.evaluate import evaluate, scripted_policy
 
-    log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
+    path = Path(path)
+    if not path.exists():
+        res = evaluate(env, scripted_policy(env, env.default_params), episodes, jax.random.key(999), name="scripted")
+        _write_json(path, res.as_row())
+    return json.loads(path.read_text())
+
+
+def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False) -> dict:
+    """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
+    episodes each; write ``eval.json`` (the policy's row with the demonstrator's under
+    ``"demonstrator"``) and redraw ``curves.png`` with the demonstrator's line. Returns that row."""
+    from dcdac_jax.evaluate import evaluate, scripted_policy
+
     run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
     env = config.make_env()
-    key = jax.random.key(seed)
-    k_pol, k_demo = jax.random.split(key)
-    pol = evaluate(env, load_policy(run_dir, env), episodes, k_pol, name=f"trained:{run_dir}")
+    k_pol, k_demo = jax.random.split(jax.random.key(seed))
     demo = evaluate(env, scripted_policy(env, env.default_params), episodes, k_demo, name="scripted")
-    results = {"policy": pol.as_row(), "demonstrator": demo.as_row()}
-    tmp = run_dir / "eval.json.tmp"
-    tmp.write_text(json.dumps(results, indent=2))
-    os.replace(tmp, run_dir / "eval.json")
+    row = evaluate_run(run_dir, episodes, k_pol, f"trained:{run_dir}", {"demonstrator": demo.as_row()})
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}",
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
     if tensorboard:
         rows, _ = _read_csv(run_dir / "metrics.csv")
         tb = TensorBoardLog(run_dir)
-        tb.evaluation(results, int(float(rows[-1]["env_steps"])) if rows else 0)
+        policy = {k: v for k, v in row.items() if k != "demonstrator"}
+        tb.evaluation({"policy": policy, "demonstrator": row["demonstrator"]},
+                      int(float(rows[-1]["env_steps"])) if rows else 0)  # fmt: skip
         tb.close()
-    return results
+    return row
 
 
-def format_comparison(results: dict) -> str:
-    """One line: the trained team's goal rate and interval beside the demonstrator's."""
-    p, d = results["policy"], results["demonstrator"]
+def format_comparison(row: dict) -> str:
+    """One line: the trained team's goal rate and interval beside the demonstrator's (a
+    :func:`final_evaluation` row)."""
+    p, d = row, row["demonstrator"]
     verdict = ("above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"]
                else "level with")  # fmt: skip
     return (

@@ -97,9 +97,8 @@ def slug(name: str) -> str:
 
 def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_only=False, log=print):
     from dcdac_jax.demo.collect import collect_to_file
-    from dcdac_jax.evaluate import evaluate, scripted_policy
     from dcdac_jax.soccer import make_env
-    from dcdac_jax.train import load_policy
+    from dcdac_jax.train import evaluate_demonstrator, evaluate_run
 
     spec = PAPER[exp]
     env = make_env(spec["scenario"])
@@ -108,14 +107,7 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
     if not demos.exists() and not report_only:
         log(f"collecting demonstrations for {spec['scenario']} -> {demos}")
         collect_to_file(env, DEMO_EPISODES, demos, jax.random.key(12345))
-    results = {}
-    demo_eval = out / "demonstrator.json"
-    if not demo_eval.exists():
-        res = evaluate(
-            env, scripted_policy(env, env.default_params), eval_episodes, jax.random.key(999), name="scripted"
-        )
-        demo_eval.write_text(json.dumps(res.as_row(), indent=2))
-    results["demonstrator"] = json.loads(demo_eval.read_text())
+    results = {"demonstrator": evaluate_demonstrator(env, eval_episodes, out / "demonstrator.json")}
     # seed-major: every method's seed 0 first, so a partial sweep still compares all methods
     for seed in [] if report_only else seeds:
         for name in methods(exp):
@@ -139,12 +131,9 @@ def run_all(exp, out: Path, seeds, iterations, eval_episodes, only=None, report_
                     progress=sys.stderr.isatty(),
                 )
                 wall = time.perf_counter() - t0
-                res = evaluate(
-                    env, load_policy(run_dir, env), eval_episodes, jax.random.key(1000 + seed), name=f"{name} s{seed}"
+                evaluate_run(
+                    run_dir, eval_episodes, jax.random.key(1000 + seed), f"{name} s{seed}", {"train_wall_s": wall}
                 )
-                row = res.as_row()
-                row["train_wall_s"] = wall
-                done_marker.write_text(json.dumps(row, indent=2))
     # the report covers every finished run on disk (all methods and seeds, whatever --only / --seeds
     # trained this time) whose config.json is the one this script would train now
     for name in methods(exp):

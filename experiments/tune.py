@@ -13,7 +13,6 @@ directory, evaluates the final policy over ``--eval-episodes`` (2,000) episodes,
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -35,8 +34,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from dcdac_jax.demo.collect import collect_to_file
-    from dcdac_jax.evaluate import evaluate
-    from dcdac_jax.train import load_policy
+    from dcdac_jax.train import evaluate_run
 
     root = Path(args.root) / args.scenario
     run_dir = root / args.name
@@ -55,13 +53,17 @@ def main(argv=None):
         progress=sys.stderr.isatty(),
     )
     wall = time.perf_counter() - t0
-    res = evaluate(env, load_policy(run_dir, env), args.eval_episodes, jax.random.key(1000 + cfg.seed), name=args.name)
-    row = res.as_row() | {"train_wall_s": wall, "overrides": args.set}
-    (run_dir / "eval.json").write_text(json.dumps(row, indent=2))
+    row = evaluate_run(
+        run_dir,
+        args.eval_episodes,
+        jax.random.key(1000 + cfg.seed),
+        args.name,
+        {"train_wall_s": wall, "overrides": args.set},
+    )
     train_final = final_goal_rate(rows)
     line = (
-        f"| {args.name} | `{' '.join(args.set) or '(defaults)'}` | {res.goal_rate:.3f} "
-        f"({res.ci95[0]:.3f}-{res.ci95[1]:.3f}) | {train_final:.3f} | {wall:.0f} s |\n"
+        f"| {args.name} | `{' '.join(args.set) or '(defaults)'}` | {row['goal_rate']:.3f} "
+        f"({row['ci95_low']:.3f}-{row['ci95_high']:.3f}) | {train_final:.3f} | {wall:.0f} s |\n"
     )
     summary = root / "summary.md"
     if not summary.exists():

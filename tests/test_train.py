@@ -85,10 +85,10 @@ def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
     shutil.copytree(full_run, run)
     res = final_evaluation(run, episodes=16, log=lambda *a: None)
     saved = json.loads((run / "eval.json").read_text())
-    assert saved == res and saved["policy"]["episodes"] == saved["demonstrator"]["episodes"] == 16
-    assert saved["demonstrator"]["policy"] == "scripted" and 0 <= saved["policy"]["goal_rate"] <= 1
+    assert saved == res and saved["episodes"] == saved["demonstrator"]["episodes"] == 16
+    assert saved["demonstrator"]["policy"] == "scripted" and 0 <= saved["goal_rate"] <= 1
     line = format_comparison(res)
     assert "trained team goal rate" in line and "demonstrator" in line and "over 16 episodes" in line
-    p, d = res["policy"], res["demonstrator"]
+    p, d = res, res["demonstrator"]
     expect = "above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"] else "level"
     assert expect in line
