@@ -40,6 +40,21 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def machine_info() -> dict:
+    """What every benchmark JSON records about where it ran: CPU model, JAX device and version."""
+    import jax
+
+    return dict(
+        cpu=cpu_model(),
+        device=str(jax.devices()[0]),
+        num_devices=len(jax.devices()),
+        backend=jax.default_backend(),
+        jax=jax.__version__,
+        cpu_count=os.cpu_count(),
+        machine=platform.machine(),
+    )
+
+
 def random_batched_policy(env):
     """Uniform random actions for every lane from one key (a batched policy of ``rollout``)."""
     import jax
@@ -126,7 +141,6 @@ def bench_env_main(argv=None):
     ap.add_argument("--out", default="experiments/results/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
-    import jax
 
     rows = []
     for name in args.scenarios:
@@ -139,16 +153,7 @@ def bench_env_main(argv=None):
                 f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
                 flush=True,
             )
-    out = dict(
-        cpu=cpu_model(),
-        device=str(jax.devices()[0]),
-        num_devices=len(jax.devices()),
-        backend=jax.default_backend(),
-        jax=jax.__version__,
-        cpu_count=os.cpu_count(),
-        machine=platform.machine(),
-        results=rows,
-    )
+    out = dict(machine_info(), results=rows)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print(f"wrote {args.out}")

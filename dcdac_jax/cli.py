@@ -43,11 +43,10 @@ def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrit
         raise ValueError(f"{flag} {out}: the file name must end in {' or '.join(suffixes)}")
     if out.exists() and not overwrite:
         raise ValueError(f"{flag} {out}: exists already; remove it or pass --force to overwrite")
+    from dcdac_jax.run_dir import make_writable_dir
+
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        probe = out.parent / f".{out.name}.write-test"
-        probe.write_text("")
-        probe.unlink()
+        make_writable_dir(out.parent)
     except OSError as e:
         raise ValueError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
     return out

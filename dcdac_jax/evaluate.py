@@ -1,8 +1,8 @@
 """Policy evaluation: run a policy on L lanes until N episodes have ended, count the outcomes.
 
 A policy is ``policy(key, state, obs) -> int32 [A]`` for one lane (vmapped here). Built-ins:
-``scripted`` (the demonstrator), ``random`` (uniform over the 12 actions), and trained network
-parameters through ``network_policy``. The goal rate comes with a 95% Wilson interval.
+``scripted`` (the demonstrator), ``random`` (uniform over the 12 actions); a trained one is
+``dcdac_jax.policies.load_policy(run_dir).lane_policy()``. The goal rate comes with a 95% Wilson interval.
 """
 
 from __future__ import annotations
@@ -12,11 +12,9 @@ import math
 from collections.abc import Callable
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.demo.policy import scripted_actions
-from dcdac_jax.learn.networks import apply_agents
 from dcdac_jax.rollout import lane_policy, reset_lanes, rollout
 from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
 from dcdac_jax.soccer.actions import random_policy as uniform_policy
@@ -59,19 +57,6 @@ def scripted_policy(env: Env, params):
 def random_policy(env: Env):
     """Uniformly random high-level actions (:func:`dcdac_jax.soccer.actions.random_policy`)."""
     return uniform_policy(env.num_agents)
-
-
-def network_policy(net, net_params, greedy: bool = False):
-    """One-lane policy from agent-stacked ActorCritic parameters (``dcdac_jax.learn.networks``):
-    actions sampled from the logits, or their argmax with ``greedy``."""
-
-    def policy(key, state, obs):
-        logits, _ = apply_agents(net, net_params, obs)
-        if greedy:
-            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
-        return jax.random.categorical(key, logits).astype(jnp.int32)
-
-    return policy
 
 
 def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, params=None):

@@ -17,7 +17,7 @@ from typing import Any
 
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["RUN_FILE", "check_new_run_dir", "read_run", "write_run"]
+__all__ = ["RUN_FILE", "check_new_run_dir", "make_writable_dir", "read_run", "write_run"]
 
 RUN_FILE = "config.json"
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
@@ -55,6 +55,14 @@ def write_run(run_dir, config: TrainConfig, demos: dict[str, Any] | None) -> Non
     os.replace(tmp, path)
 
 
+def make_writable_dir(directory: Path) -> None:
+    """Make ``directory`` (and its parents) and prove a file can be written in it; ``OSError`` if not."""
+    directory.mkdir(parents=True, exist_ok=True)
+    probe = directory / ".write-test"
+    probe.write_text("")
+    probe.unlink()
+
+
 def check_new_run_dir(out_dir) -> Path:
     """The directory for a new run, made if missing; ``ValueError`` when it is a file, already a
     run, holds anything but a failed start's own files, or cannot be written."""
@@ -72,10 +80,7 @@ def check_new_run_dir(out_dir) -> Path:
                 "choose a new or empty directory"
             )
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
+        make_writable_dir(out)
     except OSError as e:
         raise ValueError(f"--out {out}: cannot write there ({e.strerror or e})") from None
     return out

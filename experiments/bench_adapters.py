@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
@@ -38,7 +36,7 @@ import numpy as np
 
 from dcdac_jax.adapters.gymnasium import HFOSingleAgentEnv, HFOVectorEnv
 from dcdac_jax.adapters.pettingzoo import HFOParallelEnv
-from dcdac_jax.bench import bench, cpu_model
+from dcdac_jax.bench import bench, machine_info
 from dcdac_jax.rollout import reset_lanes
 from dcdac_jax.soccer import make
 
@@ -226,16 +224,7 @@ def main(argv=None):
             f"{r['row']:20s} {r['scenario']:8s} {r['lanes']:5d} {r['compile_s']:9.2f} {r['env_steps_per_s']:12,d}",
             flush=True,
         )
-    out = dict(
-        cpu=cpu_model(),
-        device=str(jax.devices()[0]),
-        backend=jax.default_backend(),
-        jax=jax.__version__,
-        cpu_count=os.cpu_count(),
-        machine=platform.machine(),
-        seconds_per_row=sec,
-        results=rows,
-    )
+    out = dict(machine_info(), seconds_per_row=sec, results=rows)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))
     print(f"wrote {args.out}")

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -72,7 +71,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if min(args.seeds) < 1 or args.chunks < 1:
         ap.error("--seeds and --chunks must be >= 1")
-    from dcdac_jax.bench import cpu_model
+    from dcdac_jax.bench import machine_info
     from dcdac_jax.learn import TrainConfig, make_train
 
     cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
@@ -92,7 +91,7 @@ def main(argv=None):
     for r in rows:
         r["speedup_vs_sequential"] = round(r["env_steps_per_s"] / base, 3)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(cpu=cpu_model(), cpu_count=os.cpu_count(), results=rows), indent=2))
+    Path(args.out).write_text(json.dumps(dict(machine_info(), results=rows), indent=2))
     print(f"wrote {args.out}")
 
 

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from dcdac_jax.bench import cpu_model, with_host_devices
+from dcdac_jax.bench import machine_info, with_host_devices
 
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
@@ -155,7 +155,7 @@ def main(argv=None):
                 flush=True,
             )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(cpu=cpu_model(), cpu_count=os.cpu_count(), results=rows), indent=2))
+    Path(args.out).write_text(json.dumps(dict(machine_info(), results=rows), indent=2))
     print(f"wrote {args.out}")
 
 
