@@ -27,6 +27,7 @@ data); the same seed gives bit-identical chunks on the same machine.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -147,7 +148,12 @@ class Learner:
     def init(self, key) -> TrainState:
         """Initial state from a PRNG key (typed key or raw ``uint32`` key data), on one device."""
         key, k_par = jax.random.split(to_key_data(key))
-        return jax.jit(self.init_state)(key, self.init_params(k_par), self.inputs.env_params)
+        return self._init_state_jit(key, self.init_params(k_par), self.inputs.env_params)
+
+    @functools.cached_property
+    def _init_state_jit(self):
+        """``jax.jit(init_state)``, built once per learner, so repeated ``init`` calls compile once."""
+        return jax.jit(self.init_state)
 
     # --- one chunk -----------------------------------------------------------------------------
     def behaviour_policy(self, state: TrainState):
