@@ -2,7 +2,7 @@
 
 Training, evaluation, demonstration collection, the benchmarks and the tests all run
 :func:`rollout`: a ``lax.scan`` over ``num_steps`` cycles of ``L`` lanes, each cycle a policy call
-on the current observations followed by ``vmap(env.step)`` (auto-reset). It records one
+on the current observations followed by ``env.step_lanes`` (``vmap(env.step)``, auto-reset). It records one
 :class:`Transition` per cycle, stacked time-major ``[T, L, ...]``; a demonstration dataset is a
 saved batch of the same record (:mod:`dcdac_jax.demo.dataset`).
 
@@ -110,13 +110,14 @@ def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, nu
     ``(env_state, obs)`` continue the same lanes in a later call. Pure; the caller jits.
     """
     lanes = obs.shape[0]
-    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def body(carry, k):
         env_state, obs = carry
         k_act, k_env = jax.random.split(k)
         actions, extras = policy(k_act, env_state, obs)
-        nobs, nstate, reward, term, trunc, info = vstep(jax.random.split(k_env, lanes), env_state, actions, env_params)
+        nobs, nstate, reward, term, trunc, info = env.step_lanes(
+            jax.random.split(k_env, lanes), env_state, actions, env_params
+        )
         tr = Transition(
             obs=obs,
             action=actions,

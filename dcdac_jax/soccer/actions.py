@@ -44,17 +44,17 @@ ACTION_NAMES = (
 KICK_ACTIONS = (AUTOPASS, SHOOT)
 
 
-def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario) -> dict[str, Any]:
-    """Shared per-lane quantities for attacker decisions (actions and demonstrator).
+def kick_options(state, params: EnvParams, sc: Scenario):
+    """The shot and pass search of a lane -> (shot, pass_), for the attacker nearest the ball.
 
-    Returns a dict: kickable [A], opp_pos/opp_vel [O, 2], opp_valid/is_goalie [O], passer [],
-    shot (target [2], margin, score) and pass (receiver, point [2], speed, margin, score) computed
-    for the attacker nearest the ball (the only one that can usually kick).
+    shot = (target [2], margin [], score []) of ``skills.shot_target``; pass_ = (receiver [],
+    point [2], speed [], margin [], score []) of ``skills.pass_target``. Only the kick actions
+    (dribble, AUTOPASS, SHOOT) of a kickable attacker read them, so a batched step may compute
+    them for the lanes where an attacker can kick only (``Env.step_lanes``).
     """
     a = sc.num_offense
     pos = state.player_pos[:a]
     ball = state.ball_pos
-    kickable = length(ball - pos) <= params.kickable_area
     opp_pos, opp_vel = state.player_pos[a:], state.player_vel[a:]
     o = sc.num_defense
     opp_valid = jnp.ones((o,), bool)
@@ -65,13 +65,32 @@ def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario) -> dict[str
     pas = skills.pass_target(
         ball, pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
     )
+    return shot, pas
+
+
+def kickable_mask(state, params: EnvParams, sc: Scenario):
+    """bool [A]: the ball is within each attacker's kickable area."""
+    return length(state.ball_pos - state.player_pos[: sc.num_offense]) <= params.kickable_area
+
+
+def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario, options=None) -> dict[str, Any]:
+    """Shared per-lane quantities for attacker decisions (actions and demonstrator).
+
+    Returns a dict: kickable [A], opp_pos/opp_vel [O, 2], opp_valid/is_goalie [O], passer [],
+    shot and pass_ (:func:`kick_options`, computed here unless ``options`` = (shot, pass_) is
+    given), att_cyc [A].
+    """
+    a = sc.num_offense
+    pos = state.player_pos[:a]
+    o = sc.num_defense
+    shot, pas = kick_options(state, params, sc) if options is None else options
     return dict(
-        kickable=kickable,
-        opp_pos=opp_pos,
-        opp_vel=opp_vel,
-        opp_valid=opp_valid,
-        is_goalie=is_goalie,
-        passer=passer,
+        kickable=kickable_mask(state, params, sc),
+        opp_pos=state.player_pos[a:],
+        opp_vel=state.player_vel[a:],
+        opp_valid=jnp.ones((o,), bool),
+        is_goalie=jnp.arange(o) == 0,
+        passer=jnp.argmin(length(state.ball_pos - pos)),
         shot=shot,
         pass_=pas,
         att_cyc=icpt_cyc[:a],

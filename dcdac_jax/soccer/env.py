@@ -19,8 +19,9 @@ import numpy as np
 from jax.core import Tracer
 
 from dcdac_jax.soccer import skills
-from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands
+from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands, kick_options, kickable_mask
 from dcdac_jax.soccer.defense import defense_commands
+from dcdac_jax.soccer.lanes import capacity_tiers, where_map
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.params import (
     START_OFFSETS,
@@ -35,6 +36,11 @@ from dcdac_jax.soccer.referee import analyse
 from dcdac_jax.soccer.reward import shaped_reward, shaping_features
 from dcdac_jax.soccer.spaces import Box, Discrete
 from dcdac_jax.soccer.state import EnvState, zeros_like_players
+
+# Gather sizes of ``Env.step_lanes`` as fractions of the lanes: about 1 lane in 80 ends per cycle
+# and, with a random or early policy, fewer than 1 in 100 has the ball; more falls back to all.
+RESET_FRACTIONS = (1 / 32, 1 / 8)
+KICK_SEARCH_FRACTIONS = (1 / 32, 1 / 4)
 
 
 def draw_distinct(u, n: int):
@@ -109,6 +115,15 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
     return state.replace(prev_ball_prox=prox, prev_kickable=kickable, prev_ball_goal=ball_goal)
 
 
+def _clip_host_actions(actions):
+    """Host integer actions clipped into [0, 11] before any int32 cast could wrap (2**40 -> 0)."""
+    if not isinstance(actions, Tracer):
+        host = np.asarray(actions)
+        if np.issubdtype(host.dtype, np.integer):
+            return np.clip(host, 0, NUM_ACTIONS - 1).astype(np.int32)
+    return actions
+
+
 @dataclasses.dataclass(frozen=True)
 class Env:
     """A half-field-offense scenario. Static: sizes; dynamic: ``EnvParams`` passed to each call."""
@@ -162,11 +177,7 @@ class Env:
         return observe(state, params, self.scenario), state
 
     def _check_actions(self, actions):
-        if not isinstance(actions, Tracer):
-            host = np.asarray(actions)
-            if np.issubdtype(host.dtype, np.integer):  # clip before any int32 cast could wrap (2**40 -> 0)
-                actions = np.clip(host, 0, NUM_ACTIONS - 1).astype(np.int32)
-        actions = jnp.asarray(actions)
+        actions = jnp.asarray(_clip_host_actions(actions))
         if actions.shape != (self.num_agents,):
             raise ValueError(
                 f"{self.name}: actions must have shape ({self.num_agents},) (one per attacker, per lane; "
@@ -190,9 +201,13 @@ class Env:
         """
         params = self.default_params if params is None else params
         actions = self._check_actions(actions)
-        sc = self.scenario
         icpt_pts, icpt_cyc = skills.intercept_all(state, params)
-        ctx = attack_context(state, icpt_cyc, params, sc)
+        ctx = attack_context(state, icpt_cyc, params, self.scenario)
+        return self._advance(key, state, actions, icpt_pts, icpt_cyc, ctx, params)
+
+    def _advance(self, key, state, actions, icpt_pts, icpt_cyc, ctx, params):
+        """The rest of :meth:`step_env` once the intercepts and the attack context are known."""
+        sc = self.scenario
         att_cmd, kick_fault = attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params, sc)
         def_cmd = defense_commands(state, icpt_pts, icpt_cyc, params, sc)
         nxt = simulate(state, concat_commands(att_cmd, def_cmd), key, params)
@@ -219,13 +234,58 @@ class Env:
         that did not end an episode; Gymnasium's same-step auto-reset calls it ``final_obs`` too).
         """
         params = self.default_params if params is None else params
-        sc = self.scenario
         k_step, k_reset = jax.random.split(key)
         obs, nxt, reward, terminated, truncated, info = self.step_env(k_step, state, actions, params)
         done = terminated | truncated
-        fresh = reset_state(k_reset, params, sc, body=nxt.player_body, episode=nxt.episode + 1)
+        fresh, fresh_obs = self._fresh(k_reset, nxt.player_body, nxt.episode, params)
         out = jax.tree.map(lambda f, s: jnp.where(done, f, s), fresh, nxt)
-        obs_out = jnp.where(done, observe(fresh, params, sc), obs)
+        obs_out = jnp.where(done, fresh_obs, obs)
+        return obs_out, out, reward, terminated, truncated, {**info, "final_obs": obs}
+
+    def _fresh(self, key, body, episode, params):
+        """The episode that replaces an ended one -> (state, obs): HFO's reset, bodies kept, counter + 1."""
+        fresh = reset_state(key, params, self.scenario, body=body, episode=episode + 1)
+        return fresh, observe(fresh, params, self.scenario)
+
+    def step_lanes(self, keys, states, actions, params: EnvParams | None = None):
+        """:meth:`step` of ``L`` lanes at once: exactly ``vmap(step, in_axes=(0, 0, 0, None))``.
+
+        keys [L] (one per lane), states [L], actions int32 [L, A]. Returns (obs [L, A, D],
+        states, reward [L, A], terminated [L], truncated [L], info with [L] leaves). Faster than
+        the vmapped :meth:`step`: the shot and pass search runs only for the lanes where an
+        attacker can kick, and the reset and its observation only for the lanes whose episode
+        ended (:func:`dcdac_jax.soccer.lanes.where_map`); every lane's result is the same.
+        """
+        params = self.default_params if params is None else params
+        sc = self.scenario
+        actions = jnp.asarray(_clip_host_actions(actions))
+        if actions.ndim != 2 or actions.shape != (keys.shape[0], self.num_agents):
+            raise ValueError(
+                f"{self.name}: step_lanes actions must have shape (lanes, {self.num_agents}) = "
+                f"({keys.shape[0]}, {self.num_agents}), got {actions.shape}"
+            )
+        if not jnp.issubdtype(actions.dtype, jnp.integer):
+            raise TypeError(f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got {actions.dtype}")
+        lanes = keys.shape[0]
+        split = jax.vmap(jax.random.split)(keys)
+        k_step, k_reset = split[:, 0], split[:, 1]
+        icpt_pts, icpt_cyc = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
+        kickable = jnp.any(jax.vmap(kickable_mask, in_axes=(0, None, None))(states, params, sc), axis=-1)
+        search = lambda s: kick_options(s, params, sc)
+        blank = jax.tree.map(
+            lambda x: jnp.zeros((lanes,) + x.shape, x.dtype), jax.eval_shape(search, jax.tree.map(lambda x: x[0], states))
+        )
+        options = where_map(search, kickable, (states,), blank, capacity_tiers(lanes, KICK_SEARCH_FRACTIONS))
+        ctx = jax.vmap(lambda s, c, o: attack_context(s, c, params, sc, options=o))(states, icpt_cyc, options)
+        clipped = jnp.clip(actions, 0, NUM_ACTIONS - 1).astype(jnp.int32)
+        obs, nxt, reward, terminated, truncated, info = jax.vmap(self._advance, in_axes=(0,) * 6 + (None,))(
+            k_step, states, clipped, icpt_pts, icpt_cyc, ctx, params
+        )
+        done = terminated | truncated
+        fresh = lambda k, body, episode: self._fresh(k, body, episode, params)
+        out, obs_out = where_map(
+            fresh, done, (k_reset, nxt.player_body, nxt.episode), (nxt, obs), capacity_tiers(lanes, RESET_FRACTIONS)
+        )
         return obs_out, out, reward, terminated, truncated, {**info, "final_obs": obs}
 
 

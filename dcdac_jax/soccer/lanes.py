@@ -1,0 +1,57 @@
+"""Work for some lanes only: a batched map evaluated on the lanes a mask selects.
+
+Under ``vmap`` every branch of a ``cond`` runs for every lane, so a per-lane function that only
+matters for a few lanes (a reset for the lanes whose episode ended, the kick search for the
+lanes where an attacker can kick) costs as much as one that matters for all. :func:`where_map`
+gathers the selected lanes into a smaller batch, maps over that, and scatters the results back.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+
+__all__ = ["capacity_tiers", "where_map"]
+
+
+def capacity_tiers(lanes: int, fractions: Sequence[float]) -> tuple[int, ...]:
+    """Gather sizes for :func:`where_map`: ``ceil(f * lanes)`` for each fraction, ascending,
+    below ``lanes`` and deduplicated (empty for a batch too small to gain from gathering)."""
+    sizes = sorted({max(1, math.ceil(f * lanes)) for f in fractions})
+    return tuple(s for s in sizes if s < lanes // 2)
+
+
+def where_map(fn: Callable, mask: jax.Array, args: tuple, into, tiers: Sequence[int] = ()):
+    """``where(mask, vmap(fn)(*args), into)``, with ``fn`` evaluated on the selected lanes only.
+
+    ``mask`` bool [L]; ``args`` a tuple of pytrees with leading axis L; ``into`` a pytree shaped
+    like ``fn``'s output with leading axis L (the values kept where ``mask`` is False). The
+    number of selected lanes picks the smallest gather size in ``tiers`` that holds them (a
+    ``lax.switch``); when none does, ``fn`` runs on all L lanes. Every selected lane's result is
+    exactly ``fn`` of its own arguments in every branch. Pure; under an outer ``vmap`` (a
+    batched mask) all branches run and the result is the same.
+    """
+    lanes = mask.shape[0]
+
+    def full(_):
+        out = jax.vmap(fn)(*args)
+        return jax.tree.map(lambda o, i: jnp.where(mask.reshape(mask.shape + (1,) * (o.ndim - 1)), o, i), out, into)
+
+    def gathered(size):
+        def branch(_):
+            idx = jnp.nonzero(mask, size=size, fill_value=lanes)[0]
+            safe = jnp.minimum(idx, lanes - 1)
+            out = jax.vmap(fn)(*jax.tree.map(lambda x: x[safe], args))
+            return jax.tree.map(lambda i, o: i.at[idx].set(o, mode="drop"), into, out)
+
+        return branch
+
+    tiers = tuple(t for t in sorted(set(tiers)) if 0 < t < lanes)
+    if not tiers:
+        return full(None)
+    count = jnp.sum(mask.astype(jnp.int32))
+    branch = jnp.searchsorted(jnp.asarray(tiers, jnp.int32), count, side="left")  # len(tiers) = none fits
+    return jax.lax.switch(branch, [gathered(t) for t in tiers] + [full], None)
