@@ -67,7 +67,8 @@ def random_batched_policy(env):
 
 def make_runner(env, steps: int, sharding):
     """jit: ``(key, env_state, obs) -> (env_state, obs, episodes ended)`` over ``steps`` cycles of
-    :func:`dcdac_jax.rollout.rollout` with random attackers (lanes sharded by ``sharding``)."""
+    :func:`dcdac_jax.rollout.rollout` with random attackers; each device of ``sharding``'s mesh
+    runs its own lanes (``shard_map``; its key folded with the device index)."""
     import jax
     import jax.numpy as jnp
 
@@ -76,24 +77,47 @@ def make_runner(env, steps: int, sharding):
     params = env.default_params
     policy = random_batched_policy(env)
 
-    def run(key, state, obs):
+    def run(key, state, obs):  # the lanes of one device
+        key = jax.random.fold_in(key, jax.lax.axis_index("data"))
         (state, obs), tr = rollout(env, policy, params, state, obs, key, steps)
-        return state, obs, jnp.sum(tr.terminated | tr.truncated)
+        return state, obs, jax.lax.psum(jnp.sum(tr.terminated | tr.truncated), "data")
 
-    from jax.sharding import NamedSharding, PartitionSpec
+    from jax.sharding import PartitionSpec
 
-    rep = NamedSharding(sharding.mesh, PartitionSpec())
-    return jax.jit(run, in_shardings=(rep, sharding, sharding), out_shardings=(sharding, sharding, rep))
+    lane, rep = PartitionSpec("data"), PartitionSpec()
+    per_device = jax.shard_map(run, mesh=sharding.mesh, in_specs=(rep, lane, lane), out_specs=(lane, lane, rep))
+    return jax.jit(per_device)
 
 
-def bench(name: str, lanes: int, steps: int, repeats: int = 3) -> dict:
+STEPS = ("step_lanes", "vmap(step)")
+
+
+def reference_env(env):
+    """``env`` whose batched step is the plain ``vmap(Env.step)`` (every lane computes the kick
+    search and a reset every cycle): the step before ``Env.step_lanes``, measured alongside it."""
+    import jax
+
+    from dcdac_jax.soccer.env import Env
+
+    class VmapStepEnv(Env):
+        def step_lanes(self, keys, states, actions, params=None):
+            return jax.vmap(self.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
+
+    return VmapStepEnv(env.scenario, env.default_params)
+
+
+def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step_lanes") -> dict:
     import jax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     from dcdac_jax.rollout import reset_lanes
     from dcdac_jax.soccer import make_env
 
+    if step not in STEPS:
+        raise ValueError(f"step must be one of {STEPS}, got {step!r}")
     env = make_env(name)
+    if step == "vmap(step)":
+        env = reference_env(env)
     devices = jax.devices()
     n_dev = len(devices) if lanes % len(devices) == 0 else 1
     mesh = Mesh(devices[:n_dev], ("data",))
@@ -117,6 +141,7 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3) -> dict:
     sps = lanes * steps / best
     return dict(
         scenario=name,
+        step=step,
         lanes=lanes,
         steps=steps,
         devices=n_dev,
@@ -138,6 +163,13 @@ def bench_env_main(argv=None):
         default=None,
         help="CPU only: split the CPU into this many devices (default: one per core)",
     )
+    ap.add_argument(
+        "--step",
+        nargs="+",
+        choices=STEPS,
+        default=list(STEPS),
+        help="batched step(s) to time: Env.step_lanes and the plain vmap(Env.step) it replaced",
+    )
     ap.add_argument("--out", default="experiments/results/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
@@ -146,13 +178,15 @@ def bench_env_main(argv=None):
     for name in args.scenarios:
         for lanes in args.lanes:
             steps = args.steps if lanes > 1 else max(args.steps, 1000)
-            row = bench(name, lanes, steps)
-            rows.append(row)
-            print(
-                f"{name:4s} lanes={lanes:5d} devices={row['devices']}  compile {row['compile_s']:6.2f} s  "
-                f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
-                flush=True,
-            )
+            for step in args.step:
+                row = bench(name, lanes, steps, step=step)
+                rows.append(row)
+                print(
+                    f"{name:4s} {step:10s} lanes={lanes:5d} devices={row['devices']}  "
+                    f"compile {row['compile_s']:6.2f} s  "
+                    f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
+                    flush=True,
+                )
     out = dict(machine_info(), results=rows)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=2))

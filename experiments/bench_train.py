@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from dcdac_jax.bench import machine_info, with_host_devices
+from dcdac_jax.bench import STEPS, machine_info, with_host_devices
 
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
@@ -63,9 +63,12 @@ def small_demo_buffer(env, gamma: float, episodes: int = 200):
     return make_demo_buffer(transitions, gamma)
 
 
-def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
+def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "step_lanes") -> dict:
+    import dataclasses
+
     import jax
 
+    from dcdac_jax.bench import reference_env
     from dcdac_jax.learn import TrainConfig, make_train
     from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
 
@@ -74,6 +77,8 @@ def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
     demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None
     learner = make_train(cfg, demo)
+    if step == "vmap(step)":  # the env step before Env.step_lanes, for the same-run comparison
+        learner = dataclasses.replace(learner, env=reference_env(learner.env))
     state = learner.init(jax.random.key(0)) if mesh is None else init_on_mesh(learner, jax.random.key(0), mesh)
     chunk = jit_update_chunk(learner, mesh, state)
     t0 = time.perf_counter()
@@ -100,6 +105,7 @@ def worker(scenario: str, algo: str, devices: int, chunks: int) -> dict:
     return dict(
         scenario=scenario,
         algo=algo,
+        step=step,
         devices=devices,
         lanes=cfg.num_lanes,
         rollout_len=cfg.rollout_len,
@@ -125,18 +131,26 @@ def main(argv=None):
     ap.add_argument("--devices", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--algo", default="dcdac")
     ap.add_argument("--chunks", type=int, default=3)
+    ap.add_argument(
+        "--step",
+        nargs="+",
+        choices=STEPS,
+        default=list(STEPS),
+        help="env step inside the loop: Env.step_lanes, and the plain vmap(Env.step) it replaced",
+    )
     ap.add_argument("--out", default="experiments/results/bench_train.json")
-    ap.add_argument("--worker", nargs=3, metavar=("SCENARIO", "ALGO", "DEVICES"), help=argparse.SUPPRESS)
+    ap.add_argument("--worker", nargs=4, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        print("RESULT" + json.dumps(worker(args.worker[0], args.worker[1], int(args.worker[2]), args.chunks)))
+        w = args.worker
+        print("RESULT" + json.dumps(worker(w[0], w[1], int(w[2]), args.chunks, w[3])))
         return
     rows = []
     for scenario in args.scenarios:
-        for n in args.devices:
+        for n, step in [(n, step) for n in args.devices for step in args.step]:
             env = with_host_devices(dict(os.environ), n)
             r = subprocess.run(
-                [sys.executable, __file__, "--worker", scenario, args.algo, str(n), "--chunks", str(args.chunks)],
+                [sys.executable, __file__, "--worker", scenario, args.algo, str(n), step, "--chunks", str(args.chunks)],
                 capture_output=True,
                 text=True,
                 env=env,
@@ -147,7 +161,7 @@ def main(argv=None):
             row = json.loads(r.stdout.split("RESULT", 1)[1])
             rows.append(row)
             print(
-                f"{scenario} {args.algo} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
+                f"{scenario} {args.algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
                 f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
                 f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
                 f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "

@@ -39,8 +39,8 @@ from dcdac_jax.soccer.state import EnvState, zeros_like_players
 
 # Gather sizes of ``Env.step_lanes`` as fractions of the lanes: about 1 lane in 80 ends per cycle
 # and, with a random or early policy, fewer than 1 in 100 has the ball; more falls back to all.
-RESET_FRACTIONS = (1 / 32, 1 / 8)
-KICK_SEARCH_FRACTIONS = (1 / 32, 1 / 4)
+RESET_FRACTIONS = (1 / 32,)
+KICK_SEARCH_FRACTIONS = (1 / 4,)
 
 
 def draw_distinct(u, n: int):
@@ -272,9 +272,8 @@ class Env:
         icpt_pts, icpt_cyc = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
         kickable = jnp.any(jax.vmap(kickable_mask, in_axes=(0, None, None))(states, params, sc), axis=-1)
         search = lambda s: kick_options(s, params, sc)
-        blank = jax.tree.map(
-            lambda x: jnp.zeros((lanes,) + x.shape, x.dtype), jax.eval_shape(search, jax.tree.map(lambda x: x[0], states))
-        )
+        one_lane = jax.eval_shape(search, jax.tree.map(lambda x: x[0], states))
+        blank = jax.tree.map(lambda x: jnp.zeros((lanes,) + x.shape, x.dtype), one_lane)
         options = where_map(search, kickable, (states,), blank, capacity_tiers(lanes, KICK_SEARCH_FRACTIONS))
         ctx = jax.vmap(lambda s, c, o: attack_context(s, c, params, sc, options=o))(states, icpt_cyc, options)
         clipped = jnp.clip(actions, 0, NUM_ACTIONS - 1).astype(jnp.int32)

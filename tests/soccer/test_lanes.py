@@ -85,7 +85,8 @@ def _compare_lanes(env, lanes, steps, action_fn, seed=0):
             np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=f"state, cycle {t}")
         s_ref, s_new = r_ref[1], r_new[1]
         ends += int(np.sum(np.asarray(r_ref[3] | r_ref[4])))
-        near = np.linalg.norm(np.asarray(s_ref.ball_pos)[:, None] - np.asarray(s_ref.player_pos)[:, : env.num_agents], axis=-1)
+        attackers = np.asarray(s_ref.player_pos)[:, : env.num_agents]
+        near = np.linalg.norm(np.asarray(s_ref.ball_pos)[:, None] - attackers, axis=-1)
         kick_lanes += int(np.sum(np.any(near <= p.kickable_area, axis=-1)))
     return ends, kick_lanes
 
