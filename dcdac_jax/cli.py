@@ -235,12 +235,15 @@ def cmd_train(args):
 def cmd_sweep(args):
     from dcdac_jax.sweep import plan, run_sweep
 
-    sweep = plan(args.out, args.scenario, args.algo, args.env_steps, args.grid or [], args.set or [], args.seeds)
+    sweep = plan(
+        args.out, args.scenario, args.algo, args.env_steps, args.grid or [], args.set or [], args.seeds, vmap=args.vmap
+    )
     if not isinstance(args.eval_episodes, int) or args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be an integer >= 1, got {args.eval_episodes!r}")
     n = sum(1 for _ in sweep.runs())
-    sys.stderr.write(f"sweep: {len(sweep.variants)} variant(s) x {args.seeds} seed(s) = {n} runs -> {args.out}\n")
-    results = run_sweep(sweep, eval_episodes=args.eval_episodes, progress=not args.quiet)
+    mode = " (one vmapped program)" if args.vmap else ""
+    sys.stderr.write(f"sweep: {len(sweep.variants)} variant(s) x {args.seeds} seed(s) = {n} runs{mode} -> {args.out}\n")
+    results = run_sweep(sweep, eval_episodes=args.eval_episodes, progress=not args.quiet, vmap=args.vmap)
     print((Path(args.out) / "results.md").read_text())
     print(f"wrote {args.out}/results.csv, results.json, results.md, results.png ({len(results['runs'])} runs)")
 
@@ -305,6 +308,8 @@ def build_parser():
     w.add_argument("--env-steps", type=int, default=None)
     w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")
     w.add_argument("--out", required=True, help="sweep directory (runs/, results.*)")
+    w.add_argument("--vmap", action="store_true",
+                   help="train all runs as one jit(vmap) program (grids over seeds and values only)")  # fmt: skip
     w.add_argument("--quiet", action="store_true")
     w.set_defaults(fn=cmd_sweep)
 

@@ -61,17 +61,20 @@ def random_policy(env: Env):
 
 def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, params=None):
     """jit: ``key -> (outcome, episode_length, kick_fault)`` ``[T, L(, A)]`` of ``steps`` cycles of
-    ``lanes`` freshly reset lanes (the environment parameters are compile-time constants)."""
+    ``lanes`` freshly reset lanes (the environment parameters are compile-time constants; a
+    policy that is a ``jax.tree_util.Partial``, as a trained one is, is an argument)."""
     params = env.default_params if params is None else params
-    batched = lane_policy(policy, lanes)
 
-    def run(key):
+    def run(key, pol):
         k0, k1 = jax.random.split(key)
         obs, state = reset_lanes(env, k0, lanes, params)
-        _, tr = rollout(env, batched, params, state, obs, k1, steps)
+        _, tr = rollout(env, lane_policy(pol, lanes), params, state, obs, k1, steps)
         return tr.outcome, tr.episode_length, tr.kick_fault
 
-    return jax.jit(run)
+    if isinstance(policy, jax.tree_util.Partial):
+        jitted = jax.jit(run)
+        return lambda key: jitted(key, policy)
+    return jax.jit(lambda key: run(key, policy))
 
 
 def evaluate(

@@ -15,6 +15,7 @@ the run directory or its checkpoints.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -70,10 +71,11 @@ class Policy:
         return jnp.argmax(self.logits(obs), axis=-1).astype(jnp.int32)
 
     def lane_policy(self, greedy: bool = False):
-        """The one-lane ``(key, env_state, obs) -> actions`` form of ``evaluate`` and ``render``."""
-        if greedy:
-            return lambda key, state, obs: self.greedy(obs)
-        return lambda key, state, obs: self.act(key, obs)
+        """The one-lane ``(key, env_state, obs) -> actions`` form of ``evaluate`` and ``render``
+        (sampled, or ``greedy``): a ``jax.tree_util.Partial`` whose leaves are the parameters, so
+        a jitted evaluation takes them as an argument and one compiled program serves every
+        policy with the same network sizes."""
+        return jax.tree_util.Partial(_lane_fn(tuple(self.hidden), bool(greedy)), self.params)
 
     def export(self, path) -> Path:
         """Write ``path`` (``.npz``): every parameter array by its flattened name, and the meta
@@ -92,6 +94,22 @@ class Policy:
             np.savez(f, **{**arrays})  # pyright: ignore[reportArgumentType]
         os.replace(tmp, path)
         return path
+
+
+@functools.cache
+def _lane_fn(hidden: tuple[int, ...], greedy: bool):
+    """``(params, key, env_state, obs [A, D]) -> int32 [A]`` for one network shape (cached, so
+    equal policies share one function and jit's cache)."""
+    net = ActorCritic(hidden=hidden, num_actions=12)
+
+    def fn(params, key, env_state, obs):
+        del env_state
+        logits = apply_agents(net, params, jnp.asarray(obs))[0]
+        if greedy:
+            return jnp.argmax(logits, axis=-1).astype(jnp.int32)
+        return jax.random.categorical(key, logits).astype(jnp.int32)
+
+    return fn
 
 
 def _load_export(path: Path) -> Policy:

@@ -25,12 +25,14 @@ import math
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
+from dcdac_jax.learn.hyper import VALUE_KEYS
 from dcdac_jax.run_dir import read_run
 
 __all__ = ["Sweep", "parse_grid", "run_sweep"]
@@ -76,7 +78,8 @@ def _label(key: str, value) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    """The validated plan: ``variants`` = ``[(name, {key: value}, TrainConfig without seed)]``."""
+    """The validated plan: ``variants`` = ``[(name, {key: value}, TrainConfig without seed)]``;
+    ``named`` the named override sets crossed with the grid (``{}`` for a plain grid)."""
 
     out: Path
     base: TrainConfig
@@ -84,19 +87,43 @@ class Sweep:
     sets: tuple[str, ...]
     seeds: int
     variants: list
+    named: dict = dataclasses.field(default_factory=dict)
+    seed_major: bool = False
 
     def runs(self):
-        """``(variant name, seed, overrides, config)`` of every run, variant-major."""
-        for name, overrides, cfg in self.variants:
-            for seed in range(self.seeds):
-                yield name, seed, overrides, dataclasses.replace(cfg, seed=seed)
+        """``(variant name, seed, overrides, config)`` of every run, variant-major (seed-major
+        with ``seed_major``: every variant's seed 0 first, so a partial sweep compares them all)."""
+        order = (
+            [(v, s) for s in range(self.seeds) for v in self.variants]
+            if self.seed_major
+            else [(v, s) for v in self.variants for s in range(self.seeds)]
+        )
+        for (name, overrides, cfg), seed in order:
+            yield name, seed, overrides, dataclasses.replace(cfg, seed=seed)
 
     def spec(self) -> dict:
-        return dict(base=self.base.to_dict(), grid=self.grid, sets=list(self.sets), seeds=self.seeds)
+        spec = dict(base=self.base.to_dict(), grid=self.grid, sets=list(self.sets), seeds=self.seeds)
+        return spec | ({"variants": self.named} if self.named else {})
 
 
-def plan(out, scenario: str, algo: str, env_steps: int | None, grid_pairs, set_pairs, seeds: int) -> Sweep:
-    """Every run's configuration, validated (``ValueError`` naming the grid value) before any work."""
+def plan(
+    out,
+    scenario: str,
+    algo: str,
+    env_steps: int | None,
+    grid_pairs,
+    set_pairs,
+    seeds: int,
+    vmap: bool = False,
+    named=None,
+    seed_major: bool = False,
+) -> Sweep:
+    """Every run's configuration, validated (``ValueError`` naming the grid value) before any work;
+    with ``vmap``, also that the grid varies only values (:data:`dcdac_jax.learn.hyper.VALUE_KEYS`).
+
+    ``named``: ``{name: [KEY=VALUE, ...]}``, named override sets (e.g. the methods of a paper
+    figure) applied on top of the ``--set`` pairs, each crossed with the grid.
+    """
     if not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds must be an integer >= 1, got {seeds!r}")
     kw: dict[str, Any] = dict(scenario=scenario, algo=algo)
@@ -110,18 +137,36 @@ def plan(out, scenario: str, algo: str, env_steps: int | None, grid_pairs, set_p
             raise ValueError("--grid seed: use --seeds N")
         if key in fixed:
             raise ValueError(f"--grid {key}: also fixed by --set")
+    named = {str(k): list(v) for k, v in (named or {}).items()}
+    for label, pairs in named.items():
+        if not label or any(c in label for c in "/ \\"):
+            raise ValueError(f"variant name {label!r}: it names a directory; no spaces or slashes")
+        clash = [p.partition("=")[0] for p in pairs if p.partition("=")[0] in grid]
+        if clash:
+            raise ValueError(f"variant {label}: {clash[0]} is also in the grid")
     variants = []
     keys = list(grid)
-    for values in itertools.product(*(grid[k] for k in keys)) if keys else [()]:
-        overrides = dict(zip(keys, values))
-        pairs = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
-        try:
-            cfg = apply_overrides(base, pairs).validate()
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"--grid {', '.join(pairs)}: {e}") from None
-        name = "-".join(_label(k, v) for k, v in overrides.items()) or "base"
-        variants.append((name, overrides, cfg))
-    return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants)
+    for label, named_pairs in named.items() or [("", [])]:
+        for values in itertools.product(*(grid[k] for k in keys)) if keys else [()]:
+            overrides = dict(zip(keys, values))
+            pairs = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
+            try:
+                cfg = apply_overrides(apply_overrides(base, named_pairs), pairs).validate()
+            except (TypeError, ValueError) as e:
+                raise ValueError(
+                    f"{'variant ' + label + ': ' if label else ''}--grid {', '.join(pairs)}: {e}"
+                ) from None
+            name = "-".join([label] * bool(label) + [_label(k, v) for k, v in overrides.items()]) or "base"
+            variants.append((name, overrides, cfg))
+    if vmap:
+        shaped = [k for k in keys if k not in VALUE_KEYS]
+        if shaped:
+            raise ValueError(
+                f"--vmap --grid {shaped[0]}: {shaped[0]} shapes the compiled program, so its variants cannot share "
+                f"one vmapped program; --vmap grids may vary only {', '.join(k for k in VALUE_KEYS if k != 'seed')} "
+                "(and --seeds). Run this grid without --vmap, or one --vmap sweep per value"
+            )
+    return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants, named, seed_major)
 
 
 def _finished(run_dir: Path, cfg: TrainConfig) -> bool:
@@ -141,11 +186,19 @@ def _mean_std(x) -> str:
     return f"{x.mean():.3f} +- {x.std(ddof=1):.3f}"
 
 
-def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False) -> dict:
-    """Train, evaluate and report every run of ``sweep``; returns the results dict."""
+def run_sweep(
+    sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False, on_chunk=None
+) -> dict:
+    """Train, evaluate and report every run of ``sweep``; returns the results dict.
+
+    ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program
+    (:func:`dcdac_jax.train_vmap.run_training_vmapped`) instead of one after another; each
+    still has its own run directory. ``on_chunk`` is passed to it (tests interrupt with it).
+    """
     import jax
 
     from dcdac_jax.train import evaluate_demonstrator, evaluate_run, run_training
+    from dcdac_jax.train_vmap import run_training_vmapped
 
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not isinstance(eval_episodes, int) or eval_episodes < 1:
@@ -159,24 +212,41 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
     spec_path.write_text(json.dumps(spec, indent=2))
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
     rows, skipped = [], []
-    runs = list(sweep.runs())
-    for i, (name, seed, overrides, cfg) in enumerate(runs):
-        run_dir = out / "runs" / f"{name}-s{seed}"
+    runs = [(name, seed, ov, cfg, out / "runs" / f"{name}-s{seed}") for name, seed, ov, cfg in sweep.runs()]
+    todo = []
+    for i, (name, seed, _, cfg, run_dir) in enumerate(runs):
         if (run_dir / "config.json").exists():
             saved, _ = read_run(run_dir)
             if dataclasses.replace(saved, env_steps=cfg.env_steps) != cfg:
                 skipped.append(str(run_dir))
                 log(f"[{i + 1}/{len(runs)}] {run_dir}: its config.json is not this sweep's; left alone")
                 continue
-        if not _finished(run_dir, cfg):
+        if _finished(run_dir, cfg):
+            log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
+        else:
+            todo.append(i)
+    if vmap and todo:
+        log(f"training {len(todo)} runs as one vmapped program")
+        t0 = time.perf_counter()
+        run_training_vmapped([runs[i][3] for i in todo], [runs[i][4] for i in todo], progress=progress,
+                             log=lambda *a: None, on_chunk=on_chunk)  # fmt: skip
+        wall = time.perf_counter() - t0
+        for i in todo:
+            name, seed, _, _, run_dir = runs[i]
+            extra = {"train_wall_s": round(wall, 1), "vmapped_runs": len(todo)}
+            evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, extra)
+    elif todo:
+        for i in todo:
+            name, seed, _, cfg, run_dir = runs[i]
             log(f"[{i + 1}/{len(runs)}] training {name} seed {seed} -> {run_dir}")
             t0 = time.perf_counter()
             run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(), progress=progress,
                          log=lambda *a: None)  # fmt: skip
             wall = time.perf_counter() - t0
             evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {"train_wall_s": round(wall, 1)})
-        else:
-            log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
+    for name, seed, overrides, _, run_dir in runs:
+        if str(run_dir) in skipped:
+            continue
         ev = json.loads((run_dir / "eval.json").read_text())
         with (run_dir / "metrics.csv").open() as f:
             last = list(csv.DictReader(f))[-1]
@@ -227,6 +297,22 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
     _plot(out, sweep, rows, d)
 
 
+def trailing_mean(x: np.ndarray, k: int) -> np.ndarray:
+    """Mean of the last ``k`` entries at each position (fewer at the start), NaNs skipped (NaN
+    where the whole window is NaN)."""
+    x = np.asarray(x, float)
+    out = np.full(len(x), np.nan)
+    for i in range(len(x)):
+        w = x[max(0, i - k + 1) : i + 1]
+        if np.any(~np.isnan(w)):
+            out[i] = np.nanmean(w)
+    return out
+
+
+SMOOTH_POINTS = 40
+"""The plotted curves are trailing means over ``len // SMOOTH_POINTS`` chunks (at least 1)."""
+
+
 def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
     import matplotlib
 
@@ -234,6 +320,7 @@ def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
+    window = 1
     for k, (name, _, _) in enumerate(sweep.variants):
         curves = []
         for r in (r for r in rows if r["variant"] == name):
@@ -246,17 +333,21 @@ def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
             continue
         n = min(len(c[0]) for c in curves)
         x = curves[0][0][:n]
-        g = np.stack([c[1][:n] for c in curves])
-        mean = np.nanmean(g, axis=0)
+        window = max(1, n // SMOOTH_POINTS)
+        g = np.stack([trailing_mean(c[1][:n], window) for c in curves])
+        with warnings.catch_warnings():  # chunks where no seed ended an episode stay NaN (gaps)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean, low, high = np.nanmean(g, axis=0), np.nanmin(g, axis=0), np.nanmax(g, axis=0)
         colour = plt.get_cmap("tab10")(k % 10)
         ax.plot(x, mean, color=colour, label=f"{name} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
         if len(curves) > 1:
-            ax.fill_between(x, np.nanmin(g, axis=0), np.nanmax(g, axis=0), color=colour, alpha=0.15, lw=0)
+            ax.fill_between(x, low, high, color=colour, alpha=0.15, lw=0)
     rate = demonstrator["goal_rate"]
     ax.axhline(rate, color="black", ls="--", lw=1, label=f"demonstrator {rate:.3f}")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("goal rate (training)")
-    ax.set_title(f"{sweep.base.scenario} {sweep.base.algo}: mean over seeds, band = min-max")
+    smooth = f", trailing mean of {window} chunks" if window > 1 else ""
+    ax.set_title(f"{sweep.base.scenario}: mean over seeds, band = min-max{smooth}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()

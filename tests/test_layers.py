@@ -17,6 +17,7 @@ LAYERS = {
     "learn": 3,
     "evaluate": 4,
     "train": 4,
+    "train_vmap": 4,
     "bench": 4,
     "checkpoint": 4,
     "run_dir": 4,

@@ -7,10 +7,11 @@ import json
 import shutil
 import time
 
+import numpy as np
 import pytest
 
 from dcdac_jax.cli import main
-from dcdac_jax.sweep import parse_grid, plan
+from dcdac_jax.sweep import parse_grid, plan, trailing_mean
 
 BASE = ["--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
         "--quiet", "--set", "num_lanes=8", "--set", "num_workers=2", "--set", "rollout_len=4",
@@ -107,3 +108,24 @@ def test_parse_grid_keeps_json_lists_whole():
     assert [v[0] for v in sweep.variants] == ["beta00-hidden[32]", "beta00-hidden[64]", "beta00.5-hidden[32]",
                                               "beta00.5-hidden[64]"]  # fmt: skip
     assert sweep.variants[2][2].beta.beta0 == 0.5 and sweep.variants[3][2].hidden == (64,)
+
+
+def test_trailing_mean_hand_cases():
+    np.testing.assert_allclose(trailing_mean(np.array([0.0, 1.0, 2.0, 3.0]), 2), [0.0, 0.5, 1.5, 2.5])
+    np.testing.assert_allclose(trailing_mean(np.array([4.0, 2.0, 0.0]), 5), [4.0, 3.0, 2.0])
+    s = trailing_mean(np.array([np.nan, 1.0, np.nan, 3.0]), 2)
+    assert np.isnan(s[0]) and s[1] == 1.0 and s[2] == 1.0 and s[3] == 3.0
+
+
+def test_named_variants_cross_the_grid_and_bad_names_stop():
+    sweep = plan("o", "2v5", "dcdac", 40960, ["lr=0.001,0.002"], [], 1,
+                 named={"fixed": ["beta.schedule=fixed"], "imp": ["algo=impala"]})  # fmt: skip
+    assert [v[0] for v in sweep.variants] == ["fixed-lr0.001", "fixed-lr0.002", "imp-lr0.001", "imp-lr0.002"]
+    assert sweep.variants[0][2].beta.schedule == "fixed" and sweep.variants[3][2].algo == "impala"
+    assert sweep.variants[3][2].lr == 0.002 and sweep.spec()["variants"]["imp"] == ["algo=impala"]
+    with pytest.raises(ValueError, match="variant name .a b.: it names a directory"):
+        plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"a b": []})
+    with pytest.raises(ValueError, match="lr is also in the grid"):
+        plan("o", "2v5", "dcdac", 40960, ["lr=0.1,0.2"], [], 1, named={"x": ["lr=0.3"]})
+    with pytest.raises(ValueError, match=r"variant x: .*lr"):
+        plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"x": ["lr=fast"]})

@@ -37,6 +37,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -124,11 +125,12 @@ def beta_init(cfg: BetaConfig) -> BetaState:
     )
 
 
-def beta_update(cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float) -> BetaState:
+def beta_update(cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | float) -> BetaState:
     """Advance the controller by one reporting window with the window's goal rate.
 
     Args:
-        cfg: static configuration (pass it as a static argument under ``jit``).
+        cfg: configuration (a static argument under ``jit``), or a view of it whose numbers are
+            values (``learn.hyper.WithValues``); the schedule is always static.
         state: current :class:`BetaState`.
         goal_rate: goals / episodes over the window (scalar).
             NaN (no episode ended) leaves ``best`` / ``since_best`` / beta unchanged.
@@ -158,7 +160,7 @@ def beta_update(cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float)
     elif cfg.schedule == "plateau":
         beta = jnp.where(off | (since_best >= cfg.patience), 0.0, beta)
     elif cfg.schedule == "smooth":
-        start = max(1, cfg.patience // 2)
+        start = jnp.maximum(1, cfg.patience // 2)  # patience may be a value (learn.hyper)
         decayed = jnp.where(stalled & (since_best >= start), beta * cfg.decay_rate, beta)
         beta = jnp.where(off | (decayed < cfg.floor), 0.0, decayed)
     elif cfg.schedule == "linear":

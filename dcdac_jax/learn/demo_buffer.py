@@ -14,7 +14,14 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-__all__ = ["DemoBuffer", "discounted_returns", "incomplete_episode_mask", "make_demo_buffer", "sample_demo"]
+__all__ = [
+    "DemoBuffer",
+    "discounted_returns",
+    "incomplete_episode_mask",
+    "make_demo_buffer",
+    "pad_demo_buffers",
+    "sample_demo",
+]
 
 
 def discounted_returns(reward: np.ndarray, done: np.ndarray, gamma: float) -> np.ndarray:
@@ -58,11 +65,14 @@ class DemoBuffer:
         obs: float32 ``[N, A, D]``, what each attacker saw.
         action: int32 ``[N, A]``, the demonstrator's actions.
         ret: float32 ``[N, A]``, each attacker's discounted return ``G^D`` from that step.
+        count: int32 ``[]``, the rows in use when the buffer is padded (``None``: all ``N``;
+            :func:`pad_demo_buffers` stacks buffers of different sizes for a vmapped sweep).
     """
 
     obs: jax.Array
     action: jax.Array
     ret: jax.Array
+    count: jax.Array | None = None
 
     @property
     def size(self) -> int:
@@ -91,7 +101,25 @@ def make_demo_buffer(record, gamma: float) -> DemoBuffer:
 
 
 def sample_demo(key: jax.Array, buf: DemoBuffer, batch_size: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``batch_size`` rows drawn uniformly with replacement (static size) ->
+    """``batch_size`` rows drawn uniformly with replacement from the first ``count`` (static size) ->
     ``(obs [B, A, D], action [B, A], ret [B, A])``."""
-    idx = jax.random.randint(key, (batch_size,), 0, buf.obs.shape[0])
+    idx = jax.random.randint(key, (batch_size,), 0, buf.obs.shape[0] if buf.count is None else buf.count)
     return jnp.take(buf.obs, idx, axis=0), jnp.take(buf.action, idx, axis=0), jnp.take(buf.ret, idx, axis=0)
+
+
+def pad_demo_buffers(buffers) -> DemoBuffer:
+    """Buffers of different sizes ``N_i`` stacked on a leading run axis: each zero-padded to the
+    largest ``N``, with ``count = N_i`` so that :func:`sample_demo` draws from its own rows only
+    (the same draws as the unpadded buffer)."""
+    n = max(b.size for b in buffers)
+
+    def pad(x):
+        x = np.asarray(x)
+        return np.concatenate([x, np.zeros((n - x.shape[0],) + x.shape[1:], x.dtype)])
+
+    return DemoBuffer(
+        obs=jnp.asarray(np.stack([pad(b.obs) for b in buffers])),
+        action=jnp.asarray(np.stack([pad(b.action) for b in buffers])),
+        ret=jnp.asarray(np.stack([pad(b.ret) for b in buffers])),
+        count=jnp.asarray([b.size for b in buffers], jnp.int32),
+    )

@@ -7,8 +7,9 @@ import optax
 __all__ = ["apply_gradients", "make_optimizer"]
 
 
-def make_optimizer(lr: float, max_grad_norm: float) -> optax.GradientTransformation:
-    """``optax.chain(clip_by_global_norm(max_grad_norm), adam(lr))``."""
+def make_optimizer(lr, max_grad_norm) -> optax.GradientTransformation:
+    """``optax.chain(clip_by_global_norm(max_grad_norm), adam(lr))``; ``lr`` and ``max_grad_norm``
+    floats or (traced) scalars: the state's structure does not depend on them."""
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), optax.adam(lr))
 
 

@@ -40,6 +40,7 @@ from dcdac_jax.learn import bc, dcdac, ppo
 from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.learn.demo_buffer import DemoBuffer, sample_demo
+from dcdac_jax.learn.hyper import BETA_VALUE_FIELDS, VALUE_FIELDS, Hyper, WithValues, hyper_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, init_agent_params, sample_actions
 from dcdac_jax.learn.optim import make_optimizer
 from dcdac_jax.learn.policy_lag import lag_init, lag_push, worker_params
@@ -65,12 +66,15 @@ LEARNERS: dict[str, Callable] = {"dcdac": dcdac.update, "impala": dcdac.update, 
 
 @struct.dataclass
 class ChunkInputs:
-    """What ``update_chunk`` reads besides the state: the environment parameters and the
-    demonstration buffer (``None`` for IMPALA and IPPO). Arguments, not constants, so that the
-    compiled program does not embed them."""
+    """What ``update_chunk`` reads besides the state: the environment parameters, the
+    demonstration buffer (``None`` for IMPALA and IPPO) and the hyperparameter values
+    (:class:`~dcdac_jax.learn.hyper.Hyper`; ``None`` = the learner's config). Arguments, not
+    constants, so that the compiled program does not embed them and a ``vmap`` over stacked
+    inputs and states trains several configurations at once."""
 
     env_params: EnvParams
     demo: DemoBuffer | None = None
+    hyper: Hyper | None = None
 
 
 def to_key_data(key) -> jax.Array:
@@ -188,9 +192,14 @@ class Learner:
             beta = jax.random.bernoulli(key, jnp.clip(beta, 0.0, 1.0)).astype(jnp.float32)
         return jax.lax.stop_gradient(beta)
 
+    def hyper(self, inputs: ChunkInputs) -> Hyper:
+        """The hyperparameter values of ``inputs`` (the config's when it has none)."""
+        return inputs.hyper if inputs.hyper is not None else hyper_of(self.config, self.beta_config)
+
     def update(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict]:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
-        cfg = self.config
+        hp = self.hyper(inputs)
+        cfg = WithValues(self.config, hp, VALUE_FIELDS)
         key, k_roll, k_demo, k_beta, k_learn = jax.random.split(state.key, 5)
         (env_state, obs), traj = rollout(
             self.env,
@@ -209,7 +218,7 @@ class Learner:
         params, opt_state, aux = LEARNERS[cfg.algo](
             cfg,
             self.net,
-            self.optimizer,
+            make_optimizer(hp.lr, hp.max_grad_norm),
             state.params,
             state.opt_state,
             traj,
@@ -246,7 +255,11 @@ class Learner:
         state, per = jax.lax.scan(lambda s, _: self.update(s, inputs), state, None, length=cfg.updates_per_chunk)
         st = state.stats
         state = state.replace(
-            beta=beta_update(self.beta_config, state.beta, goal_rate_from_counts(st.goals, st.episodes))
+            beta=beta_update(
+                WithValues(self.beta_config, self.hyper(inputs), BETA_VALUE_FIELDS),
+                state.beta,
+                goal_rate_from_counts(st.goals, st.episodes),
+            )
         )
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)
         nan = jnp.float32(jnp.nan)
@@ -278,13 +291,14 @@ class Learner:
 
 def _build(cfg: TrainConfig, demo_buffer: DemoBuffer | None) -> Learner:
     env = cfg.make_env()
+    beta_config = controller_config(cfg)
     return Learner(
         config=cfg,
         env=env,
         net=ActorCritic(hidden=tuple(cfg.hidden), num_actions=env.num_actions),
         optimizer=make_optimizer(cfg.lr, cfg.max_grad_norm),
-        beta_config=controller_config(cfg),
-        inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer),
+        beta_config=beta_config,
+        inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer, hyper=hyper_of(cfg, beta_config)),
     )
 
 

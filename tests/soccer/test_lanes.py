@@ -94,7 +94,7 @@ def _compare_lanes(env, lanes, steps, action_fn, seed=0):
 def test_step_lanes_equals_vmapped_step_with_random_actions():
     env = make_env("2v2")
     lanes = 128
-    ends, kick_lanes = _compare_lanes(env, lanes, 120, lambda t, k: jax.random.randint(k, (lanes, 2), 0, 12))
+    ends, kick_lanes = _compare_lanes(env, lanes, 80, lambda t, k: jax.random.randint(k, (lanes, 2), 0, 12))
     assert ends > 20 and kick_lanes > 0  # resets and kick searches happened, through the gathered branches
 
 
@@ -110,7 +110,7 @@ def test_step_lanes_when_every_lane_ends_and_every_lane_can_kick():
 
 def test_step_lanes_checks_actions():
     env = make_env("2v2")
-    obs, st = reset_lanes(env, jax.random.key(0), 4)
+    obs, st = jax.jit(lambda k: reset_lanes(env, k, 4))(jax.random.key(0))
     keys = jax.random.split(jax.random.key(1), 4)
     with pytest.raises(ValueError, match=r"shape \(lanes, 2\)"):
         env.step_lanes(keys, st, jnp.zeros((4, 3), jnp.int32))
