@@ -102,22 +102,24 @@ def reset_lanes(env: Env, key, lanes: int, params=None):
     return jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(key, lanes), params)
 
 
-def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, num_steps: int):
+def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, num_steps: int, step=None):
     """``num_steps`` cycles of every lane -> ``((env_state, obs), Transition [T, L, ...])``.
+
+    ``step``: the batched step ``(keys [L], states, actions [L, A], env_params)``, by default
+    ``env.step_lanes`` (the trainer passes it wrapped in ``shard_map`` on a device mesh).
 
     Each cycle splits its key (one of ``split(key, num_steps)``) into a policy key and a step
     key; the step key is split once per lane. Lanes auto-reset, so the returned
     ``(env_state, obs)`` continue the same lanes in a later call. Pure; the caller jits.
     """
     lanes = obs.shape[0]
+    step = env.step_lanes if step is None else step
 
     def body(carry, k):
         env_state, obs = carry
         k_act, k_env = jax.random.split(k)
         actions, extras = policy(k_act, env_state, obs)
-        nobs, nstate, reward, term, trunc, info = env.step_lanes(
-            jax.random.split(k_env, lanes), env_state, actions, env_params
-        )
+        nobs, nstate, reward, term, trunc, info = step(jax.random.split(k_env, lanes), env_state, actions, env_params)
         tr = Transition(
             obs=obs,
             action=actions,

@@ -10,6 +10,8 @@ the same program.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -66,6 +68,7 @@ def jit_update_chunk(learner: Learner, mesh: Mesh | None = None, state: TrainSta
     donate_argnums = (0,) if donate else ()
     if mesh is None:
         return jax.jit(learner.update_chunk, donate_argnums=donate_argnums)
+    learner = dataclasses.replace(learner, mesh=mesh)  # each device steps its own lanes
     if state is None:
         raise ValueError("jit_update_chunk on a mesh needs a state (concrete or abstract) for its shardings")
     sh = state_shardings(state, mesh)

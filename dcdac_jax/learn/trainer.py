@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
+from jax.sharding import Mesh, PartitionSpec
 
 from dcdac_jax.learn import bc, dcdac, ppo
 from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts
@@ -97,8 +98,10 @@ def controller_config(cfg: TrainConfig) -> BetaConfig:
 class Learner:
     """What :func:`make_train` returns: the run's static parts and its pure functions.
 
-    Attributes: ``config``, ``env``, ``net``, ``optimizer``, ``beta_config`` and ``inputs`` (the
-    :class:`ChunkInputs` to pass to :meth:`update_chunk`).
+    Attributes: ``config``, ``env``, ``net``, ``optimizer``, ``beta_config``, ``inputs`` (the
+    :class:`ChunkInputs` to pass to :meth:`update_chunk`) and ``mesh``: when the lanes are split
+    over a device mesh (``learn.sharding``), each device steps its own lanes (``shard_map``), so
+    ``Env.step_lanes`` gathers the lanes that need a reset or a kick search per device.
     """
 
     config: TrainConfig
@@ -107,6 +110,7 @@ class Learner:
     optimizer: optax.GradientTransformation
     beta_config: BetaConfig
     inputs: ChunkInputs
+    mesh: Mesh | None = None
 
     # --- initial state -------------------------------------------------------------------------
     def init_params(self, key) -> Any:
@@ -196,6 +200,13 @@ class Learner:
         """The hyperparameter values of ``inputs`` (the config's when it has none)."""
         return inputs.hyper if inputs.hyper is not None else hyper_of(self.config, self.beta_config)
 
+    def lane_step(self):
+        """The batched env step of the rollout: ``env.step_lanes``, per device on a mesh."""
+        if self.mesh is None:
+            return self.env.step_lanes
+        lane, rep = PartitionSpec("data"), PartitionSpec()
+        return jax.shard_map(self.env.step_lanes, mesh=self.mesh, in_specs=(lane, lane, lane, rep), out_specs=lane)
+
     def update(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict]:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
         hp = self.hyper(inputs)
@@ -209,6 +220,7 @@ class Learner:
             state.obs,
             k_roll,
             cfg.rollout_len,
+            self.lane_step(),
         )
         roll, ep_return = episode_stats(traj, state.ep_return, cfg.num_workers)
         demo = None

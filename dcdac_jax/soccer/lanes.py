@@ -14,12 +14,18 @@ from collections.abc import Callable, Sequence
 import jax
 import jax.numpy as jnp
 
-__all__ = ["capacity_tiers", "where_map"]
+__all__ = ["MIN_GATHER_LANES", "capacity_tiers", "where_map"]
 
 
-def capacity_tiers(lanes: int, fractions: Sequence[float]) -> tuple[int, ...]:
+MIN_GATHER_LANES = 128
+"""Below this many lanes (per device) gathering costs more than it saves (measured: 64 lanes)."""
+
+
+def capacity_tiers(lanes: int, fractions: Sequence[float], min_lanes: int = MIN_GATHER_LANES) -> tuple[int, ...]:
     """Gather sizes for :func:`where_map`: ``ceil(f * lanes)`` for each fraction, ascending,
-    below ``lanes`` and deduplicated (empty for a batch too small to gain from gathering)."""
+    below ``lanes / 2`` and deduplicated; empty (no gathering) below ``min_lanes`` lanes."""
+    if lanes < min_lanes:
+        return ()
     sizes = sorted({max(1, math.ceil(f * lanes)) for f in fractions})
     return tuple(s for s in sizes if s < lanes // 2)
 

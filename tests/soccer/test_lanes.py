@@ -55,9 +55,10 @@ def test_where_map_under_an_outer_vmap():
 
 def test_capacity_tiers():
     assert capacity_tiers(4096, (1 / 32, 1 / 8)) == (128, 512)
-    assert capacity_tiers(100, (1 / 32, 1 / 8)) == (4, 13)
-    assert capacity_tiers(4, (1 / 32, 1 / 8)) == (1,)
-    assert capacity_tiers(1, (1 / 32,)) == ()  # one lane: nothing to gather
+    assert capacity_tiers(100, (1 / 32, 1 / 8), min_lanes=1) == (4, 13)
+    assert capacity_tiers(4, (1 / 32, 1 / 8), min_lanes=1) == (1,)
+    assert capacity_tiers(1, (1 / 32,), min_lanes=1) == ()  # one lane: nothing to gather
+    assert capacity_tiers(100, (1 / 32, 1 / 8)) == ()  # fewer lanes than gathering pays for
 
 
 def _compare_lanes(env, lanes, steps, action_fn, seed=0):
@@ -87,7 +88,7 @@ def _compare_lanes(env, lanes, steps, action_fn, seed=0):
         ends += int(np.sum(np.asarray(r_ref[3] | r_ref[4])))
         attackers = np.asarray(s_ref.player_pos)[:, : env.num_agents]
         near = np.linalg.norm(np.asarray(s_ref.ball_pos)[:, None] - attackers, axis=-1)
-        kick_lanes += int(np.sum(np.any(near <= p.kickable_area, axis=-1)))
+        kick_lanes = max(kick_lanes, int(np.sum(np.any(near <= p.kickable_area, axis=-1))))  # most in one cycle
     return ends, kick_lanes
 
 
@@ -102,10 +103,10 @@ def test_step_lanes_when_every_lane_ends_and_every_lane_can_kick():
     # 1v1 with a 4-cycle clock: all lanes truncate together (more than any gather size: the
     # full branch); chasing the ball then shooting puts many lanes in the kick search at once
     env = make_env("1v1", max_trial_time=4, offense_offset_scale=0.0)  # attackers start on the ball
-    lanes = 64
+    lanes = 128
     actions = lambda t, k: jnp.full((lanes, 1), GO_TO_BALL if t % 3 else SHOOT, jnp.int32)
     ends, kick_lanes = _compare_lanes(env, lanes, 13, actions)
-    assert ends >= 3 * lanes and kick_lanes > lanes // 4  # more than the largest kick-search gather
+    assert ends >= 3 * lanes and kick_lanes > lanes // 4  # one cycle had more than the kick-search gather holds
 
 
 def test_step_lanes_checks_actions():
