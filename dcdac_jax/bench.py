@@ -92,6 +92,17 @@ def make_runner(env, steps: int, sharding):
 STEPS = ("step_lanes", "vmap(step)")
 
 
+def add_step_argument(ap) -> None:
+    """``--step``: which batched env step(s) a benchmark times (default both, in the same run)."""
+    ap.add_argument(
+        "--step",
+        nargs="+",
+        choices=STEPS,
+        default=list(STEPS),
+        help="batched env step(s) to time: Env.step_lanes and the plain vmap(Env.step) it replaced",
+    )
+
+
 def reference_env(env):
     """``env`` whose batched step is the plain ``vmap(Env.step)`` (every lane computes the kick
     search and a reset every cycle): the step before ``Env.step_lanes``, measured alongside it."""
@@ -163,13 +174,7 @@ def bench_env_main(argv=None):
         default=None,
         help="CPU only: split the CPU into this many devices (default: one per core)",
     )
-    ap.add_argument(
-        "--step",
-        nargs="+",
-        choices=STEPS,
-        default=list(STEPS),
-        help="batched step(s) to time: Env.step_lanes and the plain vmap(Env.step) it replaced",
-    )
+    add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)

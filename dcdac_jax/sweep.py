@@ -186,14 +186,12 @@ def _mean_std(x) -> str:
     return f"{x.mean():.3f} +- {x.std(ddof=1):.3f}"
 
 
-def run_sweep(
-    sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False, on_chunk=None
-) -> dict:
+def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False) -> dict:
     """Train, evaluate and report every run of ``sweep``; returns the results dict.
 
     ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program
     (:func:`dcdac_jax.train_vmap.run_training_vmapped`) instead of one after another; each
-    still has its own run directory. ``on_chunk`` is passed to it (tests interrupt with it).
+    still has its own run directory.
     """
     import jax
 
@@ -229,7 +227,7 @@ def run_sweep(
         log(f"training {len(todo)} runs as one vmapped program")
         t0 = time.perf_counter()
         run_training_vmapped([runs[i][3] for i in todo], [runs[i][4] for i in todo], progress=progress,
-                             log=lambda *a: None, on_chunk=on_chunk)  # fmt: skip
+                             log=lambda *a: None)  # fmt: skip
         wall = time.perf_counter() - t0
         for i in todo:
             name, seed, _, _, run_dir = runs[i]

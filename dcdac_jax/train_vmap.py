@@ -70,7 +70,6 @@ def run_training_vmapped(
     progress: bool = True,
     checkpoint_every: int = 1,
     log=None,
-    on_chunk=None,
 ):
     """Train every ``configs[i]`` into ``out_dirs[i]`` in lockstep -> list of each run's metric rows.
 
@@ -79,7 +78,6 @@ def run_training_vmapped(
     other must be new or empty. A run whose chunk is not finite stops there, as
     :func:`dcdac_jax.train.run_training` does (its last good checkpoint kept); the others go on,
     and :class:`~dcdac_jax.train.TrainingStopped` names the stopped runs at the end.
-    ``on_chunk(chunk)`` is called after each chunk (tests interrupt a sweep with it).
     """
     configs = [c.validate() for c in configs]
     out_dirs = [Path(d) for d in out_dirs]
@@ -170,8 +168,6 @@ def run_training_vmapped(
                 f"{n} runs  {n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
             )
             sys.stderr.flush()
-        if on_chunk is not None:
-            on_chunk(chunk + 1)
     if progress:
         sys.stderr.write("\n")
     for cfg, d in zip(configs, out_dirs, strict=True):

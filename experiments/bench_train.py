@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from dcdac_jax.bench import STEPS, machine_info, with_host_devices
+from dcdac_jax.bench import add_step_argument, machine_info, with_host_devices
 
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
@@ -131,13 +131,7 @@ def main(argv=None):
     ap.add_argument("--devices", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--algo", default="dcdac")
     ap.add_argument("--chunks", type=int, default=3)
-    ap.add_argument(
-        "--step",
-        nargs="+",
-        choices=STEPS,
-        default=list(STEPS),
-        help="env step inside the loop: Env.step_lanes, and the plain vmap(Env.step) it replaced",
-    )
+    add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/bench_train.json")
     ap.add_argument("--worker", nargs=4, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -18,7 +18,6 @@ from dcdac_jax.learn import TrainConfig
 from dcdac_jax.learn.beta import BetaConfig
 from dcdac_jax.learn.hyper import VALUE_KEYS, Hyper, hyper_of, static_key
 from dcdac_jax.learn.trainer import controller_config
-from dcdac_jax.sweep import plan
 from dcdac_jax.train_vmap import check_vmappable
 
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
@@ -89,27 +88,24 @@ def test_vmapped_sweep_reproduces_the_sequential_runs(both):
     assert len(rows) == 4 and (vm / "results.png").stat().st_size > 0
 
 
-class Killed(RuntimeError):
-    pass
-
-
 def test_killed_vmapped_sweep_continues_to_the_same_results(both, tmp_path, small_demos):
-    from dcdac_jax.sweep import run_sweep
-
     _, vm = both
     out = tmp_path / "killed"
-    sweep = plan(out, "1v1", "dcdac", 256, GRID[1:], SETS, 2, vmap=True)
-
-    def kill(chunk):
-        if chunk == 2:
-            raise Killed
-
-    with pytest.raises(Killed):
-        run_sweep(sweep, eval_episodes=8, vmap=True, on_chunk=kill)
-    assert all(len(metrics(out / "runs" / n)) == 2 for n in RUNS)
-    run_sweep(sweep, eval_episodes=8, vmap=True)  # continues from the chunk-2 checkpoints
+    shutil.copytree(vm, out)
+    # a kill during chunk 4 of the vmapped program: no chunk-4 checkpoint, row or evaluation
+    for name in RUNS:
+        run = out / "runs" / name
+        shutil.rmtree(run / "checkpoints" / "4")
+        (run / "eval.json").unlink()
+        lines = (run / "metrics.csv").read_text().splitlines()
+        (run / "metrics.csv").write_text("\n".join(lines[:-1]) + "\n")
+    main(["sweep", *BASE, *GRID, "--vmap", "--out", str(out)])  # continues from every run's chunk 3
     for name in RUNS:
         assert_same_metrics(metrics(vm / "runs" / name), metrics(out / "runs" / name), rtol=0, atol=0)
+        assert (out / "runs" / name / "checkpoints" / "4").is_dir()
+    before = {r["variant"] + r["seed"]: r["goal_rate"] for r in csv.DictReader(open(vm / "results.csv"))}
+    after = {r["variant"] + r["seed"]: r["goal_rate"] for r in csv.DictReader(open(out / "results.csv"))}
+    assert before == after
 
 
 def test_a_vmapped_run_resumes_alone_with_dcdac_train(both, tmp_path, small_demos):
