@@ -248,13 +248,15 @@ class Env:
         return fresh, observe(fresh, params, self.scenario)
 
     def step_lanes(self, keys, states, actions, params: EnvParams | None = None):
-        """:meth:`step` of ``L`` lanes at once: exactly ``vmap(step, in_axes=(0, 0, 0, None))``.
+        """:meth:`step` of ``L`` lanes at once: ``vmap(step, in_axes=(0, 0, 0, None))``.
 
         keys [L] (one per lane), states [L], actions int32 [L, A]. Returns (obs [L, A, D],
         states, reward [L, A], terminated [L], truncated [L], info with [L] leaves). Faster than
         the vmapped :meth:`step`: the shot and pass search runs only for the lanes where an
         attacker can kick, and the reset and its observation only for the lanes whose episode
-        ended (:func:`dcdac_jax.soccer.lanes.where_map`); every lane's result is the same.
+        ended (:func:`dcdac_jax.soccer.lanes.where_map`). Every lane's state, reward and flags
+        are exactly the vmapped step's; observations agree to float rounding (the same arithmetic,
+        fused differently by XLA).
         """
         params = self.default_params if params is None else params
         sc = self.scenario
