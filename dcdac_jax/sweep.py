@@ -279,6 +279,11 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
         + f". Evaluated goal rate over {d['episodes']} episodes per final policy (95% Wilson intervals); "
         "mean +- sample std (ddof 1) over seeds.",
         "",
+        *(
+            ["Variants: " + "; ".join(f"{k} ({', '.join(v) or 'the defaults'})" for k, v in sweep.named.items()), ""]
+            if sweep.named
+            else []
+        ),
         "| variant | goal rate | per seed (95% CI) | env steps | wall s |",
         "| --- | --- | --- | --- | --- |",
     ]

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+import dcdac_jax.sweep as sweep_mod
 from dcdac_jax.cli import main
 from dcdac_jax.sweep import parse_grid, plan, trailing_mean
 
@@ -117,12 +118,16 @@ def test_trailing_mean_hand_cases():
     assert np.isnan(s[0]) and s[1] == 1.0 and s[2] == 1.0 and s[3] == 3.0
 
 
-def test_named_variants_cross_the_grid_and_bad_names_stop():
+def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
     sweep = plan("o", "2v5", "dcdac", 40960, ["lr=0.001,0.002"], [], 1,
                  named={"fixed": ["beta.schedule=fixed"], "imp": ["algo=impala"]})  # fmt: skip
     assert [v[0] for v in sweep.variants] == ["fixed-lr0.001", "fixed-lr0.002", "imp-lr0.001", "imp-lr0.002"]
     assert sweep.variants[0][2].beta.schedule == "fixed" and sweep.variants[3][2].algo == "impala"
     assert sweep.variants[3][2].lr == 0.002 and sweep.spec()["variants"]["imp"] == ["algo=impala"]
+    sweep_mod._write_results(tmp_path, sweep, {"runs": [], "demonstrator": {"goal_rate": 0.1, "ci95_low": 0.05,
+                             "ci95_high": 0.15, "episodes": 10}, "left_alone": []})  # fmt: skip
+    md = (tmp_path / "results.md").read_text()
+    assert "Variants: fixed (beta.schedule=fixed); imp (algo=impala)" in md and "| imp-lr0.002 | - | not run |" in md
     with pytest.raises(ValueError, match="variant name .a b.: it names a directory"):
         plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"a b": []})
     with pytest.raises(ValueError, match="lr is also in the grid"):
