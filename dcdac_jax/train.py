@@ -265,6 +265,12 @@ class TensorBoardLog:
         self.writer.close()
 
 
+def write_progress(frac: float, text: str) -> None:
+    """A progress line on stderr, redrawn in place: a 30-character bar filled to ``frac``, then ``text``."""
+    sys.stderr.write(f"\r[{'#' * int(30 * frac):<30s}] {text}")
+    sys.stderr.flush()
+
+
 class TrainingStopped(RuntimeError):
     """A run stopped on a non-finite loss, gradient or parameter; its last good checkpoint is kept."""
 
@@ -389,13 +395,9 @@ def run_training(
             ckpt.save(chunk + 1, state)
             last_saved = chunk + 1
         if progress:
-            frac = (chunk + 1) / total
             g = row.get("goal_rate", float("nan"))
-            sys.stderr.write(
-                f"\r[{'#' * int(30 * frac):<30s}] {env_steps:>11,d}/{config.env_steps:,} steps  "
-                f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  "
-            )
-            sys.stderr.flush()
+            write_progress((chunk + 1) / total, f"{env_steps:>11,d}/{config.env_steps:,} steps  "
+                           f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  ")  # fmt: skip
     if progress:
         sys.stderr.write("\n")
     if lead:

@@ -36,6 +36,7 @@ from dcdac_jax.train import (
     plot_curves,
     prepare_demos,
     steps_per_chunk,
+    write_progress,
 )
 
 __all__ = ["check_vmappable", "run_training_vmapped"]
@@ -161,13 +162,10 @@ def run_training_vmapped(
                 ckpts[i].save(chunk + 1, jax.tree.map(lambda x, i=i: x[i], state))
                 saved_at[i] = chunk + 1
         if progress:
-            frac = (chunk + 1) / total
             g = [float(metrics["goal_rate"][i]) for i in range(n)]
-            sys.stderr.write(
-                f"\r[{'#' * int(30 * frac):<30s}] {(chunk + 1) * per_chunk:>11,d}/{configs[0].env_steps:,} steps x "
-                f"{n} runs  {n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
-            )
-            sys.stderr.flush()
+            done = f"{(chunk + 1) * per_chunk:>11,d}/{configs[0].env_steps:,} steps x {n} runs"
+            rate = f"{n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
+            write_progress((chunk + 1) / total, f"{done}  {rate}")
     if progress:
         sys.stderr.write("\n")
     for cfg, d in zip(configs, out_dirs, strict=True):
