@@ -55,6 +55,16 @@ def machine_info() -> dict:
     )
 
 
+def write_results(path, rows, **extra) -> dict:
+    """Write a benchmark's JSON: :func:`machine_info`, ``extra`` fields and ``results=rows``;
+    print where it went and return the object."""
+    out = dict(machine_info(), **extra, results=rows)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+    return out
+
+
 def random_batched_policy(env):
     """Uniform random actions for every lane from one key (a batched policy of ``rollout``)."""
     import jax
@@ -192,11 +202,7 @@ def bench_env_main(argv=None):
                     f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
                     flush=True,
                 )
-    out = dict(machine_info(), results=rows)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=2))
-    print(f"wrote {args.out}")
-    return out
+    return write_results(args.out, rows)
 
 
 if __name__ == "__main__":

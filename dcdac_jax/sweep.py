@@ -35,7 +35,7 @@ from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.hyper import VALUE_KEYS
 from dcdac_jax.run_dir import read_run
 
-__all__ = ["Sweep", "parse_grid", "run_sweep"]
+__all__ = ["Sweep", "mean_std", "parse_grid", "run_sweep"]
 
 
 def parse_grid(pairs) -> dict[str, list[Any]]:
@@ -177,7 +177,8 @@ def _finished(run_dir: Path, cfg: TrainConfig) -> bool:
         return sum(1 for _ in csv.DictReader(f)) >= cfg.num_chunks
 
 
-def _mean_std(x) -> str:
+def mean_std(x) -> str:
+    """``mean +- sample std`` (ddof 1) of goal rates over seeds, the value alone for one, ``-`` for none."""
     x = np.asarray(x, float)
     if len(x) == 0:
         return "-"
@@ -292,7 +293,7 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
         per = "; ".join(f"s{r['seed']} {r['goal_rate']:.3f} ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" for r in rs)
         steps = ", ".join(sorted({f"{r['env_steps']:,}" for r in rs}))
         walls = ", ".join(f"{r['wall_s']:.0f}" for r in rs if not math.isnan(r["wall_s"]))
-        lines.append(f"| {name} | {_mean_std([r['goal_rate'] for r in rs])} | {per or 'not run'} | {steps} | {walls} |")
+        lines.append(f"| {name} | {mean_std([r['goal_rate'] for r in rs])} | {per or 'not run'} | {steps} | {walls} |")
     lines += ["", f"Demonstrator (scripted): {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}).", ""]
     if results["left_alone"]:
         lines += ["Left alone (another configuration in the directory): " + ", ".join(results["left_alone"]), ""]

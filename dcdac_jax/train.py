@@ -161,6 +161,29 @@ def _scalar_metrics(metrics) -> dict:
     return row
 
 
+def chunk_row(metrics, chunk: int, per_chunk: int, dt: float, wall_s: float) -> dict:
+    """The ``metrics.csv`` row of chunk ``chunk`` (0-based): the scalar metrics (small arrays
+    spread over ``_0``, ``_1``, ... columns), ``env_steps``, ``iteration``, ``sps`` over the
+    chunk's ``dt`` seconds and ``wall_s`` since the loop started."""
+    row = _scalar_metrics(metrics)
+    env_steps = int(row.get("env_steps", (chunk + 1) * per_chunk))
+    row.update(env_steps=env_steps, iteration=env_steps / STEPS_PER_ITERATION, sps=per_chunk / dt, wall_s=wall_s)
+    return row
+
+
+def csv_fields(fields, row) -> list:
+    """``metrics.csv`` columns: ``fields`` as they are, or :data:`CSV_FIRST` then the rest sorted
+    when ``row`` brings a column they lack (or there are none yet)."""
+    if fields is None or any(k not in fields for k in row):
+        return CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
+    return fields
+
+
+def run_title(config) -> str:
+    """The title of a run's ``curves.png``."""
+    return f"{config.scenario} {config.algo} seed {config.seed}"
+
+
 def final_goal_rate(rows, frac: float = 0.1) -> float:
     """Mean training goal rate over the last ``frac`` of a run's metric rows (CSV strings or
     floats; chunks with no ended episode, NaN, are skipped); NaN when there is none."""
@@ -369,15 +392,10 @@ def run_training(
         t0 = now
         if compile_s is None:
             compile_s = dt  # first call includes compilation
-        row = _scalar_metrics(metrics)
-        env_steps = int(row.get("env_steps", (chunk + 1) * steps_per_chunk(config)))
-        row["env_steps"] = env_steps
-        row["iteration"] = env_steps / STEPS_PER_ITERATION
-        row["sps"] = steps_per_chunk(config) / dt
-        row["wall_s"] = now - t_start
+        row = chunk_row(metrics, chunk, steps_per_chunk(config), dt, now - t_start)
+        env_steps = row["env_steps"]
         rows.append(row)
-        if fields is None or any(k not in fields for k in row):
-            fields = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
+        fields = csv_fields(fields, row)
         if lead:
             _write_csv(csv_path, rows, fields)
         if tb is not None:
@@ -401,7 +419,7 @@ def run_training(
     if progress:
         sys.stderr.write("\n")
     if lead:
-        plot_curves(csv_path, out_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}")
+        plot_curves(csv_path, out_dir / "curves.png", run_title(config))
     if tb is not None:
         tb.close()
     wall = time.perf_counter() - t_start
@@ -463,7 +481,7 @@ def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, 
     k_pol, k_demo = jax.random.split(jax.random.key(seed))
     demo = evaluate(env, scripted_policy(env, env.default_params), episodes, k_demo, name="scripted")
     row = evaluate_run(run_dir, episodes, k_pol, f"trained:{run_dir}", {"demonstrator": demo.as_row()})
-    plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", f"{config.scenario} {config.algo} seed {config.seed}",
+    plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
     if tensorboard:
         rows, _ = _read_csv(run_dir / "metrics.csv")

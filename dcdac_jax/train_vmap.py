@@ -27,14 +27,14 @@ from dcdac_jax.learn.hyper import VALUE_KEYS, hyper_of, stack_hyper, static_key
 from dcdac_jax.learn.trainer import ChunkInputs, controller_config, first_nonfinite, make_train
 from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
 from dcdac_jax.train import (
-    CSV_FIRST,
-    STEPS_PER_ITERATION,
     TrainingStopped,
     _read_csv,
-    _scalar_metrics,
     _write_csv,
+    chunk_row,
+    csv_fields,
     plot_curves,
     prepare_demos,
+    run_title,
     steps_per_chunk,
     write_progress,
 )
@@ -144,13 +144,10 @@ def run_training_vmapped(
                 continue
             m = jax.tree.map(lambda x, i=i: x[i], metrics)
             bad = first_nonfinite(m.pop("finite"))
-            row = _scalar_metrics(m)
-            env_steps = int(row.get("env_steps", (chunk + 1) * per_chunk))
-            row.update(env_steps=env_steps, iteration=env_steps / STEPS_PER_ITERATION, sps=per_chunk / dt,
-                       wall_s=now - t_start)  # fmt: skip
+            row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
+            env_steps = row["env_steps"]
             rows[i].append(row)
-            if fields[i] is None or any(k not in fields[i] for k in row):
-                fields[i] = CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
+            fields[i] = csv_fields(fields[i], row)
             _write_csv(out_dirs[i] / "metrics.csv", rows[i], fields[i])
             if bad is not None:
                 stopped[i] = (
@@ -169,7 +166,7 @@ def run_training_vmapped(
     if progress:
         sys.stderr.write("\n")
     for cfg, d in zip(configs, out_dirs, strict=True):
-        plot_curves(d / "metrics.csv", d / "curves.png", f"{cfg.scenario} {cfg.algo} seed {cfg.seed}")
+        plot_curves(d / "metrics.csv", d / "curves.png", run_title(cfg))
     log(f"done: {n} vmapped runs ({time.perf_counter() - t_start:.1f} s wall)")
     if stopped:
         raise TrainingStopped("; ".join(stopped.values()))

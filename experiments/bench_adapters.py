@@ -26,9 +26,7 @@ The adapters' actions are drawn up front on the host (numpy); each loop row runs
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -36,7 +34,7 @@ import numpy as np
 
 from dcdac_jax.adapters.gymnasium import HFOSingleAgentEnv, HFOVectorEnv
 from dcdac_jax.adapters.pettingzoo import HFOParallelEnv
-from dcdac_jax.bench import bench, machine_info
+from dcdac_jax.bench import bench, write_results
 from dcdac_jax.rollout import reset_lanes
 from dcdac_jax.soccer import make
 
@@ -224,11 +222,7 @@ def main(argv=None):
             f"{r['row']:20s} {r['scenario']:8s} {r['lanes']:5d} {r['compile_s']:9.2f} {r['env_steps_per_s']:12,d}",
             flush=True,
         )
-    out = dict(machine_info(), seconds_per_row=sec, results=rows)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(out, indent=2))
-    print(f"wrote {args.out}")
-    return out
+    return write_results(args.out, rows, seconds_per_row=sec)
 
 
 if __name__ == "__main__":

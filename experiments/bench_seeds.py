@@ -15,7 +15,6 @@ the plain chunk. Below 1, running the seeds one after another (as ``paper.py`` d
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -71,7 +70,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if min(args.seeds) < 1 or args.chunks < 1:
         ap.error("--seeds and --chunks must be >= 1")
-    from dcdac_jax.bench import machine_info
+    from dcdac_jax.bench import write_results
     from dcdac_jax.learn import TrainConfig, make_train
 
     cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
@@ -90,9 +89,7 @@ def main(argv=None):
     base = rows[0]["env_steps_per_s"]  # seeds one after another with the plain chunk
     for r in rows:
         r["speedup_vs_sequential"] = round(r["env_steps_per_s"] / base, 3)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(machine_info(), results=rows), indent=2))
-    print(f"wrote {args.out}")
+    write_results(args.out, rows)
 
 
 if __name__ == "__main__":

@@ -19,9 +19,8 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-from dcdac_jax.bench import add_step_argument, machine_info, with_host_devices
+from dcdac_jax.bench import add_step_argument, with_host_devices, write_results
 
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
@@ -162,9 +161,7 @@ def main(argv=None):
                 f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})",
                 flush=True,
             )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(dict(machine_info(), results=rows), indent=2))
-    print(f"wrote {args.out}")
+    write_results(args.out, rows)
 
 
 if __name__ == "__main__":

@@ -28,9 +28,7 @@ import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from dcdac_jax.sweep import Sweep, plan, run_sweep
+from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 from dcdac_jax.train import STEPS_PER_ITERATION
 
 PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
@@ -92,11 +90,10 @@ def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
             if not path.exists():
                 continue
             r = json.loads(path.read_text())
-            d = np.array([x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac"])
-            spread = f"{d.mean():.3f} +- {d.std(ddof=1):.3f}" if len(d) > 1 else (f"{d[0]:.3f}" if len(d) else "-")
+            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac"]
             lines.append(
                 f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
-                f"| {spread} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |"
+                f"| {mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |"
             )
     return lines
 

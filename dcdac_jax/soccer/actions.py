@@ -44,6 +44,17 @@ ACTION_NAMES = (
 KICK_ACTIONS = (AUTOPASS, SHOOT)
 
 
+def _opponents(state, sc: Scenario):
+    """The defenders seen by the attackers: (pos [O, 2], vel [O, 2], valid [O], is_goalie [O])."""
+    a, o = sc.num_offense, sc.num_defense
+    return state.player_pos[a:], state.player_vel[a:], jnp.ones((o,), bool), jnp.arange(o) == 0
+
+
+def _passer(state, sc: Scenario):
+    """int32 []: the attacker nearest the ball (the only one that can usually kick)."""
+    return jnp.argmin(length(state.ball_pos - state.player_pos[: sc.num_offense]))
+
+
 def kick_options(state, params: EnvParams, sc: Scenario):
     """The shot and pass search of a lane -> (shot, pass_), for the attacker nearest the ball.
 
@@ -53,17 +64,12 @@ def kick_options(state, params: EnvParams, sc: Scenario):
     them for the lanes where an attacker can kick only (``Env.step_lanes``).
     """
     a = sc.num_offense
-    pos = state.player_pos[:a]
     ball = state.ball_pos
-    opp_pos, opp_vel = state.player_pos[a:], state.player_vel[a:]
-    o = sc.num_defense
-    opp_valid = jnp.ones((o,), bool)
-    is_goalie = jnp.arange(o) == 0
-    passer = jnp.argmin(length(ball - pos))
+    opp_pos, opp_vel, opp_valid, is_goalie = _opponents(state, sc)
     shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
-    mate_valid = jnp.arange(a) != passer
+    mate_valid = jnp.arange(a) != _passer(state, sc)
     pas = skills.pass_target(
-        ball, pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
+        ball, state.player_pos[:a], state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
     )
     return shot, pas
 
@@ -80,20 +86,18 @@ def attack_context(state, icpt_cyc, params: EnvParams, sc: Scenario, options=Non
     shot and pass_ (:func:`kick_options`, computed here unless ``options`` = (shot, pass_) is
     given), att_cyc [A].
     """
-    a = sc.num_offense
-    pos = state.player_pos[:a]
-    o = sc.num_defense
+    opp_pos, opp_vel, opp_valid, is_goalie = _opponents(state, sc)
     shot, pas = kick_options(state, params, sc) if options is None else options
     return dict(
         kickable=kickable_mask(state, params, sc),
-        opp_pos=state.player_pos[a:],
-        opp_vel=state.player_vel[a:],
-        opp_valid=jnp.ones((o,), bool),
-        is_goalie=jnp.arange(o) == 0,
-        passer=jnp.argmin(length(state.ball_pos - pos)),
+        opp_pos=opp_pos,
+        opp_vel=opp_vel,
+        opp_valid=opp_valid,
+        is_goalie=is_goalie,
+        passer=_passer(state, sc),
         shot=shot,
         pass_=pas,
-        att_cyc=icpt_cyc[:a],
+        att_cyc=icpt_cyc[: sc.num_offense],
     )
 
 

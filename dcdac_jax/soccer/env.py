@@ -176,12 +176,19 @@ class Env:
         state = reset_state(key, params, self.scenario)
         return observe(state, params, self.scenario), state
 
-    def _check_actions(self, actions):
+    def _check_actions(self, actions, lanes: int | None = None):
+        """Actions as a jax array of shape [A] (or [lanes, A]), host integers clipped first;
+        ``ValueError`` / ``TypeError`` for a wrong shape or a non-integer dtype."""
         actions = jnp.asarray(_clip_host_actions(actions))
-        if actions.shape != (self.num_agents,):
+        a = self.num_agents
+        if lanes is None and actions.shape != (a,):
             raise ValueError(
-                f"{self.name}: actions must have shape ({self.num_agents},) (one per attacker, per lane; "
-                f"vmap over lanes), got {actions.shape}"
+                f"{self.name}: actions must have shape ({a},) (one per attacker, per lane; vmap over lanes), "
+                f"got {actions.shape}"
+            )
+        if lanes is not None and actions.shape != (lanes, a):
+            raise ValueError(
+                f"{self.name}: step_lanes actions must have shape (lanes, {a}) = ({lanes}, {a}), got {actions.shape}"
             )
         if not jnp.issubdtype(actions.dtype, jnp.integer):
             raise TypeError(
@@ -260,15 +267,8 @@ class Env:
         """
         params = self.default_params if params is None else params
         sc = self.scenario
-        actions = jnp.asarray(_clip_host_actions(actions))
-        if actions.ndim != 2 or actions.shape != (keys.shape[0], self.num_agents):
-            raise ValueError(
-                f"{self.name}: step_lanes actions must have shape (lanes, {self.num_agents}) = "
-                f"({keys.shape[0]}, {self.num_agents}), got {actions.shape}"
-            )
-        if not jnp.issubdtype(actions.dtype, jnp.integer):
-            raise TypeError(f"{self.name}: actions must be integers in [0, {NUM_ACTIONS - 1}], got {actions.dtype}")
         lanes = keys.shape[0]
+        actions = self._check_actions(actions, lanes)
         split = jax.vmap(jax.random.split)(keys)
         k_step, k_reset = split[:, 0], split[:, 1]
         icpt_pts, icpt_cyc = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
@@ -278,9 +278,8 @@ class Env:
         blank = jax.tree.map(lambda x: jnp.zeros((lanes,) + x.shape, x.dtype), one_lane)
         options = where_map(search, kickable, (states,), blank, capacity_tiers(lanes, KICK_SEARCH_FRACTIONS))
         ctx = jax.vmap(lambda s, c, o: attack_context(s, c, params, sc, options=o))(states, icpt_cyc, options)
-        clipped = jnp.clip(actions, 0, NUM_ACTIONS - 1).astype(jnp.int32)
         obs, nxt, reward, terminated, truncated, info = jax.vmap(self._advance, in_axes=(0,) * 6 + (None,))(
-            k_step, states, clipped, icpt_pts, icpt_cyc, ctx, params
+            k_step, states, actions, icpt_pts, icpt_cyc, ctx, params
         )
         done = terminated | truncated
         fresh = lambda k, body, episode: self._fresh(k, body, episode, params)
