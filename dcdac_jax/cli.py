@@ -58,19 +58,44 @@ def positive(name: str, value) -> None:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
-def _policy(env, spec: str):
+POLICY_HELP = "scripted, random, pretrained:<scenario> (a committed team), a training run directory or an exported .npz"
+
+
+def _is_trained(spec: str) -> bool:
+    return spec.startswith("pretrained:") or Path(spec).is_dir() or spec.endswith(".npz")
+
+
+def _policy_scenario(spec: str) -> str | None:
+    """The scenario a trained ``--policy`` was trained on (None for scripted / random)."""
+    if not _is_trained(spec):
+        return None
+    from dcdac_jax.policies import load_policy
+
+    try:
+        return load_policy(spec).scenario
+    except (FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"--policy {spec}: {e}") from None
+
+
+def _policy(env, spec: str, greedy: bool = False):
     from dcdac_jax import evaluate as ev
 
     if spec == "scripted":
         return ev.scripted_policy(env, env.default_params), "scripted"
     if spec == "random":
         return ev.random_policy(env), "random"
-    run_dir = Path(spec)
-    if not run_dir.is_dir():
-        raise SystemExit(f"--policy must be 'scripted', 'random' or a training run directory; {spec!r} is none")
-    from dcdac_jax.train import load_policy
+    if not _is_trained(spec):
+        raise SystemExit(f"--policy must be one of: {POLICY_HELP}; {spec!r} is none")
+    from dcdac_jax.policies import load_policy
 
-    return load_policy(run_dir, env), f"trained:{run_dir}"
+    try:
+        policy = load_policy(spec)
+    except (FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"--policy {spec}: {e}") from None
+    if policy.scenario != env.name:
+        raise SystemExit(f"--policy {spec}: trained on {policy.scenario}, not {env.name}")
+    label = spec if spec.startswith("pretrained:") else f"trained:{spec}"
+    return policy.lane_policy(greedy), label + (" (greedy)" if greedy else "")
 
 
 def cmd_eval(args):
@@ -87,14 +112,12 @@ def cmd_eval(args):
     if args.rcg:
         positive("--rcg-episodes", args.rcg_episodes)
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    scenario = args.scenario
-    if scenario is None and Path(args.policy).is_dir():
-        from dcdac_jax.run_dir import read_run
-
-        scenario = read_run(args.policy)[0].scenario
+    if args.greedy and not _is_trained(args.policy):
+        raise SystemExit(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
+    scenario = args.scenario or _policy_scenario(args.policy)
     env = make_env(scenario or "2v2")
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
-    policy, name = _policy(env, args.policy)
+    policy, name = _policy(env, args.policy, args.greedy)
     res = evaluate(
         env,
         policy,
@@ -154,7 +177,7 @@ def cmd_render(args):
         writable_output(args.gif, "--gif", suffixes=(".gif",))
     if args.rcg:
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    env = make_env(args.scenario)
+    env = make_env(args.scenario or _policy_scenario(args.policy) or "2v2")
     policy, _ = _policy(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
     if png:
@@ -314,7 +337,8 @@ def build_parser():
     w.set_defaults(fn=cmd_sweep)
 
     e = sub.add_parser("eval", help="evaluate a policy over N episodes")
-    e.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")
+    e.add_argument("--policy", default="scripted", help=POLICY_HELP)
+    e.add_argument("--greedy", action="store_true", help="a trained policy's most likely actions instead of samples")
     e.add_argument("--scenario", default=None)
     e.add_argument("--episodes", type=int, default=2000)
     e.add_argument("--lanes", type=int, default=256)
@@ -334,8 +358,8 @@ def build_parser():
     d.set_defaults(fn=cmd_demo)
 
     r = sub.add_parser("render", help="draw one episode (PNG, optional GIF, optional .rcg replay)")
-    r.add_argument("--scenario", default="2v2")
-    r.add_argument("--policy", default="scripted", help="scripted, random, or a training run directory")
+    r.add_argument("--scenario", default=None, help="default: the trained policy's, else 2v2")
+    r.add_argument("--policy", default="scripted", help=POLICY_HELP)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)

@@ -30,7 +30,7 @@ from flax import traverse_util
 from dcdac_jax.learn.networks import ActorCritic, apply_agents
 from dcdac_jax.soccer.registry import SIM_VERSION, env_id
 
-__all__ = ["EXPORT_FORMAT", "Policy", "load_policy"]
+__all__ = ["EXPORT_FORMAT", "PRETRAINED_PREFIX", "Policy", "load_policy", "pretrained_index", "pretrained_names"]
 
 EXPORT_FORMAT = "dcdac-policy"
 _META = "__policy__"
@@ -132,9 +132,39 @@ def _checked(policy: Policy) -> Policy:
     return policy
 
 
+PRETRAINED_PREFIX = "pretrained:"
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+"""The committed teams: ``pretrained/<scenario>.npz`` (exported final policies of the default
+runs) and ``pretrained/index.json`` (how each was made and its published evaluation)."""
+
+
+def pretrained_names() -> list[str]:
+    """The names :func:`load_policy` accepts after ``pretrained:`` (e.g. ``["2v2", "2v5", "4v5"]``)."""
+    return sorted(p.stem for p in PRETRAINED_DIR.glob("*.npz"))
+
+
+def pretrained_index() -> dict[str, Any]:
+    """``pretrained/index.json``: per name, the training command, its evaluation (goal rate and
+    95% interval over its episodes) and the demonstrator's in the same scenario."""
+    path = PRETRAINED_DIR / "index.json"
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _pretrained_path(name: str) -> Path:
+    names = pretrained_names()
+    if name not in names:
+        raise ValueError(f"{PRETRAINED_PREFIX}{name}: no such pretrained team; available: "
+                         f"{', '.join(PRETRAINED_PREFIX + n for n in names) or 'none'}")  # fmt: skip
+    return PRETRAINED_DIR / f"{name}.npz"
+
+
 def load_policy(source) -> Policy:
-    """A :class:`Policy` from a training run directory (its newest good checkpoint) or a file
+    """A :class:`Policy` from ``"pretrained:<scenario>"`` (a committed team, see
+    :func:`pretrained_names`), a training run directory (its newest good checkpoint) or a file
     written by :meth:`Policy.export`; ``ValueError`` for non-finite parameters."""
+    if isinstance(source, str) and source.startswith(PRETRAINED_PREFIX):
+        policy = _load_export(_pretrained_path(source[len(PRETRAINED_PREFIX) :]))
+        return dataclasses.replace(policy, source=source)
     path = Path(source)
     if path.is_file():
         return _load_export(path)

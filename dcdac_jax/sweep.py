@@ -187,8 +187,13 @@ def mean_std(x) -> str:
     return f"{x.mean():.3f} +- {x.std(ddof=1):.3f}"
 
 
-def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False) -> dict:
+def run_sweep(
+    sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False, only=None
+) -> dict:
     """Train, evaluate and report every run of ``sweep``; returns the results dict.
+
+    ``only``: variant names to train; the other variants' unfinished runs are left for a later
+    call (listed as ``pending`` in the results) and their finished ones reported as usual.
 
     ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program
     (:func:`dcdac_jax.train_vmap.run_training_vmapped`) instead of one after another; each
@@ -210,7 +215,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
         raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
     spec_path.write_text(json.dumps(spec, indent=2))
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
-    rows, skipped = [], []
+    rows, skipped, pending = [], [], []
     runs = [(name, seed, ov, cfg, out / "runs" / f"{name}-s{seed}") for name, seed, ov, cfg in sweep.runs()]
     todo = []
     for i, (name, seed, _, cfg, run_dir) in enumerate(runs):
@@ -222,6 +227,8 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
                 continue
         if _finished(run_dir, cfg):
             log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
+        elif only is not None and name not in only:
+            pending.append(str(run_dir))
         else:
             todo.append(i)
     if vmap and todo:
@@ -244,7 +251,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
             wall = time.perf_counter() - t0
             evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {"train_wall_s": round(wall, 1)})
     for name, seed, overrides, _, run_dir in runs:
-        if str(run_dir) in skipped:
+        if str(run_dir) in skipped or str(run_dir) in pending:
             continue
         ev = json.loads((run_dir / "eval.json").read_text())
         with (run_dir / "metrics.csv").open() as f:
@@ -253,7 +260,7 @@ def run_sweep(sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bo
                          goal_rate=ev["goal_rate"], ci95_low=ev["ci95_low"], ci95_high=ev["ci95_high"],
                          episodes=ev["episodes"], env_steps=int(float(last["env_steps"])),
                          wall_s=float(last.get("wall_s", "nan")), run_dir=str(run_dir)))  # fmt: skip
-    results = dict(spec=spec, demonstrator=demonstrator, runs=rows, left_alone=skipped)
+    results = dict(spec=spec, demonstrator=demonstrator, runs=rows, left_alone=skipped, pending=pending)
     _write_results(out, sweep, results)
     return results
 
@@ -297,6 +304,9 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
     lines += ["", f"Demonstrator (scripted): {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}).", ""]
     if results["left_alone"]:
         lines += ["Left alone (another configuration in the directory): " + ", ".join(results["left_alone"]), ""]
+    if results.get("pending"):
+        lines += [f"Not trained yet ({len(results['pending'])} runs; the same command without `--only` trains "
+                  "them): " + ", ".join(Path(p).name for p in results["pending"]), ""]  # fmt: skip
     (out / "results.md").write_text("\n".join(lines))
     _plot(out, sweep, rows, d)
 

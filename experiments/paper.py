@@ -65,10 +65,18 @@ def methods(exp: str) -> dict[str, list[str]]:
     }
 
 
+def check_only(exp: str, only) -> None:
+    """``SystemExit`` naming a ``--only`` method the figure does not have."""
+    unknown = sorted(set(only or ()) - set(methods(exp)))
+    if unknown:
+        raise SystemExit(f"--only {unknown[0]}: {exp} has no such method; its methods: {', '.join(methods(exp))}")
+
+
 def paper_sweep(exp: str, out, seeds: int, iterations: int) -> Sweep:
     """The figure's sweep: its methods x ``seeds`` on its scenario, ``iterations`` x 3,000 env steps."""
+    named = methods(exp)
     return plan(out, PAPER[exp]["scenario"], "dcdac", iterations * STEPS_PER_ITERATION, [], [], seeds,
-                named=methods(exp), seed_major=True)  # fmt: skip
+                named=named, seed_major=True)  # fmt: skip
 
 
 def paper_line(exp: str) -> str:
@@ -105,6 +113,8 @@ def main(argv=None):
         "--quick", action="store_true", help=f"{QUICK_ITERATIONS['fig5']} iterations, 2 seeds, 300 eval episodes"
     )
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--only", nargs="+", default=None, metavar="METHOD",
+                    help="train only these methods (the report covers every finished run on disk)")  # fmt: skip
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--eval-episodes", type=int, default=None)
     ap.add_argument("--out", default=None)
@@ -116,8 +126,10 @@ def main(argv=None):
         return
     iterations = args.iterations or (QUICK_ITERATIONS[args.exp] if args.quick else PAPER[args.exp]["iterations"])
     out = Path(args.out or f"experiments/results/{args.exp}{'-quick' if args.quick else ''}")
+    check_only(args.exp, args.only)
     sweep = paper_sweep(args.exp, out, args.seeds or (2 if args.quick else 3), iterations)
-    run_sweep(sweep, eval_episodes=args.eval_episodes or (300 if args.quick else 2000), progress=sys.stderr.isatty())
+    run_sweep(sweep, eval_episodes=args.eval_episodes or (300 if args.quick else 2000), progress=sys.stderr.isatty(),
+              only=args.only)  # fmt: skip
     os.replace(out / "results.png", out / f"{args.exp}.png")
     md = (out / "results.md").read_text()
     reproduce = f"Reproduce: `python experiments/paper.py {args.exp}{' --quick' if args.quick else ''}`."

@@ -134,3 +134,23 @@ def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
         plan("o", "2v5", "dcdac", 40960, ["lr=0.1,0.2"], [], 1, named={"x": ["lr=0.3"]})
     with pytest.raises(ValueError, match=r"variant x: .*lr"):
         plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"x": ["lr=fast"]})
+
+
+def test_only_trains_the_named_variants_and_lists_the_rest_pending(swept, tmp_path):
+    out = tmp_path / "partial"
+    shutil.copytree(swept, out)
+    for seed in (0, 1):
+        shutil.rmtree(out / "runs" / f"lr0.003-s{seed}")
+    sets = [BASE[i + 1] for i in range(len(BASE)) if BASE[i] == "--set"]
+    sweep = plan(out, "1v1", "impala", 128, ["lr=0.001,0.003"], sets, 2)
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")}
+    res = sweep_mod.run_sweep(sweep, eval_episodes=8, only={"lr0.001"})
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # finished runs are reported, not retrained
+    assert res["pending"] == [str(out / "runs" / "lr0.003-s0"), str(out / "runs" / "lr0.003-s1")]
+    assert [(r["variant"], r["seed"]) for r in res["runs"]] == [("lr0.001", 0), ("lr0.001", 1)]
+    md = (out / "results.md").read_text()
+    assert "| lr0.003 | - | not run |" in md and "Not trained yet (2 runs" in md
+    res = sweep_mod.run_sweep(sweep, eval_episodes=8, only={"lr0.003"})  # trains them now, as the full sweep would
+    assert res["pending"] == []
+    key = lambda r: (r["variant"], r["seed"], r["goal_rate"], r["env_steps"])  # noqa: E731
+    assert [key(r) for r in read_rows(out)] == [key(r) for r in read_rows(swept)]

@@ -11,6 +11,11 @@ Bookkeeping shared by every schedule, on each :func:`beta_update` call with a fi
 * otherwise ``since_best <- since_best + 1`` and ``best`` is kept (a gain smaller than
   ``min_delta`` does not move ``best``, so slow creep cannot postpone the switch forever).
 
+With ``gate="demonstrator"`` (plateau and smooth schedules) a stalled window counts towards
+``patience`` only once ``best`` exceeds the demonstrator's goal rate in the demonstration buffer
+(``DemoBuffer.goal_rate``): the rule judges the plateau of a learner that has overtaken its
+demonstrator, not of one still catching up (ours; the paper's rule is ``gate="none"``).
+
 ``best`` starts at ``-inf`` so the first finite window is always an improvement. A NaN goal rate
 means no episode ended in the window: ``best`` and ``since_best`` (and hence beta, except under
 the clock-driven ``"linear"`` schedule) are left unchanged. ``steps`` counts every call,
@@ -44,6 +49,7 @@ import jax.numpy as jnp
 from flax import struct
 
 SCHEDULES = ("fixed", "plateau", "smooth", "linear")
+GATES = ("none", "demonstrator")
 DEFAULT_PATIENCE = 30
 """Reporting windows without improvement before the plateau switch (the paper's 10 switched
 demonstrations off too early in 2v2; docs/training.md has the measurements)."""
@@ -62,6 +68,8 @@ class BetaConfig:
         decay_rate: ``"smooth"``: factor per non-improving update, in (0, 1].
         floor: ``"smooth"``: beta below this becomes 0 for good (>= 0).
         horizon: ``"linear"``: number of updates to reach 0 (>= 1).
+        gate: ``"none"`` (paper) or ``"demonstrator"``: stalled windows count towards
+            ``patience`` only once the best goal rate exceeds the demonstrator's.
     """
 
     schedule: str = "plateau"
@@ -71,6 +79,7 @@ class BetaConfig:
     decay_rate: float = 0.5
     floor: float = 1e-3
     horizon: int = 1000
+    gate: str = "none"
 
     def __post_init__(self):
         def is_int(x):
@@ -81,6 +90,8 @@ class BetaConfig:
 
         if self.schedule not in SCHEDULES:
             raise ValueError(f"BetaConfig.schedule: unknown schedule {self.schedule!r}; expected one of {SCHEDULES}")
+        if self.gate not in GATES:
+            raise ValueError(f"BetaConfig.gate: unknown gate {self.gate!r}; expected one of {GATES}")
         for name in ("beta0", "min_delta", "decay_rate", "floor"):
             if not is_num(getattr(self, name)):
                 raise ValueError(f"BetaConfig.{name} must be a finite number, got {getattr(self, name)!r}")
@@ -125,7 +136,9 @@ def beta_init(cfg: BetaConfig) -> BetaState:
     )
 
 
-def beta_update(cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | float) -> BetaState:
+def beta_update(
+    cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | float, demo_rate: jax.Array | float | None = None
+) -> BetaState:
     """Advance the controller by one reporting window with the window's goal rate.
 
     Args:
@@ -134,6 +147,7 @@ def beta_update(cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | 
         state: current :class:`BetaState`.
         goal_rate: goals / episodes over the window (scalar).
             NaN (no episode ended) leaves ``best`` / ``since_best`` / beta unchanged.
+        demo_rate: the demonstrator's goal rate (scalar); required by ``gate="demonstrator"``.
 
     Returns:
         The new :class:`BetaState`.
@@ -147,8 +161,13 @@ def beta_update(cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | 
 
     valid = jnp.isfinite(g)
     improved = valid & (g > state.best + cfg.min_delta)
-    stalled = valid & ~improved
     best = jnp.where(improved, g, state.best)
+    if cfg.gate == "demonstrator":
+        if demo_rate is None:
+            raise ValueError("beta_update: gate='demonstrator' needs the demonstrator's goal rate (demo_rate)")
+        stalled = valid & ~improved & (best > jnp.asarray(demo_rate, jnp.float32))
+    else:
+        stalled = valid & ~improved
     since_best = jnp.where(improved, 0, jnp.where(stalled, state.since_best + 1, state.since_best))
     since_best = since_best.astype(jnp.int32)
     steps = state.steps + 1

@@ -13,6 +13,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.learn.beta import BetaConfig
@@ -21,12 +22,13 @@ from dcdac_jax.soccer import make_env, parse_scenario
 from dcdac_jax.soccer.env import Env
 from dcdac_jax.soccer.params import check_env_overrides
 
-__all__ = ["ALGOS", "DEMO_ALGOS", "DEMO_MODES", "TrainConfig", "apply_overrides"]
+__all__ = ["ALGOS", "DEMO_ALGOS", "DEMO_MODES", "LR_SCHEDULES", "TrainConfig", "apply_overrides"]
 
 ALGOS = ("dcdac", "impala", "bc", "ippo")
 DEMO_ALGOS = ("dcdac", "bc")
 """The algorithms that train on a demonstration buffer."""
 DEMO_MODES = ("weight", "sample")
+LR_SCHEDULES = ("constant", "linear")
 MAX_ENV_STEPS = 2**31
 """The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
 
@@ -55,6 +57,8 @@ class TrainConfig:
         hidden: torso widths.
         lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
             global-norm gradient clipping.
+        lr_schedule: ``"constant"`` (paper) or ``"linear"``: ``lr`` decays linearly to 0 over the
+            run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs, V-trace truncations.
         beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1,
             patience 30 chunks = 1.2M env steps).
@@ -78,6 +82,7 @@ class TrainConfig:
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
     lr: float = 2e-3
+    lr_schedule: str = "constant"
     max_grad_norm: float = 40.0
     gamma: float = 0.99
     c_v: float = 0.5
@@ -125,6 +130,13 @@ class TrainConfig:
     def num_chunks(self) -> int:
         """``ceil(num_updates / updates_per_chunk)`` (the last chunk may overshoot env_steps)."""
         return -(-self.num_updates // self.updates_per_chunk)
+
+    def lr_scale(self, update):
+        """The factor of ``lr`` at ``update`` (0-based, int32 scalar): 1, or ``1 - update /
+        num_updates`` under ``lr_schedule="linear"``."""
+        if self.lr_schedule == "constant":
+            return 1.0
+        return jnp.clip(1.0 - update.astype(jnp.float32) / self.num_updates, 0.0, 1.0)
 
     @property
     def lanes_per_worker(self) -> int:
@@ -203,6 +215,8 @@ class TrainConfig:
             bad("beta", f"must be a BetaConfig, got {type(self.beta).__name__}")
         if not 0.0 <= float(self.beta.beta0) <= 1.0:
             bad("beta", f"beta0 must be in [0, 1], got {self.beta.beta0}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            bad("lr_schedule", f"unknown schedule {self.lr_schedule!r}; expected one of {LR_SCHEDULES}")
         if self.demo_mode not in DEMO_MODES:
             bad("demo_mode", f"unknown demo mode {self.demo_mode!r}; expected one of {DEMO_MODES}")
         if self.demo_advantage not in DEMO_ADVANTAGES:

@@ -14,6 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from dcdac_jax.soccer.referee import GOAL
+
 __all__ = [
     "DemoBuffer",
     "discounted_returns",
@@ -67,12 +69,15 @@ class DemoBuffer:
         ret: float32 ``[N, A]``, each attacker's discounted return ``G^D`` from that step.
         count: int32 ``[]``, the rows in use when the buffer is padded (``None``: all ``N``;
             :func:`pad_demo_buffers` stacks buffers of different sizes for a vmapped sweep).
+        goal_rate: float32 ``[]``, goals / episodes of the record's finished episodes (the
+            demonstrator's rate, for the beta controller's ``gate``); ``None`` if not known.
     """
 
     obs: jax.Array
     action: jax.Array
     ret: jax.Array
     count: jax.Array | None = None
+    goal_rate: jax.Array | None = None
 
     @property
     def size(self) -> int:
@@ -81,7 +86,8 @@ class DemoBuffer:
 
 def make_demo_buffer(record, gamma: float) -> DemoBuffer:
     """A :class:`DemoBuffer` from a demonstration record with ``obs [T, L, A, D]``, ``action``,
-    ``reward [T, L, A]``, ``terminated`` and ``truncated [T, L]`` (a ``Transition`` batch).
+    ``reward [T, L, A]``, ``terminated`` and ``truncated [T, L]`` (a ``Transition`` batch), and
+    ``outcome [T, L]`` for :attr:`DemoBuffer.goal_rate` (``None`` without it).
 
     Keeps the ``N = T L - incomplete_episode_mask(done).sum()`` rows of finished episodes;
     ``ValueError`` when no episode has ended.
@@ -93,10 +99,15 @@ def make_demo_buffer(record, gamma: float) -> DemoBuffer:
     keep = np.flatnonzero(~incomplete_episode_mask(done).reshape(T * L))
     if keep.size == 0:
         raise ValueError("no complete episode in the demonstrations: the demo buffer would be empty")
+    outcome = getattr(record, "outcome", None)
+    goal_rate = None
+    if outcome is not None:
+        goal_rate = jnp.float32(np.mean(np.asarray(outcome)[done] == GOAL))
     return DemoBuffer(
         obs=jnp.asarray(obs.reshape(T * L, A, D)[keep], dtype=jnp.float32),
         action=jnp.asarray(np.asarray(record.action).reshape(T * L, A)[keep], dtype=jnp.int32),
         ret=jnp.asarray(ret.reshape(T * L, A)[keep], dtype=jnp.float32),
+        goal_rate=goal_rate,
     )
 
 
@@ -122,4 +133,5 @@ def pad_demo_buffers(buffers) -> DemoBuffer:
         action=jnp.asarray(np.stack([pad(b.action) for b in buffers])),
         ret=jnp.asarray(np.stack([pad(b.ret) for b in buffers])),
         count=jnp.asarray([b.size for b in buffers], jnp.int32),
+        goal_rate=None if any(b.goal_rate is None for b in buffers) else jnp.stack([b.goal_rate for b in buffers]),
     )

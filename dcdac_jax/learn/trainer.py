@@ -230,7 +230,7 @@ class Learner:
         params, opt_state, aux = LEARNERS[cfg.algo](
             cfg,
             self.net,
-            make_optimizer(hp.lr, hp.max_grad_norm),
+            make_optimizer(hp.lr * self.config.lr_scale(state.update), hp.max_grad_norm),
             state.params,
             state.opt_state,
             traj,
@@ -271,6 +271,7 @@ class Learner:
                 WithValues(self.beta_config, self.hyper(inputs), BETA_VALUE_FIELDS),
                 state.beta,
                 goal_rate_from_counts(st.goals, st.episodes),
+                None if inputs.demo is None else inputs.demo.goal_rate,
             )
         )
         eps = jnp.maximum(st.episodes, 1).astype(jnp.float32)

@@ -146,3 +146,37 @@ def test_scan_under_jit():
         return jax.lax.scan(body, beta_init(cfg), rates)[1]
 
     np.testing.assert_allclose(go(jnp.array(PLATEAU_RATES, jnp.float32)), PLATEAU_BETA, rtol=1e-6)
+
+
+# gate="demonstrator", demonstrator rate 0.25, patience 2: windows stalled below the demonstrator
+# do not count; once best > 0.25 they do.
+GATE_RATES = [0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.3, 0.3, NAN, 0.29, 0.5]
+GATE_SINCE = [0, 0, 0, 0, 0, 0, 0, 1, 1, 2, 0]
+GATE_BETA = [0.1] * 9 + [0.0] * 2
+
+
+@pytest.mark.parametrize("schedule", ["plateau", "smooth"])
+def test_gate_counts_the_plateau_only_above_the_demonstrator(schedule):
+    cfg = BetaConfig(schedule=schedule, beta0=0.1, patience=2, min_delta=0.01, gate="demonstrator", decay_rate=0.5,
+                     floor=0.06)  # fmt: skip
+    st, since, betas = beta_init(cfg), [], []
+    for g in GATE_RATES:
+        st = update_jit(cfg, st, jnp.float32(g), jnp.float32(0.25))
+        since.append(int(st.since_best))
+        betas.append(float(st.beta))
+    np.testing.assert_array_equal(since, GATE_SINCE)
+    if schedule == "plateau":
+        np.testing.assert_allclose(betas, GATE_BETA, rtol=1e-6)
+    else:  # smooth decays from since_best >= 1: 0.1 -> 0.05 < floor -> 0
+        np.testing.assert_allclose(betas, [0.1] * 7 + [0.0] * 4, rtol=1e-6)
+    # ungated, the same rates switch beta off after the first two stalled windows
+    ungated = run(BetaConfig(schedule="plateau", beta0=0.1, patience=2, min_delta=0.01), GATE_RATES)
+    assert float(ungated[2].beta) == 0.0
+
+
+def test_gate_needs_the_demonstrator_rate():
+    with pytest.raises(ValueError, match="gate"):
+        BetaConfig(gate="bogus")
+    cfg = BetaConfig(gate="demonstrator")
+    with pytest.raises(ValueError, match="demo_rate"):
+        beta_update(cfg, beta_init(cfg), 0.3)

@@ -16,6 +16,7 @@ from dcdac_jax.learn.demo_buffer import (
     discounted_returns,
     incomplete_episode_mask,
     make_demo_buffer,
+    pad_demo_buffers,
     sample_demo,
 )
 from dcdac_jax.rollout import Transition
@@ -305,3 +306,24 @@ def test_sample_demo_under_jit(tiny_record):
     obs3, _, _ = sample(jax.random.PRNGKey(0), buf, batch_size=B)
     assert not np.array_equal(obs, np.asarray(obs2))
     np.testing.assert_array_equal(obs, np.asarray(obs3))
+
+
+def test_demo_buffer_goal_rate_counts_goals_of_ended_episodes(record6, tiny_record):
+    # record6: three episodes end, two by GOAL (t=2 lane 0, t=1 lane 1), one by the time limit.
+    assert float(make_demo_buffer(record6, GAMMA).goal_rate) == pytest.approx(2 / 3)
+    # the rate is over ended episodes, not over steps: no goal at all gives 0
+    none = record6.replace(outcome=np.where(record6.truncated | record6.terminated, 4, 0).astype(np.int32))
+    assert float(make_demo_buffer(none, GAMMA).goal_rate) == 0.0
+    # a record without outcomes has no known rate
+    rec = types.SimpleNamespace(
+        **{k: getattr(tiny_record, k) for k in ("obs", "action", "reward", "terminated", "truncated")}
+    )
+    assert make_demo_buffer(rec, GAMMA).goal_rate is None
+
+
+def test_pad_demo_buffers_stacks_goal_rates(record6):
+    a, b = (
+        make_demo_buffer(record6, GAMMA),
+        make_demo_buffer(record6.replace(outcome=np.zeros_like(record6.outcome)), GAMMA),
+    )
+    np.testing.assert_allclose(np.asarray(pad_demo_buffers([a, b]).goal_rate), [2 / 3, 0.0], rtol=1e-6)
