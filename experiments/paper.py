@@ -37,9 +37,11 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
     "fig7": dict(scenario="2v5", iterations=2000),
 }
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
-PAPER_SETTINGS = ["lr=6e-4", "demo_advantage=return_minus_value", "beta.schedule=plateau", "beta.beta0=0.1",
-                  "beta.patience=10"]  # fmt: skip
-"""DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs)."""
+PAPER_SETTINGS = ["lr=6e-4", "lr_schedule=constant", "demo_advantage=return_minus_value", "beta.schedule=plateau",
+                  "beta.beta0=0.1", "beta.patience=10", "beta.gate=none", "share_params=false", "c_e=0.01"]  # fmt: skip
+"""DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs): its
+learning rate, eq. (4) as written, the plateau rule with patience 10 judged on the learner's own
+curve, one learner per attacker; the paper gives no entropy cost (0.01, the common choice)."""
 
 
 def methods(exp: str) -> dict[str, list[str]]:
@@ -59,9 +61,10 @@ def methods(exp: str) -> dict[str, list[str]]:
         "beta0.1": fixed(0.1),
         "beta0.2": fixed(0.2),
         "beta0.5": fixed(0.5),
-        "plateau": ["beta.schedule=plateau", "beta.beta0=0.1"],
+        "dcdac": [],  # the defaults: the adaptive rule (plateau judged against the demonstrator)
+        "plateau": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none"],
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
-        "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "demo_mode=sample"],
+        "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
     }
 
 

@@ -129,3 +129,15 @@ def test_apply_overrides():
             apply_overrides(TrainConfig(), [bad])
     with pytest.raises(ValueError, match=r"TrainConfig\.env_overrides: unknown EnvParams field\(s\) \['bogus'\]"):
         apply_overrides(TrainConfig(), ["env_overrides.bogus=1"]).validate()
+
+
+def test_lr_schedule_scales_the_learning_rate_linearly_to_zero():
+    import jax.numpy as jnp
+
+    cfg = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16)  # 10 updates
+    assert cfg.num_updates == 10 and cfg.lr_scale(jnp.int32(7)) == 1.0
+    lin = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16, lr_schedule="linear")
+    got = [float(lin.lr_scale(jnp.int32(u))) for u in (0, 1, 5, 9, 10, 12)]
+    assert got == pytest.approx([1.0, 0.9, 0.5, 0.1, 0.0, 0.0])
+    with pytest.raises(ValueError, match="TrainConfig.lr_schedule: unknown schedule 'cosine'"):
+        TrainConfig(lr_schedule="cosine").validate()

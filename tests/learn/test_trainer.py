@@ -281,3 +281,24 @@ def test_dcdac_learns_1v0():
     demo = scripted_demo_buffer(cfg1v0, steps=400, lanes=8)
     rates, _ = _learn_1v0("dcdac", 80, demo)
     assert np.nanmean(rates[-5:]) > 0.5, rates
+
+
+def test_beta_gate_reads_the_demonstrators_rate_from_the_buffer(demo_buf):
+    # min_delta 1: no window after the first improves, so every later window is stalled; with
+    # patience 1 the plateau rule fires at once unless the gate holds it back
+    cfg = tiny(algo="dcdac", beta=BetaConfig(patience=1, min_delta=1.0, gate="demonstrator"))
+    run = Run(cfg, demo_buf)
+    assert demo_buf.goal_rate is not None and 0.0 <= float(demo_buf.goal_rate) <= 1.0
+
+    def chunks(rate):
+        inputs = run.learner.inputs.replace(demo=run.learner.inputs.demo.replace(goal_rate=jnp.float32(rate)))
+        state, out = run.init(jax.random.key(0)), []
+        for _ in range(4):
+            state, m = run.step(state, inputs)
+            out.append((float(m["beta"]), float(m["goal_rate"])))
+        return out
+
+    below, above = chunks(-1.0), chunks(2.0)  # a demonstrator every learner beats / none can
+    assert sum(np.isfinite(g) for _, g in below) >= 2  # episodes ended: the controller saw windows
+    assert below[-1][0] == 0.0
+    assert [b for b, _ in above] == pytest.approx([0.1] * 4)

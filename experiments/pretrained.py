@@ -1,0 +1,81 @@
+"""Export the default runs' final policies as the committed pretrained teams.
+
+    python experiments/pretrained.py              # after paper.py fig5 / fig7 / fig6 (their dcdac seed 0)
+    python experiments/pretrained.py --only 2v2
+
+For each scenario the seed-0 run of the default DCDAC configuration (``runs/dcdac-s0`` of the
+figure's sweep: 2v2 Fig. 5, 2v5 Fig. 7, 4v5 Fig. 6) is exported with ``Policy.export`` to
+``dcdac_jax/pretrained/<scenario>.npz``, then the exported file (not the run) is evaluated over
+2,000 fresh episodes beside the scripted demonstrator, and ``dcdac_jax/pretrained/index.json``
+records how it was made and what it scored. ``tests/test_pretrained.py`` re-evaluates each file
+with the recorded key and episode count and checks that it lands inside the recorded 95% interval.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import jax
+
+from dcdac_jax.evaluate import evaluate, scripted_policy
+from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
+from dcdac_jax.run_dir import read_run
+
+SOURCES = {  # scenario -> (figure, its sweep directory)
+    "2v2": ("fig5", Path("experiments/results/fig5")),
+    "2v5": ("fig7", Path("experiments/results/fig7")),
+    "4v5": ("fig6", Path("experiments/results/fig6")),
+}
+EVAL_EPISODES = 2000
+EVAL_SEED = 7
+"""``jax.random.key(EVAL_SEED)``: the evaluation key of every pretrained team (and its test)."""
+
+
+def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
+    """Export ``scenario``'s default seed-0 run and evaluate the file -> its ``index.json`` entry."""
+    fig, sweep_dir = SOURCES[scenario]
+    run = sweep_dir / "runs" / "dcdac-s0"
+    config, _ = read_run(run)
+    with (run / "metrics.csv").open() as f:
+        last = list(csv.DictReader(f))[-1]
+    path = load_policy(run).export(PRETRAINED_DIR / f"{scenario}.npz")
+    policy = load_policy(f"{PRETRAINED_PREFIX}{scenario}")
+    env = config.make_env()
+    key = jax.random.key(EVAL_SEED)
+    team = evaluate(env, policy.lane_policy(), episodes, key, name=f"{PRETRAINED_PREFIX}{scenario}").as_row()
+    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, key, name="scripted").as_row()
+    return dict(
+        file=path.name,
+        source=str(run),
+        made_by=f"python experiments/paper.py {fig} (its dcdac seed 0), then python experiments/pretrained.py",
+        env_steps=int(float(last["env_steps"])),
+        share_params=config.share_params,
+        hidden=list(config.hidden),
+        eval_seed=EVAL_SEED,
+        eval=team,
+        demonstrator=demo,
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="+", choices=sorted(SOURCES), default=sorted(SOURCES))
+    ap.add_argument("--episodes", type=int, default=EVAL_EPISODES)
+    args = ap.parse_args(argv)
+    index_path = PRETRAINED_DIR / "index.json"
+    index = json.loads(index_path.read_text()) if index_path.exists() else {}
+    for scenario in args.only:
+        entry = export_one(scenario, args.episodes)
+        index[scenario] = entry
+        e, d = entry["eval"], entry["demonstrator"]
+        print(f"{scenario}: {entry['file']} from {entry['source']}: goal rate {e['goal_rate']:.3f} "
+              f"({e['ci95_low']:.3f}-{e['ci95_high']:.3f}), demonstrator {d['goal_rate']:.3f} "
+              f"({d['ci95_low']:.3f}-{d['ci95_high']:.3f}), {e['episodes']} episodes each")  # fmt: skip
+    index_path.write_text(json.dumps(dict(sorted(index.items())), indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
