@@ -107,6 +107,20 @@ def config_from_args(args):
     return config, out, False
 
 
+def check_dataset_reward(path, meta, env) -> None:
+    """``ValueError`` unless the dataset's rewards are the run's (goal-only or HFO's shaped: the
+    demonstration returns of eq. 4 are sums of them)."""
+    recorded = meta.get("env_params", {}).get("sparse_reward")
+    wanted = bool(env.default_params.sparse_reward)
+    name = {True: "the goal-only reward (sparse_reward=true)", False: "HFO's shaped reward (sparse_reward=false)"}
+    if recorded is not None and bool(recorded) != wanted:
+        raise ValueError(
+            f"demonstration dataset {path}: collected with {name[bool(recorded)]}, but this run trains on "
+            f"{name[wanted]}; collect one with the run's reward (leave --demos out) or set "
+            f"env_overrides.sparse_reward={str(bool(recorded)).lower()}"
+        )
+
+
 def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print, resume: bool = False):
     """The demonstration buffer and its record ``{"path", "sha256"}`` for ``config.json``.
 
@@ -140,6 +154,7 @@ def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print,
             f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
         )
     ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
+    check_dataset_reward(demo_path, ds.meta, env)
     digest = content_hash(ds.transitions)
     if record is not None and digest != record["sha256"]:
         raise ValueError(

@@ -26,14 +26,16 @@ def test_every_figure_is_a_valid_seed_major_sweep(exp, tmp_path):
 
 def test_methods_carry_their_settings(tmp_path):
     cfgs = {n: c for n, s, _, c in paper.paper_sweep("fig5", tmp_path, 1, 10).runs()}
-    assert cfgs["dcdac"].algo == "dcdac" and cfgs["dcdac"].lr == 2e-3  # the defaults
+    assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], [], 1).base  # the defaults
     assert [cfgs[m].algo for m in ("impala", "bc", "ippo")] == ["impala", "bc", "ippo"]
     p = cfgs["dcdac-paper"]
     assert (p.lr, p.demo_advantage, p.beta.schedule, p.beta.patience) == (6e-4, "return_minus_value", "plateau", 10)
+    assert (p.beta.gate, p.share_params, p.c_e, p.lr_schedule) == ("none", False, 0.01, "constant")
     assert cfgs["dcdac-fixed"].beta.schedule == "fixed" and cfgs["dcdac-fixed"].beta.beta0 == 0.1
     f7 = {n: c for n, s, _, c in paper.paper_sweep("fig7", tmp_path, 1, 10).runs()}
     assert f7["beta0"].algo == "impala" and [f7[f"beta0.{b}"].beta.beta0 for b in (1, 2, 5)] == [0.1, 0.2, 0.5]
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
+    assert f7["plateau"].beta.gate == "none" and f7["dcdac"].beta.gate == "demonstrator"  # the paper's rule, ours
 
 
 def test_table2_reads_the_sweeps_results(tmp_path):

@@ -92,3 +92,16 @@ def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
     p, d = res, res["demonstrator"]
     expect = "above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"] else "level"
     assert expect in line
+
+
+def test_a_dataset_with_another_reward_is_refused():
+    from dcdac_jax.soccer import make_env
+    from dcdac_jax.train import check_dataset_reward
+
+    goal, shaped = make_env("2v2", sparse_reward=True), make_env("2v2")
+    check_dataset_reward("d.npz", {"env_params": {"sparse_reward": True}}, goal)
+    check_dataset_reward("d.npz", {"env_params": {}}, goal)  # a dataset that does not say: not refused
+    with pytest.raises(ValueError, match="collected with HFO's shaped reward .* trains on the goal-only reward"):
+        check_dataset_reward("d.npz", {"env_params": {"sparse_reward": False}}, goal)
+    with pytest.raises(ValueError, match="collected with the goal-only reward .* set env_overrides.sparse_reward=true"):
+        check_dataset_reward("d.npz", {"env_params": {"sparse_reward": True}}, shaped)

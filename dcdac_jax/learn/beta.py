@@ -68,7 +68,7 @@ class BetaConfig:
         decay_rate: ``"smooth"``: factor per non-improving update, in (0, 1].
         floor: ``"smooth"``: beta below this becomes 0 for good (>= 0).
         horizon: ``"linear"``: number of updates to reach 0 (>= 1).
-        gate: ``"none"`` (paper) or ``"demonstrator"``: stalled windows count towards
+        gate: ``"demonstrator"`` (default) or ``"none"`` (paper): stalled windows count towards
             ``patience`` only once the best goal rate exceeds the demonstrator's.
     """
 
@@ -79,7 +79,7 @@ class BetaConfig:
     decay_rate: float = 0.5
     floor: float = 1e-3
     horizon: int = 1000
-    gate: str = "none"
+    gate: str = "demonstrator"
 
     def __post_init__(self):
         def is_int(x):

@@ -29,6 +29,9 @@ DEMO_ALGOS = ("dcdac", "bc")
 """The algorithms that train on a demonstration buffer."""
 DEMO_MODES = ("weight", "sample")
 LR_SCHEDULES = ("constant", "linear")
+SINCE_V1 = {"beta.gate": "none"}
+"""Fields added after the first run directories were written, with the value those runs had:
+:meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
 MAX_ENV_STEPS = 2**31
 """The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
 
@@ -55,18 +58,21 @@ class TrainConfig:
         num_workers: ``W``; lanes are split into ``W`` contiguous blocks of ``L / W``.
         policy_lag: ``K`` snapshots; worker ``w`` acts with the snapshot ``w % K`` updates old.
         hidden: torso widths.
-        lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
+        lr, max_grad_norm: Adam learning rate (default 4e-3; the paper's 6e-4 is ``lr=6e-4``),
             global-norm gradient clipping.
         lr_schedule: ``"constant"`` (paper) or ``"linear"``: ``lr`` decays linearly to 0 over the
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
-        gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs, V-trace truncations.
+        gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
+            V-trace truncations.
         beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1,
-            patience 30 chunks = 1.2M env steps).
+            patience 30 chunks = 1.2M env steps, judged once the learner is above the
+            demonstrator: ``gate="demonstrator"``).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
         demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``) or
             ``"return_minus_value"`` (paper, eq. 4 as written).
-        share_params: one network shared by all attackers instead of independent learners.
+        share_params: one network shared by all attackers (default) instead of one learner per
+            attacker (the paper's, ``share_params=false``).
         updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
         ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO only (minibatches split lanes).
         env_overrides: ``EnvParams`` field overrides passed to ``make_env``.
@@ -81,19 +87,19 @@ class TrainConfig:
     num_workers: int = 4
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
-    lr: float = 2e-3
+    lr: float = 4e-3
     lr_schedule: str = "constant"
     max_grad_norm: float = 40.0
     gamma: float = 0.99
     c_v: float = 0.5
-    c_e: float = 0.01
+    c_e: float = 0.003
     rho_bar: float = 1.0
     c_bar: float = 1.0
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
     demo_mode: str = "weight"
     demo_batch: int = 256
     demo_advantage: str = "clipped_positive"
-    share_params: bool = False
+    share_params: bool = True
     updates_per_chunk: int = 10
     ppo_epochs: int = 4
     ppo_minibatches: int = 4
@@ -261,7 +267,8 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_dict` (missing keys take defaults; unknown keys are an error)."""
+        """Inverse of :meth:`to_dict` (missing keys take defaults, but those of :data:`SINCE_V1`
+        the value of the runs written before them; unknown keys are an error)."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -277,6 +284,7 @@ class TrainConfig:
                     "TrainConfig.from_dict: beta.per_worker is no longer supported (one beta controller per run)"
                 )
             beta.pop("per_worker", None)
+            beta.setdefault("gate", SINCE_V1["beta.gate"])
             bnames = {f.name for f in dataclasses.fields(BetaConfig)}
             bunknown = sorted(set(beta) - bnames)
             if bunknown:
