@@ -162,7 +162,7 @@ def beta_update(
     valid = jnp.isfinite(g)
     improved = valid & (g > state.best + cfg.min_delta)
     best = jnp.where(improved, g, state.best)
-    if cfg.gate == "demonstrator":
+    if cfg.gate == "demonstrator" and cfg.schedule in ("plateau", "smooth"):
         if demo_rate is None:
             raise ValueError("beta_update: gate='demonstrator' needs the demonstrator's goal rate (demo_rate)")
         stalled = valid & ~improved & (best > jnp.asarray(demo_rate, jnp.float32))

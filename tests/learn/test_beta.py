@@ -66,7 +66,7 @@ PLATEAU_BETA = [0.1] * 9 + [0.0] * 3
 
 @pytest.mark.parametrize("jit", [False, True])
 def test_plateau_hand_sequence(jit):
-    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=3, min_delta=0.01)
+    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=3, min_delta=0.01, gate="none")
     states = run(cfg, PLATEAU_RATES, jit=jit)
     np.testing.assert_array_equal(col(states, "since_best"), PLATEAU_SINCE)
     np.testing.assert_allclose(col(states, "best"), PLATEAU_BEST, rtol=1e-6)
@@ -76,7 +76,7 @@ def test_plateau_hand_sequence(jit):
 
 def test_plateau_exactly_after_patience_and_absorbing():
     patience = 4
-    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=patience)
+    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=patience, gate="none")
     # first window sets best; then `patience` non-improving windows switch beta off
     states = run(cfg, [0.5] * (patience + 1) + [0.9, 1.0, NAN, 0.2])
     betas = col(states, "beta")
@@ -85,7 +85,7 @@ def test_plateau_exactly_after_patience_and_absorbing():
 
 
 def test_nan_windows_change_nothing():
-    cfg = BetaConfig(schedule="plateau", patience=2)
+    cfg = BetaConfig(schedule="plateau", patience=2, gate="none")
     st = beta_update(cfg, beta_init(cfg), 0.4)
     st = beta_update(cfg, st, 0.4)
     for _ in range(5):
@@ -107,7 +107,7 @@ def test_fixed():
 @pytest.mark.parametrize("jit", [False, True])
 def test_smooth_hand_sequence(jit):
     # patience 4 -> decay starts at since_best >= 2; halve each time; < 0.02 -> 0 for good
-    cfg = BetaConfig(schedule="smooth", beta0=0.1, patience=4, decay_rate=0.5, floor=0.02)
+    cfg = BetaConfig(schedule="smooth", beta0=0.1, patience=4, decay_rate=0.5, floor=0.02, gate="none")
     rates = [0.5, 0.5, 0.5, 0.8, 0.8, NAN, 0.8, 0.8, 0.9, 0.9]
     since = [0, 1, 2, 0, 1, 1, 2, 3, 0, 1]
     betas = [0.1, 0.1, 0.05, 0.05, 0.05, 0.05, 0.025, 0.0, 0.0, 0.0]
@@ -135,7 +135,7 @@ def test_goal_rate_from_counts():
 
 
 def test_scan_under_jit():
-    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=3, min_delta=0.01)
+    cfg = BetaConfig(schedule="plateau", beta0=0.1, patience=3, min_delta=0.01, gate="none")
 
     @jax.jit
     def go(rates):
@@ -170,7 +170,7 @@ def test_gate_counts_the_plateau_only_above_the_demonstrator(schedule):
     else:  # smooth decays from since_best >= 1: 0.1 -> 0.05 < floor -> 0
         np.testing.assert_allclose(betas, [0.1] * 7 + [0.0] * 4, rtol=1e-6)
     # ungated, the same rates switch beta off after the first two stalled windows
-    ungated = run(BetaConfig(schedule="plateau", beta0=0.1, patience=2, min_delta=0.01), GATE_RATES)
+    ungated = run(BetaConfig(schedule="plateau", beta0=0.1, patience=2, min_delta=0.01, gate="none"), GATE_RATES)
     assert float(ungated[2].beta) == 0.0
 
 
