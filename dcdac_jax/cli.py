@@ -74,7 +74,7 @@ def _policy_scenario(spec: str) -> str | None:
     try:
         return load_policy(spec).scenario
     except (FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"--policy {spec}: {e}") from None
+        raise type(e)(f"--policy {spec}: {e}") from None
 
 
 def _policy(env, spec: str, greedy: bool = False):
@@ -91,9 +91,9 @@ def _policy(env, spec: str, greedy: bool = False):
     try:
         policy = load_policy(spec)
     except (FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"--policy {spec}: {e}") from None
+        raise type(e)(f"--policy {spec}: {e}") from None
     if policy.scenario != env.name:
-        raise SystemExit(f"--policy {spec}: trained on {policy.scenario}, not {env.name}")
+        raise ValueError(f"--policy {spec}: trained on {policy.scenario}, not {env.name}")
     label = spec if spec.startswith("pretrained:") else f"trained:{spec}"
     return policy.lane_policy(greedy), label + (" (greedy)" if greedy else "")
 
@@ -113,7 +113,7 @@ def cmd_eval(args):
         positive("--rcg-episodes", args.rcg_episodes)
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
     if args.greedy and not _is_trained(args.policy):
-        raise SystemExit(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
+        raise ValueError(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
     scenario = args.scenario or _policy_scenario(args.policy)
     env = make_env(scenario or "2v2")
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")

@@ -17,7 +17,8 @@ runs go seed-major, so a partial sweep already compares every method.
 
 Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo``, plus two DCDAC
 variants that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V,
-plateau patience 10) and ``dcdac-fixed`` (beta = 0.1 for good).
+plateau patience 10) and ``dcdac-adaptive`` (the plateau rule judged above the demonstrator;
+the defaults keep beta at 0.1).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def methods(exp: str) -> dict[str, list[str]]:
             "bc": ["algo=bc"],
             "ippo": ["algo=ippo"],
             "dcdac-paper": PAPER_SETTINGS,
-            "dcdac-fixed": ["beta.schedule=fixed", "beta.beta0=0.1"],
+            "dcdac-adaptive": ["beta.schedule=plateau"],  # the plateau rule, judged above the demonstrator
         }
     fixed = lambda b: ["beta.schedule=fixed", f"beta.beta0={b}"]  # noqa: E731
     return {
@@ -61,7 +62,7 @@ def methods(exp: str) -> dict[str, list[str]]:
         "beta0.1": fixed(0.1),
         "beta0.2": fixed(0.2),
         "beta0.5": fixed(0.5),
-        "dcdac": [],  # the defaults: the adaptive rule (plateau judged against the demonstrator)
+        "adaptive": ["beta.schedule=plateau", "beta.beta0=0.1"],  # ours: plateau judged above the demonstrator
         "plateau": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none"],
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],

@@ -3,8 +3,8 @@
     python experiments/pretrained.py              # after paper.py fig5 / fig7 / fig6 (their dcdac seed 0)
     python experiments/pretrained.py --only 2v2
 
-For each scenario the seed-0 run of the default DCDAC configuration (``runs/dcdac-s0`` of the
-figure's sweep: 2v2 Fig. 5, 2v5 Fig. 7, 4v5 Fig. 6) is exported with ``Policy.export`` to
+For each scenario the seed-0 run of the default DCDAC configuration (``runs/dcdac-s0`` of Fig. 5
+(2v2) and Fig. 6 (4v5), ``runs/beta0.1-s0`` of Fig. 7 (2v5): the defaults keep beta at 0.1) is exported with ``Policy.export`` to
 ``dcdac_jax/pretrained/<scenario>.npz``, then the exported file (not the run) is evaluated over
 2,000 fresh episodes beside the scripted demonstrator, and ``dcdac_jax/pretrained/index.json``
 records how it was made and what it scored. ``tests/test_pretrained.py`` re-evaluates each file
@@ -24,10 +24,10 @@ from dcdac_jax.evaluate import evaluate, scripted_policy
 from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
 from dcdac_jax.run_dir import read_run
 
-SOURCES = {  # scenario -> (figure, its sweep directory)
-    "2v2": ("fig5", Path("experiments/results/fig5")),
-    "2v5": ("fig7", Path("experiments/results/fig7")),
-    "4v5": ("fig6", Path("experiments/results/fig6")),
+SOURCES = {  # scenario -> (figure, its sweep directory, the run of the defaults' seed 0)
+    "2v2": ("fig5", Path("experiments/results/fig5"), "dcdac-s0"),
+    "2v5": ("fig7", Path("experiments/results/fig7"), "beta0.1-s0"),
+    "4v5": ("fig6", Path("experiments/results/fig6"), "dcdac-s0"),
 }
 EVAL_EPISODES = 2000
 EVAL_SEED = 7
@@ -36,8 +36,8 @@ EVAL_SEED = 7
 
 def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     """Export ``scenario``'s default seed-0 run and evaluate the file -> its ``index.json`` entry."""
-    fig, sweep_dir = SOURCES[scenario]
-    run = sweep_dir / "runs" / "dcdac-s0"
+    fig, sweep_dir, name = SOURCES[scenario]
+    run = sweep_dir / "runs" / name
     config, _ = read_run(run)
     with (run / "metrics.csv").open() as f:
         last = list(csv.DictReader(f))[-1]
@@ -50,7 +50,7 @@ def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     return dict(
         file=path.name,
         source=str(run),
-        made_by=f"python experiments/paper.py {fig} (its dcdac seed 0), then python experiments/pretrained.py",
+        made_by=f"python experiments/paper.py {fig} (its {name}), then python experiments/pretrained.py",
         env_steps=int(float(last["env_steps"])),
         share_params=config.share_params,
         hidden=list(config.hidden),

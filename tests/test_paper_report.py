@@ -31,11 +31,13 @@ def test_methods_carry_their_settings(tmp_path):
     p = cfgs["dcdac-paper"]
     assert (p.lr, p.demo_advantage, p.beta.schedule, p.beta.patience) == (6e-4, "return_minus_value", "plateau", 10)
     assert (p.beta.gate, p.share_params, p.c_e, p.lr_schedule) == ("none", False, 0.01, "constant")
-    assert cfgs["dcdac-fixed"].beta.schedule == "fixed" and cfgs["dcdac-fixed"].beta.beta0 == 0.1
+    assert cfgs["dcdac"].beta.schedule == "fixed" and cfgs["dcdac"].beta.beta0 == 0.1
+    assert cfgs["dcdac-adaptive"].beta.schedule == "plateau" and cfgs["dcdac-adaptive"].beta.gate == "demonstrator"
     f7 = {n: c for n, s, _, c in paper.paper_sweep("fig7", tmp_path, 1, 10).runs()}
     assert f7["beta0"].algo == "impala" and [f7[f"beta0.{b}"].beta.beta0 for b in (1, 2, 5)] == [0.1, 0.2, 0.5]
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
-    assert f7["plateau"].beta.gate == "none" and f7["dcdac"].beta.gate == "demonstrator"  # the paper's rule, ours
+    assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
+    assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], [], 1).base  # the defaults
 
 
 def test_table2_reads_the_sweeps_results(tmp_path):

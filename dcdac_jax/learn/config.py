@@ -58,15 +58,16 @@ class TrainConfig:
         num_workers: ``W``; lanes are split into ``W`` contiguous blocks of ``L / W``.
         policy_lag: ``K`` snapshots; worker ``w`` acts with the snapshot ``w % K`` updates old.
         hidden: torso widths.
-        lr, max_grad_norm: Adam learning rate (default 4e-3; the paper's 6e-4 is ``lr=6e-4``),
+        lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
             global-norm gradient clipping.
         lr_schedule: ``"constant"`` (paper) or ``"linear"``: ``lr`` decays linearly to 0 over the
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
-        beta: the beta controller's :class:`BetaConfig` (default: plateau, beta0 = 0.1,
-            patience 30 chunks = 1.2M env steps, judged once the learner is above the
-            demonstrator: ``gate="demonstrator"``).
+        beta: the beta controller's :class:`BetaConfig` (default: fixed at beta0 = 0.1; the
+            adaptive rule is ``beta.schedule=plateau``: patience 30 chunks = 1.2M env steps,
+            judged once the learner is above the demonstrator, ``gate="demonstrator"``; in
+            4v5 every adaptive variant measured ends lower, docs/training.md).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
         demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``) or
@@ -87,7 +88,7 @@ class TrainConfig:
     num_workers: int = 4
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
-    lr: float = 4e-3
+    lr: float = 2e-3
     lr_schedule: str = "constant"
     max_grad_norm: float = 40.0
     gamma: float = 0.99
@@ -95,7 +96,7 @@ class TrainConfig:
     c_e: float = 0.003
     rho_bar: float = 1.0
     c_bar: float = 1.0
-    beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
+    beta: BetaConfig = dataclasses.field(default_factory=lambda: BetaConfig(schedule="fixed"))
     demo_mode: str = "weight"
     demo_batch: int = 256
     demo_advantage: str = "clipped_positive"

@@ -26,6 +26,7 @@ def tiny(**kw) -> TrainConfig:
         ppo_epochs=2,
         ppo_minibatches=2,
         env_overrides=dict(ENV_OVR),
+        share_params=False,  # one network per attacker: the layout these tests check ([A, ...] leaves)
     )
     base.update(kw)
     return TrainConfig(**base)
