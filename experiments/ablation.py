@@ -67,7 +67,9 @@ def table(runs: list[dict]) -> list[str]:
     ]
     for r in runs:
         e = r["eval"]
-        ev = f"{e['goal_rate']:.3f} ({e['ci95_low']:.3f}-{e['ci95_high']:.3f})" if e else "no evaluation (stopped by hand)"
+        ev = "no evaluation (stopped by hand)"
+        if e:
+            ev = f"{e['goal_rate']:.3f} ({e['ci95_low']:.3f}-{e['ci95_high']:.3f})"
         if r["off"] is None:
             sw = "- | - | -"
         else:

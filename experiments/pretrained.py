@@ -4,11 +4,12 @@
     python experiments/pretrained.py --only 2v2
 
 For each scenario the seed-0 run of the default DCDAC configuration (``runs/dcdac-s0`` of Fig. 5
-(2v2) and Fig. 6 (4v5), ``runs/beta0.1-s0`` of Fig. 7 (2v5): the defaults keep beta at 0.1) is exported with ``Policy.export`` to
-``dcdac_jax/pretrained/<scenario>.npz``, then the exported file (not the run) is evaluated over
-2,000 fresh episodes beside the scripted demonstrator, and ``dcdac_jax/pretrained/index.json``
-records how it was made and what it scored. ``tests/test_pretrained.py`` re-evaluates each file
-with the recorded key and episode count and checks that it lands inside the recorded 95% interval.
+(2v2) and Fig. 6 (4v5), ``runs/beta0.1-s0`` of Fig. 7 (2v5): the defaults keep beta at 0.1) is
+exported with ``Policy.export`` to ``dcdac_jax/pretrained/<scenario>.npz``; the exported file
+(not the run) is evaluated over 2,000 fresh episodes beside the scripted demonstrator, and
+``dcdac_jax/pretrained/index.json`` records how it was made and what it scored.
+``tests/test_pretrained.py`` re-evaluates each file with the recorded key and episode count and
+checks that it lands inside the recorded 95% interval.
 """
 
 from __future__ import annotations
