@@ -91,21 +91,24 @@ def paper_line(exp: str) -> str:
 
 
 def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
-    """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``."""
+    """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
+    2v5 (not in the paper's table) from Fig. 7's default variant."""
     lines = [
         "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
-    for exp in ("fig5", "fig6"):
+    for exp, default in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's defaults
         for suffix in ("", "-quick"):
             path = results_dir / f"{exp}{suffix}" / "results.json"
             if not path.exists():
                 continue
             r = json.loads(path.read_text())
-            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac"]
+            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == default]
+            p = PAPER[exp]
+            paper_demo, paper_dcdac = (f"{p[k]:.3f}" if k in p else "-" for k in ("demonstrator", "dcdac"))
             lines.append(
-                f"| {PAPER[exp]['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
-                f"| {mean_std(d)} | {len(d)} | {PAPER[exp]['demonstrator']:.3f} | {PAPER[exp]['dcdac']:.3f} |"
+                f"| {p['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
+                f"| {mean_std(d)} | {len(d)} | {paper_demo} | {paper_dcdac} |"
             )
     return lines
 
