@@ -101,7 +101,8 @@ def plot(root: Path, names: list[str], png: Path) -> None:
         if (beta <= 0).any():
             for ax in axes:
                 ax.axvline(steps[np.flatnonzero(beta <= 0)[0]], ls=":", lw=0.8, color=axes[0].lines[-1].get_color())
-    for ax, title in zip(axes, ("training goal rate", "return per attacker (goal-only runs: goals)", "policy entropy (nats)")):
+    titles = ("training goal rate", "return per attacker (goal-only runs: goals)", "policy entropy (nats)")
+    for ax, title in zip(axes, titles):
         ax.set_title(title)
         ax.set_xlabel("env steps (M); dotted: beta -> 0")
         ax.grid(alpha=0.3)
