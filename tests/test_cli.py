@@ -59,6 +59,7 @@ def test_step_keeps_state_types(name):
 
 def test_train_set_overrides_reach_the_config():
     from dcdac_jax.cli import build_parser
+    from dcdac_jax.learn.config import TrainConfig
     from dcdac_jax.train import config_from_args
 
     args = build_parser().parse_args(
@@ -81,7 +82,7 @@ def test_train_set_overrides_reach_the_config():
     config, _, resume = config_from_args(args)
     assert not resume
     assert config.c_e == 0.03 and config.hidden == (64, 32) and config.beta.patience == 7
-    assert config.beta.schedule == "plateau"  # the other beta fields are kept
+    assert config.beta.schedule == TrainConfig().beta.schedule  # the other beta fields are kept
     assert config.demo_advantage == "return_minus_value" and config.env_overrides == {"ball_decay": 0.9}
 
 

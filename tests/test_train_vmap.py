@@ -138,11 +138,13 @@ def test_bad_vmap_grids_stop_before_anything_compiles(grid, match, tmp_path):
 
 def test_check_vmappable_names_the_static_field():
     a = TrainConfig(scenario="1v1", num_lanes=8, num_workers=2)
-    check_vmappable([a, dataclasses.replace(a, seed=3, lr=1e-4, c_e=0.2, beta=BetaConfig(beta0=0.5, patience=4))])
+    check_vmappable(
+        [a, dataclasses.replace(a, seed=3, lr=1e-4, c_e=0.2, beta=dataclasses.replace(a.beta, beta0=0.5, patience=4))]
+    )
     with pytest.raises(ValueError, match="num_lanes differs"):
         check_vmappable([a, dataclasses.replace(a, num_lanes=16)])
     with pytest.raises(ValueError, match=r"beta.schedule differs"):
-        check_vmappable([a, dataclasses.replace(a, beta=BetaConfig(schedule="fixed"))])
+        check_vmappable([a, dataclasses.replace(a, beta=BetaConfig(schedule="smooth"))])
     with pytest.raises(ValueError, match="one env_steps"):
         check_vmappable([a, dataclasses.replace(a, env_steps=10)])
 
