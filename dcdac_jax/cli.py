@@ -62,23 +62,28 @@ POLICY_HELP = "scripted, random, pretrained:<scenario> (a committed team), a tra
 
 
 def _is_trained(spec: str) -> bool:
-    return spec.startswith("pretrained:") or Path(spec).is_dir() or spec.endswith(".npz")
+    from dcdac_jax.policies import PRETRAINED_PREFIX
+
+    return spec.startswith(PRETRAINED_PREFIX) or Path(spec).is_dir() or spec.endswith(".npz")
 
 
 def _policy_scenario(spec: str) -> str | None:
-    """The scenario a trained ``--policy`` was trained on (None for scripted / random)."""
+    """The scenario a trained ``--policy`` was trained on (None for scripted / random): a run's
+    ``config.json``, or the exported file's meta (small)."""
     if not _is_trained(spec):
         return None
+    if Path(spec).is_dir():
+        from dcdac_jax.run_dir import read_run
+
+        return read_run(spec)[0].scenario
     from dcdac_jax.policies import load_policy
 
-    try:
-        return load_policy(spec).scenario
-    except (FileNotFoundError, ValueError) as e:
-        raise type(e)(f"--policy {spec}: {e}") from None
+    return load_policy(spec).scenario
 
 
 def _policy(env, spec: str, greedy: bool = False):
     from dcdac_jax import evaluate as ev
+    from dcdac_jax.policies import PRETRAINED_PREFIX
 
     if spec == "scripted":
         return ev.scripted_policy(env, env.default_params), "scripted"
@@ -86,16 +91,10 @@ def _policy(env, spec: str, greedy: bool = False):
         return ev.random_policy(env), "random"
     if not _is_trained(spec):
         raise SystemExit(f"--policy must be one of: {POLICY_HELP}; {spec!r} is none")
-    from dcdac_jax.policies import load_policy
+    from dcdac_jax.train import load_policy
 
-    try:
-        policy = load_policy(spec)
-    except (FileNotFoundError, ValueError) as e:
-        raise type(e)(f"--policy {spec}: {e}") from None
-    if policy.scenario != env.name:
-        raise ValueError(f"--policy {spec}: trained on {policy.scenario}, not {env.name}")
-    label = spec if spec.startswith("pretrained:") else f"trained:{spec}"
-    return policy.lane_policy(greedy), label + (" (greedy)" if greedy else "")
+    label = spec if spec.startswith(PRETRAINED_PREFIX) else f"trained:{spec}"
+    return load_policy(spec, env, greedy), label + (" (greedy)" if greedy else "")
 
 
 def cmd_eval(args):

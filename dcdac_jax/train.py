@@ -442,10 +442,10 @@ def run_training(
     return state, rows
 
 
-def load_policy(run_dir: Path, env, greedy: bool = False):
+def load_policy(run_dir, env, greedy: bool = False):
     """One-lane policy ``(key, state, obs) -> actions`` of a run's newest good checkpoint (or an
-    exported policy file) for ``env``; ``ValueError`` when its parameters are not finite or it
-    was trained on another scenario."""
+    exported policy file, or ``"pretrained:<scenario>"``) for ``env``; ``ValueError`` when its
+    parameters are not finite or it was trained on another scenario."""
     from dcdac_jax.policies import load_policy as load
 
     policy = load(run_dir)

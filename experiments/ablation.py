@@ -21,6 +21,7 @@ import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.run_dir import read_run
+from dcdac_jax.train import final_goal_rate
 
 SHOWN = ("scenario", "env_steps", "share_params", "lr", "lr_schedule", "c_e", "beta", "env_overrides")
 
@@ -47,7 +48,7 @@ def summarise(run: Path) -> dict:
     steps, goal, beta, ent = (_column(rows, k) for k in ("env_steps", "goal_rate", "beta", "entropy"))
     off = np.flatnonzero(beta <= 0.0)
     out = dict(name=run.name, scenario=cfg.scenario, settings=_settings(cfg), steps=steps[-1], off=None,
-               last=np.nanmean(goal[-max(1, len(goal) // 10):]))  # fmt: skip
+               last=final_goal_rate(rows))  # fmt: skip
     if off.size:
         i = off[0]
         before = (steps > steps[i] - 1.5e6) & (steps <= steps[i])
