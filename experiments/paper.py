@@ -78,9 +78,8 @@ def check_only(exp: str, only) -> None:
 
 def paper_sweep(exp: str, out, seeds: int, iterations: int) -> Sweep:
     """The figure's sweep: its methods x ``seeds`` on its scenario, ``iterations`` x 3,000 env steps."""
-    named = methods(exp)
     return plan(out, PAPER[exp]["scenario"], "dcdac", iterations * STEPS_PER_ITERATION, [], [], seeds,
-                named=named, seed_major=True)  # fmt: skip
+                named=methods(exp), seed_major=True)  # fmt: skip
 
 
 def paper_line(exp: str) -> str:
