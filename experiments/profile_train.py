@@ -1,0 +1,159 @@
+"""Where one training update goes, and what this CPU could do at best (issue: training speed).
+
+Times, for the default DCDAC configuration of a scenario on one host device, compile apart:
+
+* ``update``: one whole ``learner.update`` (rollout + demonstration batch + learner step + lag);
+* ``rollout (acting)``: its rollout alone, the workers acting with their lag snapshots;
+* ``rollout (random)``: the same rollout with uniform random actions (the simulator alone);
+* ``learner step``: the DCDAC learner step alone on a recorded trajectory (forward, backward,
+  V-trace, optimiser) with a demonstration batch;
+
+and, as yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
+of the learner's own first-layer shape, and an elementwise kernel's throughput. From
+these it prints the bound the network alone puts on env-steps/s at the measured throughput of
+its own shapes. JSON to ``--out``.
+
+    python experiments/profile_train.py                       # 2v2 and 4v5
+    python experiments/profile_train.py --scenarios 4v5 --repeats 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from dcdac_jax.bench import with_host_devices, write_results  # noqa: E402
+
+
+def best_time(fn, *args, repeats: int) -> float:
+    """Best wall time (s) of ``repeats`` calls of a compiled ``fn`` after one warm-up call."""
+    import jax
+
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def yardsticks(rows: int, obs_dim: int, width: int, repeats: int) -> dict:
+    """GFLOP/s of a 2048^2 matmul and of a [rows, obs_dim] x [obs_dim, width] one; GB/s of a
+    fused elementwise kernel (``tanh(x) * 2 + 1``) over 16M floats, in G elements/s."""
+    import jax
+    import jax.numpy as jnp
+
+    k = jax.random.key(0)
+    big = jax.random.normal(k, (2048, 2048), jnp.float32)
+    t_big = best_time(jax.jit(lambda x: x @ x), big, repeats=repeats)
+    x = jax.random.normal(k, (rows, obs_dim), jnp.float32)
+    w = jax.random.normal(k, (obs_dim, width), jnp.float32)
+    t_layer = best_time(jax.jit(lambda a, b: jnp.maximum(a @ b, 0.0)), x, w, repeats=repeats)
+    v = jax.random.normal(k, (1 << 24,), jnp.float32)
+    t_elem = best_time(jax.jit(lambda a: jnp.tanh(a) * 2.0 + 1.0), v, repeats=repeats)
+    return dict(
+        matmul_peak_gflops=2 * 2048**3 / t_big / 1e9,
+        layer_matmul_gflops=2 * rows * obs_dim * width / t_layer / 1e9,
+        layer_shape=[rows, obs_dim, width],
+        elementwise_gelem_per_s=v.size / t_elem / 1e9,
+    )
+
+
+def profile(scenario: str, repeats: int) -> dict:
+    import jax
+    from bench_train import network_flops_per_env_step, small_demo_buffer
+
+    from dcdac_jax.bench import random_batched_policy
+    from dcdac_jax.learn import TrainConfig, make_train
+    from dcdac_jax.learn.dcdac import update as dcdac_update
+    from dcdac_jax.learn.demo_buffer import sample_demo
+    from dcdac_jax.learn.optim import make_optimizer
+    from dcdac_jax.rollout import rollout
+
+    cfg = TrainConfig(scenario=scenario, algo="dcdac")
+    env = cfg.make_env()
+    learner = make_train(cfg, small_demo_buffer(env, cfg.gamma))
+    state = learner.init(jax.random.key(0))
+    inputs, p = learner.inputs, learner.inputs.env_params
+    T = cfg.rollout_len
+
+    update = jax.jit(learner.update)
+    state, _ = update(state, inputs)  # leave the initial parameters behind
+
+    def acting(s):
+        return rollout(env, learner.behaviour_policy(s), p, s.env_state, s.obs, s.key, T)
+
+    def random(s):
+        return rollout(env, random_batched_policy(env), p, s.env_state, s.obs, s.key, T)
+
+    (_, last_obs), traj = jax.jit(acting)(state)
+    demo_key = jax.random.key(1)
+    opt = make_optimizer(cfg.lr, cfg.max_grad_norm)
+
+    def learn(s, traj, last_obs):
+        demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch)
+        return dcdac_update(cfg, learner.net, opt, s.params, s.opt_state, traj, last_obs, demo, 0.1, None)[:2]
+
+    t = dict(
+        update=best_time(update, state, inputs, repeats=repeats),
+        rollout_acting=best_time(jax.jit(acting), state, repeats=repeats),
+        rollout_random=best_time(jax.jit(random), state, repeats=repeats),
+        learner_step=best_time(jax.jit(learn), state, traj, last_obs, repeats=repeats),
+    )
+    steps = cfg.steps_per_update
+    flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
+    ys = yardsticks((T + 1) * cfg.num_lanes * env.num_agents, env.obs_dim, cfg.hidden[0], repeats)
+    return dict(
+        scenario=scenario,
+        lanes=cfg.num_lanes,
+        rollout_len=T,
+        env_steps_per_update=steps,
+        share_params=cfg.share_params,
+        hidden=list(cfg.hidden),
+        ms={k: round(1e3 * v, 3) for k, v in t.items()},
+        env_steps_per_s={k: round(steps / v) for k, v in t.items()},
+        shares_of_update={
+            "simulator": round(t["rollout_random"] / t["update"], 3),
+            "acting network": round((t["rollout_acting"] - t["rollout_random"]) / t["update"], 3),
+            "learner step": round(t["learner_step"] / t["update"], 3),
+        },
+        net_flops_per_env_step=round(flops),
+        **{k: (round(v, 1) if isinstance(v, float) else v) for k, v in ys.items()},
+        network_bound_env_steps_per_s_at_layer_matmul=round(ys["layer_matmul_gflops"] * 1e9 / flops),
+        network_bound_env_steps_per_s_at_peak=round(ys["matmul_peak_gflops"] * 1e9 / flops),
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
+    ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--out", default="experiments/results/profile_train.json")
+    args = ap.parse_args(argv)
+    with_host_devices(os.environ, 1)
+    rows = []
+    for sc in args.scenarios:
+        r = profile(sc, args.repeats)
+        rows.append(r)
+        ms, sh = r["ms"], r["shares_of_update"]
+        print(
+            f"{sc}: update {ms['update']:.1f} ms ({r['env_steps_per_s']['update']:,} env-steps/s); "
+            f"rollout acting {ms['rollout_acting']:.1f} ms, random {ms['rollout_random']:.1f} ms; "
+            f"learner step {ms['learner_step']:.1f} ms; shares {sh}; matmul peak "
+            f"{r['matmul_peak_gflops']:.0f} GFLOP/s, layer shape {r['layer_shape']} {r['layer_matmul_gflops']:.0f} "
+            f"GFLOP/s, elementwise {r['elementwise_gelem_per_s']:.2f} Gelem/s; network alone bounds the loop at "
+            f"{r['network_bound_env_steps_per_s_at_layer_matmul']:,} env-steps/s (its own shapes) / "
+            f"{r['network_bound_env_steps_per_s_at_peak']:,} (at the peak)",
+            flush=True,
+        )
+    write_results(args.out, rows)
+
+
+if __name__ == "__main__":
+    main()
