@@ -1,9 +1,12 @@
 """Checkpoints of the whole :class:`TrainState`: orbax, a checksum per step, and restore from the
 newest checkpoint that verifies.
 
-Each save writes the state with orbax (atomically: a temporary directory, then renamed) and the
-sha256 of its arrays to ``<checkpoints>.sha256.json`` beside it. A restore recomputes the sum;
-a checkpoint that cannot be read or does not match is reported and the next older one is tried.
+Each save writes the sha256 of the state's arrays to ``<checkpoints>.sha256.json``, then the
+state with orbax (atomically: a temporary directory, renamed once complete). A restore
+recomputes the sum; a checkpoint that cannot be read or does not match is reported and the next
+older one is tried. With ``background=True`` a save returns once the arrays are copied and orbax
+writes them while training goes on (a crash then loses at most the save in flight; the older
+checkpoint stays until the new one is complete).
 """
 
 from __future__ import annotations
@@ -39,17 +42,28 @@ def state_checksum(state) -> str | None:
 
 
 class Checkpoints:
-    """orbax ``CheckpointManager`` over ``directory`` keeping the ``keep`` newest steps."""
+    """orbax ``CheckpointManager`` over ``directory`` keeping the ``keep`` newest steps.
 
-    def __init__(self, directory: Path, keep: int = 2):
+    ``background``: :meth:`save` returns before the files are written (:meth:`wait` blocks until
+    they are; the next save, :meth:`steps` and :meth:`restore` wait first).
+    """
+
+    def __init__(self, directory: Path, keep: int = 2, background: bool = False):
         import orbax.checkpoint as ocp
 
         self._ocp = ocp
         self.directory = Path(directory).resolve()
-        self.mgr = ocp.CheckpointManager(self.directory, options=ocp.CheckpointManagerOptions(max_to_keep=keep))
+        self.background = background
+        options = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=background)
+        self.mgr = ocp.CheckpointManager(self.directory, options=options)
         self._sums_path = self.directory.with_name(self.directory.name + ".sha256.json")
 
+    def wait(self) -> None:
+        """Block until a save in flight is complete on disk."""
+        self.mgr.wait_until_finished()
+
     def steps(self) -> list[int]:
+        self.wait()
         return sorted(int(s) for s in self.mgr.all_steps())
 
     def latest(self) -> int | None:
@@ -63,16 +77,19 @@ class Checkpoints:
             return {}
 
     def save(self, step: int, state) -> None:
-        self.mgr.save(step, args=self._ocp.args.StandardSave(state))
-        self.mgr.wait_until_finished()
+        """Checkpoint ``state`` as ``step``; its checksum is recorded first, so a complete
+        checkpoint always has one (a sum whose checkpoint never completed is unused)."""
         digest = state_checksum(state)
+        kept = {str(s) for s in self.steps()}  # waits for the previous save
         if digest is not None and jax.process_index() == 0:
-            kept = {str(s) for s in self.steps()}
             sums = {k: v for k, v in self._sums().items() if k in kept}
             sums[str(step)] = digest
             tmp = self._sums_path.with_suffix(".tmp")
             tmp.write_text(json.dumps(sums, indent=1))
             os.replace(tmp, self._sums_path)
+        self.mgr.save(step, args=self._ocp.args.StandardSave(state))
+        if not self.background:
+            self.wait()
 
     def restore(self, step: int, like) -> Any:
         """The checkpoint of ``step`` in the shapes, dtypes and shardings of ``like`` (arrays or
@@ -83,6 +100,7 @@ class Checkpoints:
         def target(x):
             return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None) or device)
 
+        self.wait()
         try:
             state = self.mgr.restore(step, args=self._ocp.args.StandardRestore(jax.tree.map(target, like)))
         except Exception as e:  # orbax / tensorstore raise many kinds

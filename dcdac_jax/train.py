@@ -373,7 +373,7 @@ def run_training(
     else:
         state = learner.init(jax.random.key(config.seed))
     update_chunk = jit_update_chunk(learner, mesh, state)
-    ckpt = Checkpoints(out_dir / "checkpoints")
+    ckpt = Checkpoints(out_dir / "checkpoints", background=True)
     csv_path = out_dir / "metrics.csv"
     rows, fields = _read_csv(csv_path) if resume else ([], None)
     start_chunk = 0
@@ -398,39 +398,48 @@ def run_training(
     t0 = time.perf_counter()
     compile_s = None
     last_saved = start_chunk
-    for chunk in range(start_chunk, total):
-        state, metrics = update_chunk(state, learner.inputs)
-        metrics = jax.device_get(metrics)
-        bad = first_nonfinite(metrics.pop("finite"))
-        now = time.perf_counter()
-        dt = now - t0
-        t0 = now
-        if compile_s is None:
-            compile_s = dt  # first call includes compilation
-        row = chunk_row(metrics, chunk, steps_per_chunk(config), dt, now - t_start)
-        env_steps = row["env_steps"]
-        rows.append(row)
-        fields = csv_fields(fields, row)
-        if lead:
-            _write_csv(csv_path, rows, fields)
-        if tb is not None:
-            tb.row(row)
-        if bad is not None:
+    try:
+        for chunk in range(start_chunk, total):
+            state, metrics = update_chunk(state, learner.inputs)
+            metrics = jax.device_get(metrics)
+            bad = first_nonfinite(metrics.pop("finite"))
+            now = time.perf_counter()
+            dt = now - t0
+            t0 = now
+            if compile_s is None:
+                compile_s = dt  # first call includes compilation
+            row = chunk_row(metrics, chunk, steps_per_chunk(config), dt, now - t_start)
+            env_steps = row["env_steps"]
+            rows.append(row)
+            fields = csv_fields(fields, row)
+            if lead:
+                _write_csv(csv_path, rows, fields)
+            if tb is not None:
+                tb.row(row)
+            if bad is not None:
+                if progress:
+                    sys.stderr.write("\n")
+                kept = (
+                    f"the last good checkpoint (chunk {last_saved}) is kept"
+                    if last_saved
+                    else "no checkpoint was saved"
+                )
+                raise TrainingStopped(
+                    f"chunk {chunk + 1} ({env_steps:,} env steps): {bad} is not finite (NaN or inf), so the run "
+                    f"stopped; {kept}. Its metrics are the last row of {csv_path}. Resuming would repeat it: "
+                    "change the settings (e.g. a lower lr) in a new run"
+                )
+            if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
+                ckpt.save(chunk + 1, state)
+                last_saved = chunk + 1
             if progress:
-                sys.stderr.write("\n")
-            kept = f"the last good checkpoint (chunk {last_saved}) is kept" if last_saved else "no checkpoint was saved"
-            raise TrainingStopped(
-                f"chunk {chunk + 1} ({env_steps:,} env steps): {bad} is not finite (NaN or inf), so the run "
-                f"stopped; {kept}. Its metrics are the last row of {csv_path}. Resuming would repeat it: "
-                "change the settings (e.g. a lower lr) in a new run"
-            )
-        if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
-            ckpt.save(chunk + 1, state)
-            last_saved = chunk + 1
-        if progress:
-            g = row.get("goal_rate", float("nan"))
-            write_progress((chunk + 1) / total, f"{env_steps:>11,d}/{config.env_steps:,} steps  "
-                           f"{row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {row.get('beta', 0):.3f}  ")  # fmt: skip
+                g, b = row.get("goal_rate", float("nan")), row.get("beta", 0)
+                done = f"{env_steps:>11,d}/{config.env_steps:,} steps"
+                write_progress(
+                    (chunk + 1) / total, f"{done}  {row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {b:.3f}  "
+                )
+    finally:
+        ckpt.wait()  # a save in flight completes, also on an error or Ctrl-C
     if progress:
         sys.stderr.write("\n")
     if lead:

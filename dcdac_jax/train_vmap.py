@@ -107,7 +107,7 @@ def run_training_vmapped(
         hyper=stack_hyper([hyper_of(c, controller_config(c)) for c in configs]),
     )
     fresh = [learner.init(jax.random.key(c.seed)).replace(beta=beta_init(controller_config(c))) for c in configs]
-    ckpts = [Checkpoints(d / "checkpoints") for d in out_dirs]
+    ckpts = [Checkpoints(d / "checkpoints", background=True) for d in out_dirs]
     start = 0
     if any(resumed):
         newest = []
@@ -134,35 +134,40 @@ def run_training_vmapped(
     stopped: dict[int, str] = {}
     saved_at = [start] * n
     t_start = t0 = time.perf_counter()
-    for chunk in range(start, total):
-        state, metrics = update_chunk(state, inputs)
-        metrics = jax.device_get(metrics)
-        now = time.perf_counter()
-        dt, t0 = now - t0, now
-        for i in range(n):
-            if i in stopped:
-                continue
-            m = jax.tree.map(lambda x, i=i: x[i], metrics)
-            bad = first_nonfinite(m.pop("finite"))
-            row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
-            env_steps = row["env_steps"]
-            rows[i].append(row)
-            fields[i] = csv_fields(fields[i], row)
-            _write_csv(out_dirs[i] / "metrics.csv", rows[i], fields[i])
-            if bad is not None:
-                stopped[i] = (
-                    f"{out_dirs[i]}: chunk {chunk + 1} ({env_steps:,} env steps): {bad} is not finite; "
-                    f"the last good checkpoint (chunk {saved_at[i]}) is kept"
-                )
-                log(f"\nstopped {stopped[i]}")
-            elif (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
-                ckpts[i].save(chunk + 1, jax.tree.map(lambda x, i=i: x[i], state))
-                saved_at[i] = chunk + 1
-        if progress:
-            g = [float(metrics["goal_rate"][i]) for i in range(n)]
-            done = f"{(chunk + 1) * per_chunk:>11,d}/{configs[0].env_steps:,} steps x {n} runs"
-            rate = f"{n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
-            write_progress((chunk + 1) / total, f"{done}  {rate}")
+    try:
+        for chunk in range(start, total):
+            state, metrics = update_chunk(state, inputs)
+            metrics = jax.device_get(metrics)
+            now = time.perf_counter()
+            dt, t0 = now - t0, now
+            for i in range(n):
+                if i in stopped:
+                    continue
+                m = jax.tree.map(lambda x, i=i: x[i], metrics)
+                bad = first_nonfinite(m.pop("finite"))
+                row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
+                env_steps = row["env_steps"]
+                rows[i].append(row)
+                fields[i] = csv_fields(fields[i], row)
+                _write_csv(out_dirs[i] / "metrics.csv", rows[i], fields[i])
+                if bad is not None:
+                    stopped[i] = (
+                        f"{out_dirs[i]}: chunk {chunk + 1} ({env_steps:,} env steps): {bad} is not finite; "
+                        f"the last good checkpoint (chunk {saved_at[i]}) is kept"
+                    )
+                    log(f"\nstopped {stopped[i]}")
+                elif (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
+                    ckpts[i].save(chunk + 1, jax.tree.map(lambda x, i=i: x[i], state))
+                    saved_at[i] = chunk + 1
+            if progress:
+                g = [float(metrics["goal_rate"][i]) for i in range(n)]
+                done = f"{(chunk + 1) * per_chunk:>11,d}/{configs[0].env_steps:,} steps x {n} runs"
+                rate = f"{n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
+                write_progress((chunk + 1) / total, f"{done}  {rate}")
+    finally:
+        for ck in ckpts:
+            ck.wait()  # saves in flight complete, also on an error or Ctrl-C
+
     if progress:
         sys.stderr.write("\n")
     for cfg, d in zip(configs, out_dirs, strict=True):

@@ -56,6 +56,26 @@ def test_resume_after_a_kill_equals_uninterrupted(full_run, tmp_path):
     assert rows(killed / "metrics.csv") == rows(full_run / "metrics.csv")
 
 
+def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupted(full_run, tmp_path, monkeypatch):
+    import dcdac_jax.train as train
+
+    def interrupt_after_chunk_2(frac, text):
+        if frac >= 2 / 3:  # chunk 2's save has just been handed to the background writer
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(train, "write_progress", interrupt_after_chunk_2)
+    out = tmp_path / "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        run_training(CFG, out, progress=True, log=lambda *a: None)
+    monkeypatch.undo()
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["1", "2"]  # no half-written step
+    assert sorted(json.loads((tmp_path / "interrupted" / "checkpoints.sha256.json").read_text())) == ["1", "2"]
+    logged = []
+    run_training(CFG, out, resume=True, progress=False, log=logged.append)
+    assert any("resumed" in m and "chunk 2" in m for m in logged)
+    assert rows(out / "metrics.csv") == rows(full_run / "metrics.csv")
+
+
 def test_refuses_to_overwrite_a_run(full_run):
     with pytest.raises(ValueError, match="already holds a run"):
         run_training(CFG, full_run, progress=False, log=lambda *a: None)
