@@ -244,6 +244,7 @@ def cmd_train(args):
         progress=not args.quiet,
         devices=args.devices,
         tensorboard=args.tensorboard,
+        checkpoint_every=args.checkpoint_every,
     )
     import jax
 
@@ -312,6 +313,13 @@ def build_parser():
     )
     t.add_argument(
         "--tensorboard", action="store_true", help="also write TensorBoard event files (run_dir/tensorboard)"
+    )
+    t.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="checkpoint after every N chunks (default 1; the last chunk always): fewer saves, more lost on a kill",
     )
     t.add_argument("--devices", type=int, default=None, help="shard lanes over N devices (default: all)")
     t.add_argument("--host-devices", type=int, default=None, help="CPU: split the CPU into N devices (one per core)")

@@ -329,6 +329,10 @@ def run_training(
 
     ``tensorboard``: also write TensorBoard event files (:class:`TensorBoardLog`).
 
+    ``checkpoint_every``: checkpoint after every this many chunks and after the last one (each
+    save costs the loop about a tenth of a 2v2 chunk on a 2-core CPU, ``experiments/
+    bench_checkpoint.py``); a kill loses the chunks since the last save.
+
     ``devices``: shard lanes over this many devices (all of them, across every process after
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes
     ``config.json``, ``metrics.csv`` and ``curves.png``; every process takes part in checkpoints.
@@ -337,6 +341,8 @@ def run_training(
     gradient or parameter stops the run (:class:`TrainingStopped`) before it is checkpointed.
     """
     config.validate()
+    if not (isinstance(checkpoint_every, int) and checkpoint_every >= 1):
+        raise ValueError(f"--checkpoint-every must be an integer >= 1, got {checkpoint_every!r}")
     out_dir = Path(out_dir)
     lead = jax.process_index() == 0
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))

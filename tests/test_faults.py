@@ -261,6 +261,7 @@ def test_demo_lane_counts_are_checked_up_front(tmp_path):
     (["--beta0", "2"], r"beta0 must be in \[0, 1\]"),
     (["--host-devices", "-1"], r"--host-devices must be an integer >= 1"),
     (["--devices", "0"], r"--devices must be an integer >= 1"),
+    (["--checkpoint-every", "0"], r"--checkpoint-every must be an integer >= 1"),
 ])  # fmt: skip
 def test_bad_train_input_is_a_message(tmp_path, argv, match):
     out = tmp_path / "r"

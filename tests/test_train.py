@@ -76,6 +76,18 @@ def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupt
     assert rows(out / "metrics.csv") == rows(full_run / "metrics.csv")
 
 
+def test_checkpoint_every_saves_fewer_and_resumes_from_the_last_one(full_run, tmp_path):
+    out = tmp_path / "sparse"
+    run_training(CFG, out, progress=False, checkpoint_every=2, log=lambda *a: None)
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["2", "3"]  # chunk 2, then the last
+    shutil.rmtree(out / "checkpoints" / "3")
+    run_training(CFG, out, resume=True, progress=False, checkpoint_every=2, log=lambda *a: None)
+    assert rows(out / "metrics.csv") == rows(full_run / "metrics.csv")
+    out3 = tmp_path / "last-only"
+    run_training(CFG, out3, progress=False, checkpoint_every=3, log=lambda *a: None)
+    assert sorted(p.name for p in (out3 / "checkpoints").iterdir()) == ["3"]
+
+
 def test_refuses_to_overwrite_a_run(full_run):
     with pytest.raises(ValueError, match="already holds a run"):
         run_training(CFG, full_run, progress=False, log=lambda *a: None)
