@@ -329,9 +329,9 @@ def run_training(
 
     ``tensorboard``: also write TensorBoard event files (:class:`TensorBoardLog`).
 
-    ``checkpoint_every``: checkpoint after every this many chunks and after the last one (each
-    save costs the loop about a tenth of a 2v2 chunk on a 2-core CPU, ``experiments/
-    bench_checkpoint.py``); a kill loses the chunks since the last save.
+    ``checkpoint_every``: checkpoint after every this many chunks and after the last one (what a
+    save costs the loop: ``experiments/bench_checkpoint.py``); a kill loses the chunks since the
+    last save.
 
     ``devices``: shard lanes over this many devices (all of them, across every process after
     ``jax.distributed.initialize``, when None; one device means no mesh). Only process 0 writes

@@ -50,7 +50,8 @@ def main(argv=None) -> dict:
     state, _ = jax.block_until_ready(update_chunk(state, learner.inputs))
     compile_s = time.perf_counter() - t
     per_chunk = steps_per_chunk(cfg)
-    tmp = Path(tempfile.mkdtemp(prefix="bench_checkpoint_"))
+    tmp_dir = tempfile.TemporaryDirectory(prefix="bench_checkpoint_")  # removed on exit
+    tmp = Path(tmp_dir.name)
     ckpts = {
         MODES[1]: Checkpoints(tmp / "blocking" / "checkpoints"),
         MODES[2]: Checkpoints(tmp / "background" / "checkpoints", background=True),
@@ -74,6 +75,7 @@ def main(argv=None) -> dict:
                 ck.wait()
             chunk_s[mode].append((time.perf_counter() - t0) / args.chunks)
         print(f"round {r + 1}/{args.rounds}: " + "  ".join(f"{m} {chunk_s[m][-1] * 1e3:.0f} ms" for m in MODES))
+    tmp_dir.cleanup()
     rows = []
     base = statistics.median(chunk_s[MODES[0]])
     for mode in MODES:

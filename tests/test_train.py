@@ -69,7 +69,7 @@ def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupt
         run_training(CFG, out, progress=True, log=lambda *a: None)
     monkeypatch.undo()
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["1", "2"]  # no half-written step
-    assert sorted(json.loads((tmp_path / "interrupted" / "checkpoints.sha256.json").read_text())) == ["1", "2"]
+    assert sorted(json.loads((out / "checkpoints.sha256.json").read_text())) == ["1", "2"]
     logged = []
     run_training(CFG, out, resume=True, progress=False, log=logged.append)
     assert any("resumed" in m and "chunk 2" in m for m in logged)
