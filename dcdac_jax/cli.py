@@ -295,7 +295,11 @@ def build_parser():
     t.add_argument("--lanes", type=int, default=None)
     t.add_argument("--workers", type=int, default=None)
     t.add_argument("--policy-lag", type=int, default=None)
-    t.add_argument("--beta", default=None, help="beta schedule: plateau (default), fixed, smooth, linear")
+    t.add_argument(
+        "--beta",
+        default=None,
+        help="beta schedule: fixed (default: beta kept at beta0), plateau (the adaptive rule), smooth, linear",
+    )
     t.add_argument("--beta0", type=float, default=None)
     t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")
     t.add_argument(

@@ -70,7 +70,8 @@ class TrainConfig:
             4v5 every adaptive variant measured ends lower, docs/training.md).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
-        demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``) or
+        demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``),
+            ``"normalised_positive"`` (the same divided by its batch mean) or
             ``"return_minus_value"`` (paper, eq. 4 as written).
         share_params: one network shared by all attackers (default) instead of one learner per
             attacker (the paper's, ``share_params=false``).

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 
 sg = jax.lax.stop_gradient
 
-DEMO_ADVANTAGES = ("return_minus_value", "clipped_positive")
+DEMO_ADVANTAGES = ("return_minus_value", "clipped_positive", "normalised_positive")
 
 
 def weighted_mean(x: jax.Array, mask: jax.Array | None = None) -> jax.Array:
@@ -41,7 +41,12 @@ def policy_gradient_loss(logp: jax.Array, pg_adv: jax.Array, mask: jax.Array | N
     return -weighted_mean(logp * sg(pg_adv), mask)
 
 
-def demo_advantage(demo_return: jax.Array, value_demo: jax.Array, advantage: str = "return_minus_value") -> jax.Array:
+def demo_advantage(
+    demo_return: jax.Array,
+    value_demo: jax.Array,
+    advantage: str = "return_minus_value",
+    mask: jax.Array | None = None,
+) -> jax.Array:
     """Advantage ``A(s^D, a^D)`` used by eq. (4), stop-gradient.
 
     * ``"return_minus_value"`` (paper): ``G^D_t - V(s^D_t)``, the discounted demonstration
@@ -49,12 +54,20 @@ def demo_advantage(demo_return: jax.Array, value_demo: jax.Array, advantage: str
     * ``"clipped_positive"`` (variant, self-imitation-learning style): ``max(G - V, 0)``, i.e.
       only imitate demonstrated actions that did better than the critic expects, never push
       probability away from them.
+    * ``"normalised_positive"``: ``max(G - V, 0)`` divided by its mean over the batch (within
+      ``mask``), so the weights average 1 and eq. (4) is a weighted cross-entropy whose size does
+      not depend on the reward's scale or on how many demonstrated steps did better than the
+      critic expects (with a goal-only reward, the share of a dataset's steps that precede a
+      goal). A batch with no positive advantage gives all-zero weights.
     """
     if advantage not in DEMO_ADVANTAGES:
         raise ValueError(f"unknown demo advantage {advantage!r}; expected one of {DEMO_ADVANTAGES}")
     adv = sg(demo_return - value_demo)
-    if advantage == "clipped_positive":
+    if advantage in ("clipped_positive", "normalised_positive"):
         adv = jnp.maximum(adv, 0.0)
+    if advantage == "normalised_positive":
+        scale = weighted_mean(adv, mask)
+        adv = sg(jnp.where(scale > 0, adv / jnp.where(scale > 0, scale, 1.0), 0.0))
     return adv
 
 
@@ -70,7 +83,7 @@ def demo_loss(
     The advantage (see :func:`demo_advantage`) is stop-gradient: no gradient reaches the value
     head through this loss.
     """
-    adv = demo_advantage(demo_return, value_demo, advantage)
+    adv = demo_advantage(demo_return, value_demo, advantage, mask)
     return -weighted_mean(logp_demo * adv, mask)
 
 

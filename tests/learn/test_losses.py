@@ -62,6 +62,27 @@ def test_demo_loss_numbers_and_stop_gradient():
         L.demo_loss(logp, G, V, advantage="bogus")
 
 
+def test_normalised_positive_advantage_averages_one():
+    # A = [2, -0.5, 1, 0]: clipped [2, 0, 1, 0], mean 0.75 -> weights [8/3, 0, 4/3, 0]
+    logp = jnp.array([-1.0, -2.0, -3.0, -4.0])
+    G = jnp.array([3.0, 1.0, 2.0, 0.0])
+    V = jnp.array([1.0, 1.5, 1.0, 0.0])
+    w = L.demo_advantage(G, V, "normalised_positive")
+    np.testing.assert_allclose(w, [8 / 3, 0.0, 4 / 3, 0.0], rtol=1e-6)
+    # the loss is the advantage-weighted mean cross-entropy: (8/3 * 1 + 4/3 * 3) / 4
+    assert float(L.demo_loss(logp, G, V, advantage="normalised_positive")) == pytest.approx(5 / 3, rel=1e-6)
+    # unchanged by the reward's scale, unlike clipped_positive
+    assert float(L.demo_loss(logp, 10 * G, 10 * V, advantage="normalised_positive")) == pytest.approx(5 / 3, rel=1e-6)
+    assert float(L.demo_loss(logp, 10 * G, 10 * V, advantage="clipped_positive")) == pytest.approx(12.5, rel=1e-6)
+    # the mask's rows only: the third row alone -> weight 1, loss 3
+    m = jnp.array([0.0, 1.0, 1.0, 0.0])
+    np.testing.assert_allclose(L.demo_advantage(G, V, "normalised_positive", m)[2], 2.0, rtol=1e-6)
+    assert float(L.demo_loss(logp, G, V, mask=m, advantage="normalised_positive")) == pytest.approx(3.0, rel=1e-6)
+    # no positive advantage: zero weights, a finite zero loss
+    zero = L.demo_loss(logp, V - 1.0, V, advantage="normalised_positive")
+    assert float(zero) == 0.0 and np.isfinite(float(zero))
+
+
 def test_demo_loss_value_only_through_shared_params():
     # value head output feeding the advantage gets no gradient through l_D
     def f(w):
