@@ -67,7 +67,7 @@ def demo_advantage(
         adv = jnp.maximum(adv, 0.0)
     if advantage == "normalised_positive":
         scale = weighted_mean(adv, mask)
-        adv = sg(jnp.where(scale > 0, adv / jnp.where(scale > 0, scale, 1.0), 0.0))
+        adv = adv / jnp.where(scale > 0, scale, 1.0)  # scale 0: no positive weight within the mask
     return adv
 
 
