@@ -39,6 +39,17 @@ def steps_per_chunk(config) -> int:
     return config.steps_per_update * config.updates_per_chunk
 
 
+def check_checkpoint_every(every) -> None:
+    """``ValueError`` unless ``every`` (chunks between checkpoints) is an integer >= 1."""
+    if not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"--checkpoint-every must be an integer >= 1, got {every!r}")
+
+
+def checkpoint_due(chunks_done: int, total: int, every: int) -> bool:
+    """Whether the loop saves after ``chunks_done`` of ``total`` chunks: every ``every``-th, and the last."""
+    return chunks_done % every == 0 or chunks_done == total
+
+
 CONFIG_FLAGS = (
     ("scenario", "--scenario"),
     ("algo", "--algo"),
@@ -341,8 +352,7 @@ def run_training(
     gradient or parameter stops the run (:class:`TrainingStopped`) before it is checkpointed.
     """
     config.validate()
-    if not (isinstance(checkpoint_every, int) and checkpoint_every >= 1):
-        raise ValueError(f"--checkpoint-every must be an integer >= 1, got {checkpoint_every!r}")
+    check_checkpoint_every(checkpoint_every)
     out_dir = Path(out_dir)
     lead = jax.process_index() == 0
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
@@ -435,7 +445,7 @@ def run_training(
                     f"stopped; {kept}. Its metrics are the last row of {csv_path}. Resuming would repeat it: "
                     "change the settings (e.g. a lower lr) in a new run"
                 )
-            if (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
+            if checkpoint_due(chunk + 1, total, checkpoint_every):
                 ckpt.save(chunk + 1, state)
                 last_saved = chunk + 1
             if progress:

@@ -30,6 +30,8 @@ from dcdac_jax.train import (
     TrainingStopped,
     _read_csv,
     _write_csv,
+    check_checkpoint_every,
+    checkpoint_due,
     chunk_row,
     csv_fields,
     plot_curves,
@@ -81,6 +83,7 @@ def run_training_vmapped(
     and :class:`~dcdac_jax.train.TrainingStopped` names the stopped runs at the end.
     """
     configs = [c.validate() for c in configs]
+    check_checkpoint_every(checkpoint_every)
     out_dirs = [Path(d) for d in out_dirs]
     if len(configs) != len(out_dirs) or len(set(out_dirs)) != len(out_dirs):
         raise ValueError("one distinct output directory per configuration is needed")
@@ -156,7 +159,7 @@ def run_training_vmapped(
                         f"the last good checkpoint (chunk {saved_at[i]}) is kept"
                     )
                     log(f"\nstopped {stopped[i]}")
-                elif (chunk + 1) % checkpoint_every == 0 or chunk + 1 == total:
+                elif checkpoint_due(chunk + 1, total, checkpoint_every):
                     ckpts[i].save(chunk + 1, jax.tree.map(lambda x, i=i: x[i], state))
                     saved_at[i] = chunk + 1
             if progress:

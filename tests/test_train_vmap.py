@@ -18,7 +18,7 @@ from dcdac_jax.learn import TrainConfig
 from dcdac_jax.learn.beta import BetaConfig
 from dcdac_jax.learn.hyper import VALUE_KEYS, Hyper, hyper_of, static_key
 from dcdac_jax.learn.trainer import controller_config
-from dcdac_jax.train_vmap import check_vmappable
+from dcdac_jax.train_vmap import check_vmappable, run_training_vmapped
 
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
 SETS = ["num_lanes=8", "num_workers=2", "rollout_len=4", "hidden=[16]", "updates_per_chunk=2", "demo_batch=8",
@@ -134,6 +134,15 @@ def test_bad_vmap_grids_stop_before_anything_compiles(grid, match, tmp_path):
         main(["sweep", *BASE, *grid, "--vmap", "--out", str(out)])
     assert re.search(match, str(e.value.code)), e.value.code
     assert time.perf_counter() - t0 < 5 and not out.exists()  # nothing written, nothing compiled
+
+
+@pytest.mark.parametrize("every", [0, -1, 1.5])
+def test_bad_checkpoint_every_stops_the_vmapped_loop_before_anything_is_written(every, tmp_path):
+    cfg = TrainConfig(scenario="1v1", num_lanes=8, num_workers=2)
+    outs = [tmp_path / "a", tmp_path / "b"]
+    with pytest.raises(ValueError, match="--checkpoint-every must be an integer >= 1"):
+        run_training_vmapped([cfg, dataclasses.replace(cfg, seed=1)], outs, checkpoint_every=every)
+    assert not any(o.exists() for o in outs)
 
 
 def test_check_vmappable_names_the_static_field():
