@@ -118,18 +118,35 @@ def config_from_args(args):
     return config, out, False
 
 
+REWARD_FIELDS = ("sparse_reward", "reward_kickable_bonus", "reward_ball_goal", "reward_goal_scorer",
+                 "reward_goal_teammate")  # fmt: skip
+"""The ``EnvParams`` fields that define the reward (a dataset's returns are sums of it)."""
+
+
 def check_dataset_reward(path, meta, env) -> None:
-    """``ValueError`` unless the dataset's rewards are the run's (goal-only or HFO's shaped: the
-    demonstration returns of eq. 4 are sums of them)."""
-    recorded = meta.get("env_params", {}).get("sparse_reward")
-    wanted = bool(env.default_params.sparse_reward)
+    """``ValueError`` unless the dataset's rewards are the run's (the demonstration returns of
+    eq. 4 are sums of them): every :data:`REWARD_FIELDS` value the dataset records equals the
+    run's (a field it does not record is not checked)."""
+    recorded = meta.get("env_params", {})
+    params = env.default_params
+    sparse = recorded.get("sparse_reward")
+    wanted = bool(params.sparse_reward)
     name = {True: "the goal-only reward (sparse_reward=true)", False: "HFO's shaped reward (sparse_reward=false)"}
-    if recorded is not None and bool(recorded) != wanted:
+    if sparse is not None and bool(sparse) != wanted:
         raise ValueError(
-            f"demonstration dataset {path}: collected with {name[bool(recorded)]}, but this run trains on "
+            f"demonstration dataset {path}: collected with {name[bool(sparse)]}, but this run trains on "
             f"{name[wanted]}; collect one with the run's reward (leave --demos out) or set "
-            f"env_overrides.sparse_reward={str(bool(recorded)).lower()}"
+            f"env_overrides.sparse_reward={str(bool(sparse)).lower()}"
         )
+    if wanted:
+        return  # the goal-only reward ignores the shaped reward's coefficients
+    for field in REWARD_FIELDS[1:]:
+        if field in recorded and float(recorded[field]) != float(getattr(params, field)):
+            raise ValueError(
+                f"demonstration dataset {path}: collected with {field}={recorded[field]}, but this run trains "
+                f"with {field}={float(getattr(params, field))}; collect one with the run's reward (leave --demos "
+                f"out) or set env_overrides.{field}={recorded[field]}"
+            )
 
 
 def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print, resume: bool = False):

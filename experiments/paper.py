@@ -15,9 +15,9 @@ demonstrations, as ``dcdac train`` does for its seed), ``results.md`` / ``result
 the paper's numbers. Running the command again continues a killed sweep (finished runs are kept);
 runs go seed-major, so a partial sweep already compares every method.
 
-Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo``, plus two DCDAC
-variants that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V,
-plateau patience 10) and ``dcdac-adaptive`` (the plateau rule judged above the demonstrator;
+Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo`` (all on the defaults'
+team goal reward), plus two DCDAC variants that locate the gap to the paper: ``dcdac-paper`` (the
+paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and ``dcdac-adaptive`` (the plateau rule judged above the demonstrator;
 the defaults keep beta at 0.1).
 """
 
@@ -39,10 +39,12 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
 }
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
 PAPER_SETTINGS = ["lr=6e-4", "lr_schedule=constant", "demo_advantage=return_minus_value", "beta.schedule=plateau",
-                  "beta.beta0=0.1", "beta.patience=10", "beta.gate=none", "share_params=false", "c_e=0.01"]  # fmt: skip
+                  "beta.beta0=0.1", "beta.patience=10", "beta.gate=none", "share_params=false", "c_e=0.01",
+                  "env_overrides={}"]  # fmt: skip
 """DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs): its
 learning rate, eq. (4) as written, the plateau rule with patience 10 judged on the learner's own
-curve, one learner per attacker; the paper gives no entropy cost (0.01, the common choice)."""
+curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer and 1 to each
+teammate); the paper gives no entropy cost (0.01, the common choice)."""
 
 
 def methods(exp: str) -> dict[str, list[str]]:

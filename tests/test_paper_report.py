@@ -31,6 +31,8 @@ def test_methods_carry_their_settings(tmp_path):
     p = cfgs["dcdac-paper"]
     assert (p.lr, p.demo_advantage, p.beta.schedule, p.beta.patience) == (6e-4, "return_minus_value", "plateau", 10)
     assert (p.beta.gate, p.share_params, p.c_e, p.lr_schedule) == ("none", False, 0.01, "constant")
+    assert p.env_overrides == {} and cfgs["dcdac"].env_overrides == {"reward_goal_teammate": 5.0}  # HFO's / team
+    assert all(cfgs[m].env_overrides == cfgs["dcdac"].env_overrides for m in ("impala", "bc", "ippo"))
     assert cfgs["dcdac"].beta.schedule == "fixed" and cfgs["dcdac"].beta.beta0 == 0.1
     assert cfgs["dcdac-adaptive"].beta.schedule == "plateau" and cfgs["dcdac-adaptive"].beta.gate == "demonstrator"
     f7 = {n: c for n, s, _, c in paper.paper_sweep("fig7", tmp_path, 1, 10).runs()}

@@ -137,3 +137,11 @@ def test_a_dataset_with_another_reward_is_refused():
         check_dataset_reward("d.npz", {"env_params": {"sparse_reward": False}}, goal)
     with pytest.raises(ValueError, match="collected with the goal-only reward .* set env_overrides.sparse_reward=true"):
         check_dataset_reward("d.npz", {"env_params": {"sparse_reward": True}}, shaped)
+    team = make_env("2v2", reward_goal_teammate=5.0)  # the defaults' team goal reward
+    check_dataset_reward("d.npz", {"env_params": {"sparse_reward": False, "reward_goal_teammate": 5.0}}, team)
+    with pytest.raises(ValueError, match=r"reward_goal_teammate=1\.0, but .* reward_goal_teammate=5\.0.*"
+                       r"env_overrides\.reward_goal_teammate=1\.0"):  # fmt: skip
+        check_dataset_reward("d.npz", {"env_params": {"sparse_reward": False, "reward_goal_teammate": 1.0}}, team)
+    # the goal-only reward pays 1 on a goal whatever the shaped coefficients say
+    check_dataset_reward("d.npz", {"env_params": {"sparse_reward": True, "reward_goal_teammate": 1.0}},
+                         make_env("2v2", sparse_reward=True, reward_goal_teammate=5.0))  # fmt: skip

@@ -29,9 +29,12 @@ DEMO_ALGOS = ("dcdac", "bc")
 """The algorithms that train on a demonstration buffer."""
 DEMO_MODES = ("weight", "sample")
 LR_SCHEDULES = ("constant", "linear")
-SINCE_V1 = {"beta.gate": "none"}
+SINCE_V1 = {"beta.gate": "none", "env_overrides": {}}
 """Fields added after the first run directories were written, with the value those runs had:
 :meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
+TEAM_GOAL_REWARD = {"reward_goal_teammate": 5.0}
+"""The defaults' ``env_overrides``: on a goal every attacker is paid HFO's scorer reward (5), not
+only the last holder (HFO pays the teammates 1); the paper's reward is ``env_overrides={}``."""
 MAX_ENV_STEPS = 2**31
 """The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
 
@@ -78,7 +81,8 @@ class TrainConfig:
             attacker (the paper's, ``share_params=false``).
         updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
         ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO only (minibatches split lanes).
-        env_overrides: ``EnvParams`` field overrides passed to ``make_env``.
+        env_overrides: ``EnvParams`` field overrides passed to ``make_env`` (default
+            :data:`TEAM_GOAL_REWARD`, the team goal reward; HFO's own reward is ``{}``).
     """
 
     scenario: str = "2v2"
@@ -108,7 +112,7 @@ class TrainConfig:
     ppo_minibatches: int = 4
     ppo_clip: float = 0.2
     gae_lambda: float = 0.95
-    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=lambda: dict(TEAM_GOAL_REWARD))
 
     def __post_init__(self):
         # Normalise JSON-ish inputs so that from_dict(to_dict(c)) == c.
@@ -277,6 +281,7 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"TrainConfig.from_dict: unknown key(s) {unknown}")
         kw = dict(d)
+        kw.setdefault("env_overrides", dict(SINCE_V1["env_overrides"]))  # runs from before the field: HFO's reward
         if "beta" in kw and not isinstance(kw["beta"], Mapping):
             raise ValueError(f"TrainConfig.beta: must be a JSON object of BetaConfig fields, got {kw['beta']!r}")
         if "beta" in kw:

@@ -103,6 +103,22 @@ def test_one_patience_default():
     assert BetaConfig().patience == DEFAULT_PATIENCE == TrainConfig().beta.patience == 30
 
 
+def test_default_reward_pays_every_attacker_the_scorer_reward_on_a_goal():
+    from dcdac_jax.soccer.env import make_env
+
+    hfo = make_env("2v2").default_params
+    team = TrainConfig().make_env().default_params
+    assert (hfo.reward_goal_scorer, hfo.reward_goal_teammate) == (5.0, 1.0)  # the simulator keeps HFO's
+    assert team.reward_goal_teammate == team.reward_goal_scorer == 5.0
+    assert team.replace(reward_goal_teammate=1.0) == hfo  # the one change
+
+
+def test_run_config_written_before_env_overrides_loads_with_hfo_reward():
+    d = TrainConfig().to_dict()
+    del d["env_overrides"]
+    assert TrainConfig.from_dict(d).env_overrides == {}
+
+
 def test_old_run_config_with_per_worker_false_still_loads():
     d = TrainConfig().to_dict()
     d["beta"] = {**d["beta"], "per_worker": False}  # what runs written before its removal hold
@@ -118,7 +134,9 @@ def test_apply_overrides():
         ["c_e=0.03", "beta.patience=20", "hidden=[64,64]", "env_overrides.max_trial_time=200", "demo_mode=sample"],
     )
     assert cfg.c_e == 0.03 and cfg.beta.patience == 20 and cfg.hidden == (64, 64)
-    assert cfg.env_overrides == {"max_trial_time": 200} and cfg.demo_mode == "sample"
+    # a sub-field joins the default overrides (the team goal reward) rather than replacing them
+    assert cfg.env_overrides == {"reward_goal_teammate": 5.0, "max_trial_time": 200} and cfg.demo_mode == "sample"
+    assert apply_overrides(TrainConfig(), ["env_overrides={}"]).env_overrides == {}  # HFO's own reward
     for bad, match in (
         ("c_e", "KEY=VALUE"),
         ("bogus=1", "no field 'bogus'"),
