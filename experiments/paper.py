@@ -17,8 +17,8 @@ runs go seed-major, so a partial sweep already compares every method.
 
 Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo`` (all on the defaults'
 team goal reward), plus two DCDAC variants that locate the gap to the paper: ``dcdac-paper`` (the
-paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and ``dcdac-adaptive`` (the plateau rule judged above the demonstrator;
-the defaults keep beta at 0.1).
+paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and ``dcdac-adaptive`` (the
+plateau rule judged above the demonstrator; the defaults keep beta at 0.1).
 """
 
 from __future__ import annotations

@@ -84,7 +84,8 @@ def test_train_set_overrides_reach_the_config():
     assert config.c_e == 0.03 and config.hidden == (64, 32) and config.beta.patience == 7
     assert config.beta.schedule == TrainConfig().beta.schedule  # the other beta fields are kept
     assert config.demo_advantage == "return_minus_value" and config.env_overrides == {
-        **TrainConfig().env_overrides, "ball_decay": 0.9
+        **TrainConfig().env_overrides,
+        "ball_decay": 0.9,
     }
 
 
