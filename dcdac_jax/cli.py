@@ -143,12 +143,17 @@ def cmd_demo(args):
     import jax
 
     from dcdac_jax.demo.collect import collect_to_file
-    from dcdac_jax.soccer import make_env
+    from dcdac_jax.learn.config import TrainConfig, apply_overrides
 
     positive("--episodes", args.episodes)
     positive("--lanes", args.lanes)
+    for pair in args.set or []:
+        if not pair.startswith("env_overrides"):
+            raise ValueError(f"--set {pair!r}: dcdac demo takes only env_overrides (the simulator's parameters)")
+    # the training defaults' simulator (their reward included), so that `dcdac train --demos` accepts the file
+    config = apply_overrides(TrainConfig(scenario=args.scenario), args.set or []).validate()
     writable_output(args.out, "--out", suffixes=(".npz",), overwrite=args.force)
-    env = make_env(args.scenario)
+    env = config.make_env()
     path, st = collect_to_file(
         env,
         args.episodes,
@@ -366,6 +371,9 @@ def build_parser():
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", required=True, help="the dataset file (.npz)")
     d.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    d.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
+                   help="a simulator parameter, as for dcdac train (default: the training defaults' "
+                        "env_overrides, the team goal reward; other ones need a dataset of their own)")  # fmt: skip
     d.set_defaults(fn=cmd_demo)
 
     r = sub.add_parser("render", help="draw one episode (PNG, optional GIF, optional .rcg replay)")

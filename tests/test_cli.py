@@ -8,6 +8,7 @@ import pytest
 
 from dcdac_jax.cli import main
 from dcdac_jax.demo.dataset import DatasetError, load_dataset
+from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.soccer import make_env
 
 
@@ -19,6 +20,16 @@ def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
     assert f"wrote {out}" in capsys.readouterr().out
     with pytest.raises(DatasetError, match="scenario"):
         load_dataset(out, scenario="2v2")
+    # collected with the training defaults' reward, so `dcdac train --demos` takes it
+    assert ds.meta["env_params"]["reward_goal_teammate"] == TrainConfig().env_overrides["reward_goal_teammate"]
+    from dcdac_jax.train import check_dataset_reward
+
+    check_dataset_reward(out, ds.meta, TrainConfig(scenario="1v1").make_env())
+    hfo = tmp_path / "hfo.npz"
+    main(
+        ["demo", "--scenario", "1v1", "--episodes", "4", "--lanes", "4", "--out", str(hfo), "--set", "env_overrides={}"]
+    )
+    assert load_dataset(hfo, scenario="1v1").meta["env_params"]["reward_goal_teammate"] == 1.0  # HFO's own
 
 
 def test_eval_prints_rate(capsys):
@@ -33,6 +44,7 @@ def test_eval_prints_rate(capsys):
         (["eval", "--scenario", "3x3", "--episodes", "5"], "unknown scenario"),
         (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
         (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "--episodes must be an integer >= 1"),
+        (["demo", "--scenario", "1v0", "--set", "lr=0.1", "--out", "x.npz"], "takes only env_overrides"),
     ],
 )
 def test_bad_input_gives_message(argv, msg, capsys):
