@@ -29,6 +29,7 @@ from dcdac_jax.learn.demo_buffer import make_demo_buffer
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.trainer import first_nonfinite, make_train
 from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
+from dcdac_jax.soccer.params import EnvParams
 
 STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time
 CSV_FIRST = ["env_steps", "iteration", "goal_rate", "beta", "episodes", "sps"]
@@ -118,15 +119,16 @@ def config_from_args(args):
     return config, out, False
 
 
-REWARD_FIELDS = ("sparse_reward", "reward_kickable_bonus", "reward_ball_goal", "reward_goal_scorer",
-                 "reward_goal_teammate")  # fmt: skip
-"""The ``EnvParams`` fields that define the reward (a dataset's returns are sums of it)."""
+SHAPED_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(EnvParams) if f.name.startswith("reward_"))
+"""The ``EnvParams`` coefficients of HFO's shaped reward (with ``sparse_reward``, what defines the
+reward; a dataset's returns are sums of it)."""
 
 
 def check_dataset_reward(path, meta, env) -> None:
     """``ValueError`` unless the dataset's rewards are the run's (the demonstration returns of
-    eq. 4 are sums of them): every :data:`REWARD_FIELDS` value the dataset records equals the
-    run's (a field it does not record is not checked)."""
+    eq. 4 are sums of them): the same ``sparse_reward`` and, for the shaped reward, every
+    :data:`SHAPED_REWARD_FIELDS` value the dataset records (a field it does not record is not
+    checked)."""
     recorded = meta.get("env_params", {})
     params = env.default_params
     sparse = recorded.get("sparse_reward")
@@ -140,7 +142,7 @@ def check_dataset_reward(path, meta, env) -> None:
         )
     if wanted:
         return  # the goal-only reward ignores the shaped reward's coefficients
-    for field in REWARD_FIELDS[1:]:
+    for field in SHAPED_REWARD_FIELDS:
         if field in recorded and float(recorded[field]) != float(getattr(params, field)):
             raise ValueError(
                 f"demonstration dataset {path}: collected with {field}={recorded[field]}, but this run trains "
