@@ -47,7 +47,7 @@ def fails(argv, match):
 def demos_1v1(tmp_path_factory):
     """A small valid 1v1 dataset file, collected with the training defaults' reward."""
     path = tmp_path_factory.mktemp("demos") / "d.npz"
-    tr, meta, _ = collect_demos(make_env("1v1", **TrainConfig().env_overrides), 30, jax.random.key(5), lanes=16)
+    tr, meta, _ = collect_demos(TrainConfig(scenario="1v1").make_env(), 30, jax.random.key(5), lanes=16)
     save_dataset(path, tr, meta)
     return path, tr, meta
 
@@ -173,7 +173,7 @@ def test_resume_uses_the_recorded_dataset_and_refuses_another(tmp_path, demos_1v
     assert len((out / "metrics.csv").read_text().strip().splitlines()) == 1 + 2
     # another dataset is refused
     other = tmp_path / "other.npz"
-    tr2, meta2, _ = collect_demos(make_env("1v1", **TrainConfig().env_overrides), 30, jax.random.key(6), lanes=16)
+    tr2, meta2, _ = collect_demos(TrainConfig(scenario="1v1").make_env(), 30, jax.random.key(6), lanes=16)
     save_dataset(other, tr2, meta2)
     fails(["train", "--resume", str(out), "--demos", str(other), "--env-steps", str(3 * CHUNK)],
           "not the one the run trained on")  # fmt: skip
