@@ -289,9 +289,9 @@ def build_parser():
     ap.add_argument("--version", action="version", version=version_string())
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo)")
+    t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo, dcdac-ppo)")
     t.add_argument("--scenario", default=None, help="2v2 (default), 4v5, 2v5, 1v0, 1v1")
-    t.add_argument("--algo", default=None, help="dcdac (default), impala, bc, ippo")
+    t.add_argument("--algo", default=None, help="dcdac (default), impala, bc, ippo, dcdac-ppo")
     t.add_argument("--env-steps", type=int, default=None, help="total environment steps (default 6,000,000)")
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<algo>-s<seed>)")

@@ -22,11 +22,24 @@ from dcdac_jax.soccer import make_env, parse_scenario
 from dcdac_jax.soccer.env import Env
 from dcdac_jax.soccer.params import check_env_overrides
 
-__all__ = ["ALGOS", "DEMO_ALGOS", "DEMO_MODES", "LR_SCHEDULES", "TrainConfig", "apply_overrides"]
+__all__ = [
+    "ALGOS",
+    "BETA_ALGOS",
+    "DEMO_ALGOS",
+    "PPO_ALGOS",
+    "DEMO_MODES",
+    "LR_SCHEDULES",
+    "TrainConfig",
+    "apply_overrides",
+]
 
-ALGOS = ("dcdac", "impala", "bc", "ippo")
-DEMO_ALGOS = ("dcdac", "bc")
+ALGOS = ("dcdac", "impala", "bc", "ippo", "dcdac-ppo")
+DEMO_ALGOS = ("dcdac", "bc", "dcdac-ppo")
 """The algorithms that train on a demonstration buffer."""
+PPO_ALGOS = ("ippo", "dcdac-ppo")
+"""The algorithms whose RL term is PPO's clipped surrogate (on-policy, epochs of minibatches)."""
+BETA_ALGOS = ("dcdac", "dcdac-ppo")
+"""The algorithms whose demonstration weight is the run's beta controller (``TrainConfig.beta``)."""
 DEMO_MODES = ("weight", "sample")
 LR_SCHEDULES = ("constant", "linear")
 SINCE_V1 = {"beta.gate": "none", "env_overrides": {}}
@@ -53,7 +66,9 @@ class TrainConfig:
 
     Attributes:
         scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
-        algo: ``"dcdac"``, ``"impala"``, ``"bc"`` or ``"ippo"``.
+        algo: ``"dcdac"``, ``"impala"``, ``"bc"``, ``"ippo"`` or ``"dcdac-ppo"`` (DCDAC's
+            fused loss, eq. 7, with IPPO's clipped surrogate in place of the V-trace terms; not
+            in the paper).
         env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
         seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
         num_lanes: parallel environment lanes ``L``.
@@ -80,7 +95,8 @@ class TrainConfig:
         share_params: one network shared by all attackers (default) instead of one learner per
             attacker (the paper's, ``share_params=false``).
         updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
-        ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO only (minibatches split lanes).
+        ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO and DCDAC-PPO only (minibatches
+            split lanes; DCDAC-PPO draws a fresh ``demo_batch`` for every minibatch step).
         env_overrides: ``EnvParams`` field overrides passed to ``make_env`` (default
             :data:`TEAM_GOAL_REWARD`, the team goal reward; HFO's own reward is ``{}``).
     """
@@ -161,9 +177,15 @@ class TrainConfig:
         return self.algo in DEMO_ALGOS
 
     @property
+    def demo_draws(self) -> int:
+        """Demonstration batches of ``demo_batch`` rows drawn per update: one per learner step
+        (``ppo_epochs * ppo_minibatches`` for DCDAC-PPO, else 1)."""
+        return self.ppo_epochs * self.ppo_minibatches if self.algo == "dcdac-ppo" else 1
+
+    @property
     def worker_lags(self) -> tuple[int, ...]:
-        """``lag_w = w % policy_lag`` per worker (all 0 for bc / ippo, which act on-policy)."""
-        if self.algo in ("bc", "ippo"):
+        """``lag_w = w % policy_lag`` per worker (all 0 for bc / ippo / dcdac-ppo, which act on-policy)."""
+        if self.algo in ("bc",) + PPO_ALGOS:
             return (0,) * self.num_workers
         return tuple(w % self.policy_lag for w in range(self.num_workers))
 
@@ -204,7 +226,7 @@ class TrainConfig:
                 f"{self.num_lanes} lanes cannot be split evenly into "
                 f"num_workers={self.num_workers} workers (num_lanes % num_workers must be 0)",
             )
-        if self.algo == "ippo" and self.num_lanes % self.ppo_minibatches:
+        if self.algo in PPO_ALGOS and self.num_lanes % self.ppo_minibatches:
             bad(
                 "ppo_minibatches",
                 f"num_lanes={self.num_lanes} must be divisible by "

@@ -1,4 +1,5 @@
-"""``make_train``: the pure functions of a training run (DCDAC, IMPALA, behaviour cloning, IPPO).
+"""``make_train``: the pure functions of a training run (DCDAC, IMPALA, behaviour cloning, IPPO,
+DCDAC-PPO).
 
 ``learner = make_train(config, demo_buffer)`` gives ``learner.init(key) -> TrainState`` and
 ``learner.update_chunk(state, learner.inputs) -> (state, metrics)``. The caller jits, shards and
@@ -11,7 +12,7 @@ vmaps ``update_chunk``; one call is ``updates_per_chunk`` updates in a ``lax.sca
    ring buffer and records its behaviour log-probabilities ``log mu(a|s)`` and values;
 2. a **demonstration batch** of ``demo_batch`` rows (DCDAC and BC);
 3. the **learner step** of the algorithm (:mod:`.dcdac` for DCDAC and IMPALA, :mod:`.bc`,
-   :mod:`.ppo`), weighted by beta;
+   :mod:`.ppo` for IPPO and DCDAC-PPO), weighted by beta;
 4. **lag push** of the new parameters, and the episode counters of the rollout.
 
 Beta. The controller (:mod:`.beta`) is stepped once per chunk with the goal rate of the
@@ -39,7 +40,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from dcdac_jax.learn import bc, dcdac, ppo
 from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts
-from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.learn.config import BETA_ALGOS, TrainConfig
 from dcdac_jax.learn.demo_buffer import DemoBuffer, sample_demo
 from dcdac_jax.learn.hyper import BETA_VALUE_FIELDS, VALUE_FIELDS, Hyper, WithValues, hyper_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, init_agent_params, sample_actions
@@ -61,7 +62,13 @@ __all__ = [
     "to_key_data",
 ]
 
-LEARNERS: dict[str, Callable] = {"dcdac": dcdac.update, "impala": dcdac.update, "bc": bc.update, "ippo": ppo.update}
+LEARNERS: dict[str, Callable] = {
+    "dcdac": dcdac.update,
+    "impala": dcdac.update,
+    "bc": bc.update,
+    "ippo": ppo.update,
+    "dcdac-ppo": ppo.update,
+}
 """``algo -> update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_weight, key)``."""
 
 
@@ -87,9 +94,9 @@ def to_key_data(key) -> jax.Array:
 
 
 def controller_config(cfg: TrainConfig) -> BetaConfig:
-    """The beta controller a run uses: ``cfg.beta`` for DCDAC; fixed at 0 for IMPALA and IPPO
+    """The beta controller a run uses: ``cfg.beta`` for DCDAC and DCDAC-PPO; fixed at 0 for IMPALA and IPPO
     (no demonstration term) and at 1 for BC (only the demonstration term)."""
-    if cfg.algo == "dcdac":
+    if cfg.algo in BETA_ALGOS:
         return cfg.beta
     return BetaConfig(schedule="fixed", beta0=1.0 if cfg.algo == "bc" else 0.0)
 
@@ -226,7 +233,9 @@ class Learner:
         demo = None
         if cfg.uses_demo:
             assert inputs.demo is not None, "make_train checks that the demonstration buffer is there"
-            demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch)
+            demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch * cfg.demo_draws)
+            if cfg.demo_draws > 1:  # one batch per learner step: [draws, demo_batch, ...]
+                demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
         params, opt_state, aux = LEARNERS[cfg.algo](
             cfg,
             self.net,

@@ -31,6 +31,8 @@ BAD = [
     (dict(c_e=-0.1), "c_e"),
     (dict(demo_advantage="nope"), "demo_advantage"),
     (dict(algo="ippo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),
+    (dict(algo="dcdac-ppo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),
+    (dict(algo="ppo-dcdac"), "algo"),
     (dict(env_overrides={"not_a_field": 1}), "env_overrides"),
     (dict(beta={"schedule": "plateau"}.get("x")), "beta"),
 ]
@@ -74,6 +76,10 @@ def test_derived_sizes():
     assert cfg.lanes_per_worker == 64
     assert TrainConfig(num_workers=4, policy_lag=2).worker_lags == (0, 1, 0, 1)
     assert TrainConfig(algo="ippo", num_workers=4, policy_lag=2).worker_lags == (0, 0, 0, 0)
+    dp = TrainConfig(algo="dcdac-ppo", num_workers=4, policy_lag=2, ppo_epochs=3, ppo_minibatches=2)
+    assert dp.worker_lags == (0, 0, 0, 0)  # on-policy, as PPO's ratio needs
+    assert dp.uses_demo and dp.demo_draws == 6  # one demonstration batch per minibatch step
+    assert TrainConfig(algo="dcdac", ppo_epochs=3, ppo_minibatches=2).demo_draws == 1
 
 
 def test_dict_round_trip():

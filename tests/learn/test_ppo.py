@@ -1,6 +1,8 @@
-"""The IPPO learner (dcdac_jax/learn/ppo.py) on a hand-made trajectory."""
+"""The IPPO and DCDAC-PPO learner (dcdac_jax/learn/ppo.py) on a hand-made trajectory."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -8,8 +10,9 @@ import numpy as np
 from learnhelpers import tiny
 
 from dcdac_jax.learn import ppo
+from dcdac_jax.learn.dcdac import demo_loss_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, log_prob_entropy
-from dcdac_jax.learn.optim import make_optimizer
+from dcdac_jax.learn.optim import apply_gradients, make_optimizer
 from dcdac_jax.rollout import Transition
 
 T, L, A, D = 4, 8, 2, 5
@@ -62,3 +65,53 @@ def test_ppo_update_metrics_and_on_policy_start():
     np.testing.assert_allclose(float(aux["entropy"]), entropy, rtol=0.05)  # near the initial policy's
     moved = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
     assert 0 < moved <= 4 * 1e-3 * 3.2  # Adam moves a weight by at most ~(1 - b1) / sqrt(1 - b2) lr per step
+
+
+def _demo_batches(steps, batch=6, seed=9):
+    k = jax.random.split(jax.random.key(seed), 3)
+    obs = jax.random.uniform(k[0], (steps, batch, A, D), minval=-1, maxval=1)
+    action = jax.random.randint(k[1], (steps, batch, A), 0, 12)
+    ret = jax.random.uniform(k[2], (steps, batch, A), minval=0.0, maxval=3.0)
+    return obs, action, ret
+
+
+def test_dcdac_ppo_beta_one_is_one_demonstration_step_per_minibatch():
+    # beta = 1: eq. (7) leaves only l_D, so the 4 minibatch steps (2 epochs x 2) must be 4 plain
+    # optimiser steps on eq. (4), the s-th on its own demonstration batch demo[s], in order
+    cfg, net, params, traj, last = _setup()
+    cfg = dataclasses.replace(cfg, algo="dcdac-ppo")
+    demo = _demo_batches(cfg.demo_draws)
+    opt = make_optimizer(1e-3, 40.0)
+    new, _, aux = jax.jit(lambda p, o, k: ppo.update(cfg, net, opt, p, o, traj, last, demo, jnp.float32(1.0), k))(
+        params, opt.init(params), jax.random.key(0)
+    )
+    ref, ref_opt, losses = params, opt.init(params), []
+    for s in range(cfg.demo_draws):
+        batch = jax.tree.map(lambda x: x[s], demo)
+        l_d, g = jax.value_and_grad(lambda p: demo_loss_of(cfg, net, p, batch))(ref)
+        ref, ref_opt, _ = apply_gradients(opt, ref, ref_opt, g)
+        losses.append(float(l_d))
+    for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(ref)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(float(aux["loss_demo"]), np.mean(losses), rtol=1e-5)
+    assert float(aux["beta_weight"]) == 1.0
+    # the batches are used one per step: the same batches in reverse order give other parameters
+    rev = jax.tree.map(lambda x: x[::-1], demo)
+    other, _, _ = ppo.update(
+        cfg, net, opt, params, opt.init(params), traj, last, rev, jnp.float32(1.0), jax.random.key(0)
+    )
+    assert max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(other), jax.tree.leaves(new))) > 0
+
+
+def test_dcdac_ppo_beta_zero_is_ippo():
+    cfg, net, params, traj, last = _setup()
+    opt = make_optimizer(1e-3, 40.0)
+    key = jax.random.key(5)
+    ippo, _, aux_i = ppo.update(cfg, net, opt, params, opt.init(params), traj, last, None, None, key)
+    cfg_d = dataclasses.replace(cfg, algo="dcdac-ppo")
+    demo = _demo_batches(cfg_d.demo_draws)
+    mixed, _, aux_d = ppo.update(cfg_d, net, opt, params, opt.init(params), traj, last, demo, jnp.float32(0.0), key)
+    for a, b in zip(jax.tree.leaves(mixed), jax.tree.leaves(ippo)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(float(aux_d["loss_pg"]), float(aux_i["loss_pg"]), rtol=1e-5, atol=1e-7)
+    assert float(aux_d["loss_demo"]) > 0 and "loss_demo" not in aux_i  # computed, weighted 0

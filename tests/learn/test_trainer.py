@@ -63,6 +63,7 @@ def runs(demo_buf):
                 "impala_sync": tiny(algo="impala", policy_lag=1),
                 "bc": tiny(algo="bc"),
                 "ippo": tiny(algo="ippo"),
+                "dcdac_ppo": tiny(algo="dcdac-ppo", beta=BetaConfig(schedule="fixed", beta0=0.25)),
                 # two switches in one compile: Bernoulli demo sampling, shared net
                 "dcdac_sample_shared": tiny(
                     algo="dcdac", beta=BetaConfig(beta0=0.5), demo_mode="sample", share_params=True
@@ -94,6 +95,7 @@ def _check_metrics(m, cfg, chunks):
         "impala": RL_METRICS + ("beta_weight",),
         "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
         "ippo": RL_METRICS,
+        "dcdac-ppo": RL_METRICS + ("beta_weight", "loss_demo"),
     }[cfg.algo]
     learner_keys = set(RL_METRICS) | {"beta_weight", "loss_demo"}
     assert set(expected) == learner_keys & set(m), sorted(m)  # no placeholder for what it does not have
@@ -111,7 +113,7 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-@pytest.mark.parametrize("name", ["dcdac_lag3", "impala_sync", "bc", "ippo", "dcdac_sample_shared"])
+@pytest.mark.parametrize("name", ["dcdac_lag3", "impala_sync", "bc", "ippo", "dcdac_ppo", "dcdac_sample_shared"])
 def test_chunk_runs(runs, name):
     r = runs(name)
     cfg = r.config
@@ -127,6 +129,9 @@ def test_chunk_runs(runs, name):
         assert float(m2["beta"]) == 0.0 and float(m2["beta_weight"]) == 0.0
     if name == "dcdac_lag3":
         assert abs(float(m1["beta"]) - 0.1) < 1e-6  # plateau: patience 30 not reached in 2 chunks
+    if name == "dcdac_ppo":
+        assert float(m2["beta"]) == float(m2["beta_weight"]) == 0.25  # the run's controller, not IPPO's 0
+        assert float(m2["loss_demo"]) != 0.0
     if name == "bc":
         assert float(m2["loss_demo"]) == float(m2["loss_total"]) > 0 and float(m2["beta"]) == 1.0
     if name == "dcdac_sample_shared":
