@@ -18,7 +18,9 @@ runs go seed-major, so a partial sweep already compares every method.
 Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo`` (all on the defaults'
 team goal reward), plus two DCDAC variants that locate the gap to the paper: ``dcdac-paper`` (the
 paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and ``dcdac-adaptive`` (the
-plateau rule judged above the demonstrator; the defaults keep beta at 0.1).
+plateau rule judged above the demonstrator; the defaults keep beta at 0.1); and ``dcdac-ppo``
+(DCDAC's demonstration term and beta on IPPO's clipped-surrogate update, not in the paper) with
+its ``dcdac-ppo-adaptive``. Fig. 7 has ``dcdac-ppo`` beside its beta variants.
 """
 
 from __future__ import annotations
@@ -57,6 +59,8 @@ def methods(exp: str) -> dict[str, list[str]]:
             "ippo": ["algo=ippo"],
             "dcdac-paper": PAPER_SETTINGS,
             "dcdac-adaptive": ["beta.schedule=plateau"],  # the plateau rule, judged above the demonstrator
+            "dcdac-ppo": ["algo=dcdac-ppo"],
+            "dcdac-ppo-adaptive": ["algo=dcdac-ppo", "beta.schedule=plateau"],
         }
     fixed = lambda b: ["beta.schedule=fixed", f"beta.beta0={b}"]  # noqa: E731
     return {
@@ -68,6 +72,7 @@ def methods(exp: str) -> dict[str, list[str]]:
         "plateau": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none"],
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
+        "dcdac-ppo": ["algo=dcdac-ppo"] + fixed(0.1),
     }
 
 
@@ -93,10 +98,12 @@ def paper_line(exp: str) -> str:
 
 def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
     """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
-    2v5 (not in the paper's table) from Fig. 7's default variant."""
+    2v5 (not in the paper's table) from Fig. 7's default variant; DCDAC-PPO (``dcdac-ppo``, not in
+    the paper) beside, ``-`` where a figure has no such runs."""
     lines = [
-        "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | DCDAC-PPO (ours), mean +- std | seeds "
+        "| demonstrator (paper) | DCDAC (paper) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for exp, default in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's defaults
         for suffix in ("", "-quick"):
@@ -105,11 +112,13 @@ def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
                 continue
             r = json.loads(path.read_text())
             d = [x["goal_rate"] for x in r["runs"] if x["variant"] == default]
+            ppo = [x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac-ppo"]
             p = PAPER[exp]
             paper_demo, paper_dcdac = (f"{p[k]:.3f}" if k in p else "-" for k in ("demonstrator", "dcdac"))
             lines.append(
                 f"| {p['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
-                f"| {mean_std(d)} | {len(d)} | {paper_demo} | {paper_dcdac} |"
+                f"| {mean_std(d)} | {len(d)} | {mean_std(ppo) if ppo else '-'} | {len(ppo)} "
+                f"| {paper_demo} | {paper_dcdac} |"
             )
     return lines
 

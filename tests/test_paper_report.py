@@ -40,6 +40,11 @@ def test_methods_carry_their_settings(tmp_path):
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
     assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
     assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], [], 1).base  # the defaults
+    # DCDAC-PPO: the defaults with the PPO update, as `dcdac train --algo dcdac-ppo` / its sweep run it
+    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], [], 1).base
+    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], [], 1).base
+    adaptive = cfgs["dcdac-ppo-adaptive"]
+    assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == ("dcdac-ppo", "plateau", "demonstrator")
 
 
 def test_table2_reads_the_sweeps_results(tmp_path):
@@ -47,8 +52,13 @@ def test_table2_reads_the_sweeps_results(tmp_path):
     fig5.mkdir()
     runs = [{"variant": "dcdac", "seed": s, "goal_rate": g} for s, g in enumerate([0.55, 0.61, 0.58])]
     runs.append({"variant": "impala", "seed": 0, "goal_rate": 0.9})  # not DCDAC: not in Table 2
+    runs += [{"variant": "dcdac-ppo", "seed": s, "goal_rate": g} for s, g in enumerate([0.7, 0.66])]
     (fig5 / "results.json").write_text(json.dumps({"demonstrator": {"goal_rate": 0.5}, "runs": runs}))
     lines = paper.table2(tmp_path)
     ev = np.array([0.55, 0.61, 0.58])
-    assert lines[2] == f"| 2v2 | 0.500 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | 0.520 | 0.630 |"
+    pp = np.array([0.7, 0.66])
+    assert lines[2] == (
+        f"| 2v2 | 0.500 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | {pp.mean():.3f} +- {pp.std(ddof=1):.3f} | 2 "
+        "| 0.520 | 0.630 |"
+    )
     assert len(lines) == 3  # no fig6 results: no 4v5 row
