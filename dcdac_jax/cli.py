@@ -291,7 +291,9 @@ def build_parser():
 
     t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo, dcdac-ppo)")
     t.add_argument("--scenario", default=None, help="2v2 (default), 4v5, 2v5, 1v0, 1v1")
-    t.add_argument("--algo", default=None, help="dcdac (default), impala, bc, ippo, dcdac-ppo")
+    t.add_argument(
+        "--algo", default=None, help="dcdac-ppo (default), dcdac (the paper's V-trace update), impala, bc, ippo"
+    )
     t.add_argument("--env-steps", type=int, default=None, help="total environment steps (default 6,000,000)")
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<algo>-s<seed>)")
@@ -339,7 +341,7 @@ def build_parser():
 
     w = sub.add_parser("sweep", help="train and evaluate a grid of configurations over seeds (resumable)")
     w.add_argument("--scenario", default="2v2")
-    w.add_argument("--algo", default="dcdac")
+    w.add_argument("--algo", default=None, help="as for train (default dcdac-ppo)")
     w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")

@@ -109,7 +109,7 @@ class Sweep:
 def plan(
     out,
     scenario: str,
-    algo: str,
+    algo: str | None,
     env_steps: int | None,
     grid_pairs,
     set_pairs,
@@ -126,7 +126,7 @@ def plan(
     """
     if not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds must be an integer >= 1, got {seeds!r}")
-    kw: dict[str, Any] = dict(scenario=scenario, algo=algo)
+    kw: dict[str, Any] = dict(scenario=scenario) | ({} if algo is None else dict(algo=algo))
     if env_steps is not None:
         kw["env_steps"] = env_steps
     base = apply_overrides(TrainConfig(**kw), list(set_pairs)).validate()

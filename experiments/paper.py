@@ -15,12 +15,14 @@ demonstrations, as ``dcdac train`` does for its seed), ``results.md`` / ``result
 the paper's numbers. Running the command again continues a killed sweep (finished runs are kept);
 runs go seed-major, so a partial sweep already compares every method.
 
-Fig. 5 / 6 methods: ``dcdac`` (our defaults), ``impala``, ``bc``, ``ippo`` (all on the defaults'
-team goal reward), plus two DCDAC variants that locate the gap to the paper: ``dcdac-paper`` (the
-paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and ``dcdac-adaptive`` (the
-plateau rule judged above the demonstrator; the defaults keep beta at 0.1); and ``dcdac-ppo``
-(DCDAC's demonstration term and beta on IPPO's clipped-surrogate update, not in the paper) with
-its ``dcdac-ppo-adaptive``. Fig. 7 has ``dcdac-ppo`` beside its beta variants.
+Every method is a set of overrides on the defaults with ``algo=dcdac`` (the paper's V-trace
+learner). Fig. 5 / 6 methods: ``dcdac-ppo`` (our defaults: DCDAC's demonstration term and beta
+on IPPO's clipped-surrogate update, not in the paper) and its ``dcdac-ppo-adaptive`` (the plateau
+rule judged above the demonstrator); ``dcdac`` (the V-trace learner, otherwise the defaults),
+``impala``, ``bc``, ``ippo`` (all on the defaults' team goal reward), plus two V-trace variants
+that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau
+patience 10, HFO's reward) and ``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta
+on the V-trace learner and has ``dcdac-ppo`` (the defaults) beside.
 """
 
 from __future__ import annotations
@@ -98,26 +100,26 @@ def paper_line(exp: str) -> str:
 
 def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
     """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
-    2v5 (not in the paper's table) from Fig. 7's default variant; DCDAC-PPO (``dcdac-ppo``, not in
-    the paper) beside, ``-`` where a figure has no such runs."""
+    2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-ppo``; ``-`` where a figure
+    has none) and the V-trace learner on the defaults' other settings beside."""
     lines = [
-        "| scenario | demonstrator (ours) | DCDAC (ours), mean +- std | seeds | DCDAC-PPO (ours), mean +- std | seeds "
-        "| demonstrator (paper) | DCDAC (paper) |",
+        "| scenario | demonstrator (ours) | DCDAC-PPO (ours, defaults), mean +- std | seeds "
+        "| DCDAC with V-trace (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for exp, default in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's defaults
+    for exp, vtrace in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's V-trace
         for suffix in ("", "-quick"):
             path = results_dir / f"{exp}{suffix}" / "results.json"
             if not path.exists():
                 continue
             r = json.loads(path.read_text())
-            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == default]
+            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == vtrace]
             ppo = [x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac-ppo"]
             p = PAPER[exp]
             paper_demo, paper_dcdac = (f"{p[k]:.3f}" if k in p else "-" for k in ("demonstrator", "dcdac"))
             lines.append(
                 f"| {p['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
-                f"| {mean_std(d)} | {len(d)} | {mean_std(ppo) if ppo else '-'} | {len(ppo)} "
+                f"| {mean_std(ppo) if ppo else '-'} | {len(ppo)} | {mean_std(d)} | {len(d)} "
                 f"| {paper_demo} | {paper_dcdac} |"
             )
     return lines

@@ -26,7 +26,8 @@ def test_every_figure_is_a_valid_seed_major_sweep(exp, tmp_path):
 
 def test_methods_carry_their_settings(tmp_path):
     cfgs = {n: c for n, s, _, c in paper.paper_sweep("fig5", tmp_path, 1, 10).runs()}
-    assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], [], 1).base  # the defaults
+    assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], [], 1).base  # V-trace, else the defaults
+    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", None, 30_000, [], [], 1).base  # the defaults
     assert [cfgs[m].algo for m in ("impala", "bc", "ippo")] == ["impala", "bc", "ippo"]
     p = cfgs["dcdac-paper"]
     assert (p.lr, p.demo_advantage, p.beta.schedule, p.beta.patience) == (6e-4, "return_minus_value", "plateau", 10)
@@ -39,10 +40,8 @@ def test_methods_carry_their_settings(tmp_path):
     assert f7["beta0"].algo == "impala" and [f7[f"beta0.{b}"].beta.beta0 for b in (1, 2, 5)] == [0.1, 0.2, 0.5]
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
     assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
-    assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], [], 1).base  # the defaults
-    # DCDAC-PPO: the defaults with the PPO update, as `dcdac train --algo dcdac-ppo` / its sweep run it
-    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], [], 1).base
-    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], [], 1).base
+    assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], [], 1).base  # V-trace, else the defaults
+    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", None, 30_000, [], [], 1).base  # the defaults
     adaptive = cfgs["dcdac-ppo-adaptive"]
     assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == ("dcdac-ppo", "plateau", "demonstrator")
 
@@ -58,7 +57,7 @@ def test_table2_reads_the_sweeps_results(tmp_path):
     ev = np.array([0.55, 0.61, 0.58])
     pp = np.array([0.7, 0.66])
     assert lines[2] == (
-        f"| 2v2 | 0.500 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | {pp.mean():.3f} +- {pp.std(ddof=1):.3f} | 2 "
+        f"| 2v2 | 0.500 | {pp.mean():.3f} +- {pp.std(ddof=1):.3f} | 2 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 "
         "| 0.520 | 0.630 |"
     )
     assert len(lines) == 3  # no fig6 results: no 4v5 row

@@ -66,9 +66,9 @@ class TrainConfig:
 
     Attributes:
         scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
-        algo: ``"dcdac"``, ``"impala"``, ``"bc"``, ``"ippo"`` or ``"dcdac-ppo"`` (DCDAC's
-            fused loss, eq. 7, with IPPO's clipped surrogate in place of the V-trace terms; not
-            in the paper).
+        algo: ``"dcdac-ppo"`` (default: DCDAC's fused loss, eq. 7, with IPPO's clipped
+            surrogate and GAE in place of the V-trace terms; not in the paper), ``"dcdac"`` (the
+            paper's V-trace learner), ``"impala"``, ``"bc"`` or ``"ippo"``.
         env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
         seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
         num_lanes: parallel environment lanes ``L``.
@@ -102,7 +102,7 @@ class TrainConfig:
     """
 
     scenario: str = "2v2"
-    algo: str = "dcdac"
+    algo: str = "dcdac-ppo"
     env_steps: int = 6_000_000
     seed: int = 0
     num_lanes: int = 256

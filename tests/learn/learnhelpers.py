@@ -16,6 +16,7 @@ ENV_OVR = {"max_trial_time": 20}  # short episodes so that a tiny chunk ends som
 def tiny(**kw) -> TrainConfig:
     base = dict(
         scenario=SCENARIO,
+        algo="dcdac",  # the V-trace learner unless a test names another
         num_lanes=8,
         rollout_len=8,
         num_workers=2,
