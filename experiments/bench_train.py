@@ -25,12 +25,20 @@ from dcdac_jax.bench import add_step_argument, with_host_devices, write_results
 
 def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
     """Multiply-adds x 2 of the MLP per env step: acting (1 forward per agent-step), learning
-    (forward + backward ~ 3 forwards on the T+1 observations), demonstrations (3 forwards on
-    ``demo_batch`` rows per update, dcdac/bc only)."""
+    (forward + backward ~ 3 forwards on the T+1 observations; for IPPO / DCDAC-PPO one
+    bootstrap forward and ``ppo_epochs`` forward + backward passes over the T observations),
+    demonstrations (3 forwards on ``demo_batch`` rows per learner step, ``demo_draws`` steps per
+    update, for the algorithms with demonstrations). The rare truncation forward is left out."""
+    from dcdac_jax.learn.config import PPO_ALGOS  # jax stays unimported until the devices are set
+
     sizes = [obs_dim, *cfg.hidden]
     fwd = sum(2 * a * b for a, b in zip(sizes[:-1], sizes[1:])) + 2 * sizes[-1] * (12 + 1)
-    per_agent_step = fwd * (1 + 3 * (cfg.rollout_len + 1) / cfg.rollout_len)
-    demo = 3 * fwd * cfg.demo_batch / cfg.steps_per_update if cfg.algo in ("dcdac", "bc") else 0.0
+    if cfg.algo in PPO_ALGOS:
+        learn = 3 * cfg.ppo_epochs + 1 / cfg.rollout_len
+    else:
+        learn = 3 * (cfg.rollout_len + 1) / cfg.rollout_len
+    per_agent_step = fwd * (1 + learn)
+    demo = 3 * fwd * cfg.demo_batch * cfg.demo_draws / cfg.steps_per_update if cfg.uses_demo else 0.0
     return num_agents * (per_agent_step + demo)
 
 
