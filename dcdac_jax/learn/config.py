@@ -84,8 +84,8 @@ class TrainConfig:
             V-trace truncations.
         beta: the beta controller's :class:`BetaConfig` (default: fixed at beta0 = 0.1; the
             adaptive rule is ``beta.schedule=plateau``: patience 30 chunks = 1.2M env steps,
-            judged once the learner is above the demonstrator, ``gate="demonstrator"``; in
-            4v5 every adaptive variant measured ends lower, docs/training.md).
+            judged once the learner is above the demonstrator, ``gate="demonstrator"``;
+            measured in docs/training.md).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
         demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``),
