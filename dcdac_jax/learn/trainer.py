@@ -40,7 +40,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from dcdac_jax.learn import bc, dcdac, ppo
 from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts
-from dcdac_jax.learn.config import BETA_ALGOS, TrainConfig
+from dcdac_jax.learn.config import BETA_ALGOS, PPO_ALGOS, TrainConfig
 from dcdac_jax.learn.demo_buffer import DemoBuffer, sample_demo
 from dcdac_jax.learn.hyper import BETA_VALUE_FIELDS, VALUE_FIELDS, Hyper, WithValues, hyper_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, init_agent_params, sample_actions
@@ -234,7 +234,7 @@ class Learner:
         if cfg.uses_demo:
             assert inputs.demo is not None, "make_train checks that the demonstration buffer is there"
             demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch * cfg.demo_draws)
-            if cfg.demo_draws > 1:  # one batch per learner step: [draws, demo_batch, ...]
+            if cfg.algo in PPO_ALGOS:  # one batch per minibatch step, even a single one: [draws, demo_batch, ...]
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
         params, opt_state, aux = LEARNERS[cfg.algo](
             cfg,

@@ -140,6 +140,14 @@ def test_chunk_runs(runs, name):
         assert jax.tree.leaves(s2.params)[0].shape[0] == 1  # shared parameters
 
 
+def test_dcdac_ppo_with_a_single_minibatch_step(demo_buf):
+    # 1 epoch x 1 minibatch: one demonstration batch per update, still laid out per learner step
+    r = Run(tiny(algo="dcdac-ppo", ppo_epochs=1, ppo_minibatches=1), demo_buf)
+    s, m = r.chunk(r.init(jax.random.PRNGKey(0)))
+    _check_metrics(m, r.config, 1)
+    assert r.config.demo_draws == 1 and float(m["loss_demo"]) != 0.0
+
+
 def test_sampled_demo_weight_is_bernoulli_of_beta(runs):
     learner = runs("dcdac_sample_shared").learner
     draws = jax.vmap(lambda k: learner.beta_weight(jnp.float32(0.5), k))(jax.random.split(jax.random.key(0), 4000))
