@@ -305,7 +305,7 @@ def build_parser():
     t.add_argument(
         "--beta",
         default=None,
-        help="beta schedule: fixed (default: beta kept at beta0), plateau (the adaptive rule), smooth, linear",
+        help="beta schedule: plateau (default: the adaptive rule), fixed (beta kept at beta0), smooth, linear",
     )
     t.add_argument("--beta0", type=float, default=None)
     t.add_argument("--demo-mode", default=None, help="weight (eq. 7 loss weight) or sample (Algorithm 1 sampling)")

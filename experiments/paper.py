@@ -16,13 +16,14 @@ the paper's numbers. Running the command again continues a killed sweep (finishe
 runs go seed-major, so a partial sweep already compares every method.
 
 Every method is a set of overrides on the defaults with ``algo=dcdac`` (the paper's V-trace
-learner). Fig. 5 / 6 methods: ``dcdac-ppo`` (our defaults: DCDAC's demonstration term and beta
-on IPPO's clipped-surrogate update, not in the paper) and its ``dcdac-ppo-adaptive`` (the plateau
-rule judged above the demonstrator); ``dcdac`` (the V-trace learner, otherwise the defaults),
-``impala``, ``bc``, ``ippo`` (all on the defaults' team goal reward), plus two V-trace variants
-that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau
-patience 10, HFO's reward) and ``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta
-on the V-trace learner and has ``dcdac-ppo`` (the defaults) beside.
+learner) and beta kept at 0.1 (:data:`BASE`). Fig. 5 / 6 methods: ``dcdac-ppo-adaptive`` (our
+defaults: DCDAC's demonstration term and adaptive beta on IPPO's clipped-surrogate update, not in
+the paper; the plateau rule judged above the demonstrator) and ``dcdac-ppo`` (the same with beta
+kept at 0.1); ``dcdac`` (the V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on
+the defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
+``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and
+``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta on the V-trace learner and has
+``dcdac-ppo-adaptive`` (the defaults) and ``dcdac-ppo`` beside.
 """
 
 from __future__ import annotations
@@ -51,6 +52,11 @@ curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer and
 teammate); the paper gives no entropy cost (0.01, the common choice)."""
 
 
+BASE = ["beta.schedule=fixed"]
+"""The figures' ``--set`` pairs under every method: beta kept at beta0 (the methods that adapt it
+say so), the controller the figures were first run with."""
+
+
 def methods(exp: str) -> dict[str, list[str]]:
     """Method name (a run directory prefix) -> its ``--set`` pairs on top of the defaults."""
     if exp in ("fig5", "fig6"):
@@ -75,6 +81,7 @@ def methods(exp: str) -> dict[str, list[str]]:
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
         "dcdac-ppo": ["algo=dcdac-ppo"] + fixed(0.1),
+        "dcdac-ppo-adaptive": ["algo=dcdac-ppo", "beta.schedule=plateau"],  # the defaults
     }
 
 
@@ -87,7 +94,7 @@ def check_only(exp: str, only) -> None:
 
 def paper_sweep(exp: str, out, seeds: int, iterations: int) -> Sweep:
     """The figure's sweep: its methods x ``seeds`` on its scenario, ``iterations`` x 3,000 env steps."""
-    return plan(out, PAPER[exp]["scenario"], "dcdac", iterations * STEPS_PER_ITERATION, [], [], seeds,
+    return plan(out, PAPER[exp]["scenario"], "dcdac", iterations * STEPS_PER_ITERATION, [], BASE, seeds,
                 named=methods(exp), seed_major=True)  # fmt: skip
 
 
@@ -100,12 +107,14 @@ def paper_line(exp: str) -> str:
 
 def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
     """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
-    2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-ppo``; ``-`` where a figure
-    has none) and the V-trace learner on the defaults' other settings beside."""
+    2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-ppo-adaptive``), the same
+    with beta kept at 0.1 (``dcdac-ppo``) and the V-trace learner with beta kept (``-`` where a
+    figure has none)."""
     lines = [
-        "| scenario | demonstrator (ours) | DCDAC-PPO (ours, defaults), mean +- std | seeds "
-        "| DCDAC with V-trace (ours), mean +- std | seeds | demonstrator (paper) | DCDAC (paper) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| scenario | demonstrator (ours) | DCDAC-PPO (ours, defaults: adaptive beta), mean +- std | seeds "
+        "| DCDAC-PPO, beta kept at 0.1 | seeds | DCDAC with V-trace, beta kept at 0.1 | seeds "
+        "| demonstrator (paper) | DCDAC (paper) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for exp, vtrace in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's V-trace
         for suffix in ("", "-quick"):
@@ -113,14 +122,14 @@ def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
             if not path.exists():
                 continue
             r = json.loads(path.read_text())
-            d = [x["goal_rate"] for x in r["runs"] if x["variant"] == vtrace]
-            ppo = [x["goal_rate"] for x in r["runs"] if x["variant"] == "dcdac-ppo"]
+            rates = lambda v: [x["goal_rate"] for x in r["runs"] if x["variant"] == v]  # noqa: E731
+            cols = [rates("dcdac-ppo-adaptive"), rates("dcdac-ppo"), rates(vtrace)]
             p = PAPER[exp]
             paper_demo, paper_dcdac = (f"{p[k]:.3f}" if k in p else "-" for k in ("demonstrator", "dcdac"))
+            cells = " | ".join(f"{mean_std(c) if c else '-'} | {len(c)}" for c in cols)
             lines.append(
                 f"| {p['scenario']}{' (quick)' if suffix else ''} | {r['demonstrator']['goal_rate']:.3f} "
-                f"| {mean_std(ppo) if ppo else '-'} | {len(ppo)} | {mean_std(d)} | {len(d)} "
-                f"| {paper_demo} | {paper_dcdac} |"
+                f"| {cells} | {paper_demo} | {paper_dcdac} |"
             )
     return lines
 

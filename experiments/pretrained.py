@@ -1,10 +1,10 @@
 """Export the default runs' final policies as the committed pretrained teams.
 
-    python experiments/pretrained.py              # after paper.py fig5 / fig7 / fig6 (their dcdac-ppo seed 0)
+    python experiments/pretrained.py              # after paper.py fig5 / fig7 / fig6 (their dcdac-ppo-adaptive seed 0)
     python experiments/pretrained.py --only 2v2
 
-For each scenario the seed-0 run of the default configuration (``runs/dcdac-ppo-s0`` of Fig. 5
-(2v2), Fig. 7 (2v5) and Fig. 6 (4v5): DCDAC-PPO, beta kept at 0.1) is
+For each scenario the seed-0 run of the default configuration (``runs/dcdac-ppo-adaptive-s0`` of
+Fig. 5 (2v2), Fig. 7 (2v5) and Fig. 6 (4v5): DCDAC-PPO with the adaptive beta rule) is
 exported with ``Policy.export`` to ``dcdac_jax/pretrained/<scenario>.npz``; the exported file
 (not the run) is evaluated over 2,000 fresh episodes beside the scripted demonstrator, and
 ``dcdac_jax/pretrained/index.json`` records how it was made and what it scored.
@@ -26,9 +26,9 @@ from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
 from dcdac_jax.run_dir import read_run
 
 SOURCES = {  # scenario -> (figure, its sweep directory, the run of the defaults' seed 0)
-    "2v2": ("fig5", Path("experiments/results/fig5"), "dcdac-ppo-s0"),
-    "2v5": ("fig7", Path("experiments/results/fig7"), "dcdac-ppo-s0"),
-    "4v5": ("fig6", Path("experiments/results/fig6"), "dcdac-ppo-s0"),
+    "2v2": ("fig5", Path("experiments/results/fig5"), "dcdac-ppo-adaptive-s0"),
+    "2v5": ("fig7", Path("experiments/results/fig7"), "dcdac-ppo-adaptive-s0"),
+    "4v5": ("fig6", Path("experiments/results/fig6"), "dcdac-ppo-adaptive-s0"),
 }
 EVAL_EPISODES = 2000
 EVAL_SEED = 7

@@ -1,12 +1,14 @@
 """Where one training update goes, and what this CPU could do at best (issue: training speed).
 
-Times, for the default DCDAC configuration of a scenario on one host device, compile apart:
+Times, for the default configuration of a scenario with the learner of ``--algo`` (``dcdac``,
+the V-trace learner, unless told; ``dcdac-ppo`` is the training default) on one host device,
+compile apart:
 
 * ``update``: one whole ``learner.update`` (rollout + demonstration batch + learner step + lag);
 * ``rollout (acting)``: its rollout alone, the workers acting with their lag snapshots;
 * ``rollout (random)``: the same rollout with uniform random actions (the simulator alone);
-* ``learner step``: the DCDAC learner step alone on a recorded trajectory (forward, backward,
-  V-trace, optimiser) with a demonstration batch;
+* ``learner step``: the learner step alone on a recorded trajectory (forward, backward,
+  V-trace or PPO's epochs, optimiser) with its demonstration batches;
 
 and, as yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
 of the learner's own first-layer shape, and an elementwise kernel's throughput. From
@@ -15,6 +17,7 @@ its own shapes. JSON to ``--out``.
 
     python experiments/profile_train.py                       # 2v2 and 4v5
     python experiments/profile_train.py --scenarios 4v5 --repeats 20
+    python experiments/profile_train.py --algo dcdac-ppo --out experiments/results/profile_train_ppo.json
 """
 
 from __future__ import annotations
@@ -65,18 +68,19 @@ def yardsticks(rows: int, obs_dim: int, width: int, repeats: int) -> dict:
     )
 
 
-def profile(scenario: str, repeats: int) -> dict:
+def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     import jax
     from bench_train import network_flops_per_env_step, small_demo_buffer
 
     from dcdac_jax.bench import random_batched_policy
     from dcdac_jax.learn import TrainConfig, make_train
-    from dcdac_jax.learn.dcdac import update as dcdac_update
+    from dcdac_jax.learn.config import PPO_ALGOS
     from dcdac_jax.learn.demo_buffer import sample_demo
     from dcdac_jax.learn.optim import make_optimizer
+    from dcdac_jax.learn.trainer import LEARNERS
     from dcdac_jax.rollout import rollout
 
-    cfg = TrainConfig(scenario=scenario, algo="dcdac")
+    cfg = TrainConfig(scenario=scenario, algo=algo)
     env = cfg.make_env()
     learner = make_train(cfg, small_demo_buffer(env, cfg.gamma))
     state = learner.init(jax.random.key(0))
@@ -97,8 +101,13 @@ def profile(scenario: str, repeats: int) -> dict:
     opt = make_optimizer(cfg.lr, cfg.max_grad_norm)
 
     def learn(s, traj, last_obs):
-        demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch)
-        return dcdac_update(cfg, learner.net, opt, s.params, s.opt_state, traj, last_obs, demo, 0.1, None)[:2]
+        demo = None
+        if cfg.uses_demo:
+            demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch * cfg.demo_draws)
+            if cfg.algo in PPO_ALGOS:
+                demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
+        fn = LEARNERS[cfg.algo]
+        return fn(cfg, learner.net, opt, s.params, s.opt_state, traj, last_obs, demo, 0.1, demo_key)[:2]
 
     t = dict(
         update=best_time(update, state, inputs, repeats=repeats),
@@ -111,6 +120,7 @@ def profile(scenario: str, repeats: int) -> dict:
     ys = yardsticks((T + 1) * cfg.num_lanes * env.num_agents, env.obs_dim, cfg.hidden[0], repeats)
     return dict(
         scenario=scenario,
+        algo=algo,
         lanes=cfg.num_lanes,
         rollout_len=T,
         env_steps_per_update=steps,
@@ -134,16 +144,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--repeats", type=int, default=10)
+    ap.add_argument("--algo", default="dcdac", help="learner to profile (dcdac: V-trace; dcdac-ppo: the defaults)")
     ap.add_argument("--out", default="experiments/results/profile_train.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, 1)
     rows = []
     for sc in args.scenarios:
-        r = profile(sc, args.repeats)
+        r = profile(sc, args.repeats, args.algo)
         rows.append(r)
         ms, sh = r["ms"], r["shares_of_update"]
         print(
-            f"{sc}: update {ms['update']:.1f} ms ({r['env_steps_per_s']['update']:,} env-steps/s); "
+            f"{sc} {args.algo}: update {ms['update']:.1f} ms ({r['env_steps_per_s']['update']:,} env-steps/s); "
             f"rollout acting {ms['rollout_acting']:.1f} ms, random {ms['rollout_random']:.1f} ms; "
             f"learner step {ms['learner_step']:.1f} ms; shares {sh}; matmul peak "
             f"{r['matmul_peak_gflops']:.0f} GFLOP/s, layer shape {r['layer_shape']} {r['layer_matmul_gflops']:.0f} "

@@ -82,10 +82,11 @@ class TrainConfig:
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
-        beta: the beta controller's :class:`BetaConfig` (default: fixed at beta0 = 0.1; the
-            adaptive rule is ``beta.schedule=plateau``: patience 30 chunks = 1.2M env steps,
-            judged once the learner is above the demonstrator, ``gate="demonstrator"``;
-            measured in docs/training.md).
+        beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
+            ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
+            1.2M env steps without a gain, counted once the learner is above the demonstrator,
+            ``gate="demonstrator"``; ``beta.schedule=fixed`` keeps beta0; measured in
+            docs/training.md).
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
         demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``),
@@ -118,7 +119,7 @@ class TrainConfig:
     c_e: float = 0.003
     rho_bar: float = 1.0
     c_bar: float = 1.0
-    beta: BetaConfig = dataclasses.field(default_factory=lambda: BetaConfig(schedule="fixed"))
+    beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
     demo_mode: str = "weight"
     demo_batch: int = 256
     demo_advantage: str = "clipped_positive"

@@ -76,6 +76,8 @@ def test_derived_sizes():
     assert cfg.lanes_per_worker == 64
     assert TrainConfig(algo="dcdac", num_workers=4, policy_lag=2).worker_lags == (0, 1, 0, 1)
     assert TrainConfig().algo == "dcdac-ppo" and TrainConfig(num_workers=4).worker_lags == (0, 0, 0, 0)
+    b = TrainConfig().beta  # the adaptive rule from 0.1, judged above the demonstrator
+    assert (b.schedule, b.beta0, b.patience, b.gate) == ("plateau", 0.1, 30, "demonstrator")
     assert TrainConfig(algo="ippo", num_workers=4, policy_lag=2).worker_lags == (0, 0, 0, 0)
     dp = TrainConfig(algo="dcdac-ppo", num_workers=4, policy_lag=2, ppo_epochs=3, ppo_minibatches=2)
     assert dp.worker_lags == (0, 0, 0, 0)  # on-policy, as PPO's ratio needs
