@@ -397,13 +397,18 @@ def build_parser():
 
 
 def use_compilation_cache(environ=os.environ) -> str | None:
-    """Turn on JAX's persistent compilation cache when ``DCDAC_COMPILATION_CACHE`` is set: a
-    directory, or ``1`` for the user's cache directory (``~/.cache/dcdac-jax/jax``). Returns the
-    directory used (None when off). Must run before JAX compiles anything."""
-    choice = environ.get("DCDAC_COMPILATION_CACHE", "")
-    if choice in ("", "0"):
+    """Turn on JAX's persistent compilation cache (on by default): ``DCDAC_COMPILATION_CACHE`` is a
+    directory, ``1`` or unset for the user's cache directory (``~/.cache/dcdac-jax/jax``), ``0``
+    for off. An explicit ``JAX_COMPILATION_CACHE_DIR`` wins. Returns the directory used (None when
+    off). A later run of the same program (the same configuration's shapes) loads its compiled
+    executables instead of compiling them; the executables, and so the results, are the same.
+    Must run before JAX is imported: JAX reads these environment variables once, at import (they
+    reach child processes too).
+    """
+    choice = environ.get("DCDAC_COMPILATION_CACHE", "1")
+    if choice == "0":
         return None
-    if choice == "1":
+    if choice in ("", "1"):
         base = Path(environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
         choice = str(base / "dcdac-jax" / "jax")
     environ.setdefault("JAX_COMPILATION_CACHE_DIR", choice)
@@ -412,8 +417,8 @@ def use_compilation_cache(environ=os.environ) -> str | None:
 
 
 def main(argv=None):
+    use_compilation_cache()  # before anything imports JAX (the parser's --version does)
     args = build_parser().parse_args(argv)
-    use_compilation_cache()
     try:
         args.fn(args)
     except Exception as err:  # bad config / input, or a run that stopped: a message, not a traceback

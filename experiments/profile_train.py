@@ -10,7 +10,9 @@ compile apart:
 * ``learner step``: the learner step alone on a recorded trajectory (forward, backward,
   V-trace or PPO's epochs, optimiser) with its demonstration batches;
 
-and, as yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
+one gradient of the shared network on a minibatch's rows, vmapped over the agents as the learners
+run it and as one flat product (a lever; it changes the float rounding of training); and, as
+yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
 of the learner's own first-layer shape, and an elementwise kernel's throughput. From
 these it prints the bound the network alone puts on env-steps/s at the measured throughput of
 its own shapes. JSON to ``--out``.
@@ -68,6 +70,38 @@ def yardsticks(rows: int, obs_dim: int, width: int, repeats: int) -> dict:
     )
 
 
+def shared_layouts(net, params, obs, actions, repeats: int) -> dict:
+    """ms of one gradient of a PPO-style minibatch loss (log-prob, entropy, value) of the shared
+    network on ``obs [..., A, D]``: through ``apply_agents`` (the network vmapped over the agent
+    axis, as the learners run it) and as one flat ``[rows, D]`` product (a lever, not used: its
+    gradient sums the rows in another order, so it changes every trained run's float rounding)."""
+    import jax
+    import jax.numpy as jnp
+
+    from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
+
+    def flat(p, o):
+        shared = jax.tree.map(lambda x: x[0], p)
+        logits, values = net.apply(shared, o.reshape((-1, o.shape[-1])))
+        return logits.reshape(o.shape[:-1] + logits.shape[-1:]), values.reshape(o.shape[:-1])
+
+    def grad_of(forward):
+        def loss(p):
+            logits, values = forward(p, obs)
+            logp, ent = log_prob_entropy(logits, actions)
+            return jnp.mean(logp) + jnp.mean(jnp.square(values)) + jnp.mean(ent)
+
+        return jax.jit(jax.grad(loss))
+
+    return dict(
+        rows=int(obs[..., 0].size),
+        vmap_over_agents_ms=round(
+            1e3 * best_time(grad_of(lambda p, o: apply_agents(net, p, o)), params, repeats=repeats), 3
+        ),
+        flat_product_ms=round(1e3 * best_time(grad_of(flat), params, repeats=repeats), 3),
+    )
+
+
 def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     import jax
     from bench_train import network_flops_per_env_step, small_demo_buffer
@@ -117,6 +151,8 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     )
     steps = cfg.steps_per_update
     flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
+    mb = cfg.num_lanes // cfg.ppo_minibatches  # a PPO minibatch's lanes (the V-trace learner: 1/4 of its batch)
+    layouts = shared_layouts(learner.net, state.params, traj.obs[:, :mb], traj.action[:, :mb], 2 * repeats)
     ys = yardsticks((T + 1) * cfg.num_lanes * env.num_agents, env.obs_dim, cfg.hidden[0], repeats)
     return dict(
         scenario=scenario,
@@ -137,6 +173,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
         **{k: (round(v, 1) if isinstance(v, float) else v) for k, v in ys.items()},
         network_bound_env_steps_per_s_at_layer_matmul=round(ys["layer_matmul_gflops"] * 1e9 / flops),
         network_bound_env_steps_per_s_at_peak=round(ys["matmul_peak_gflops"] * 1e9 / flops),
+        shared_network_gradient=layouts,
     )
 
 
@@ -160,7 +197,9 @@ def main(argv=None):
             f"{r['matmul_peak_gflops']:.0f} GFLOP/s, layer shape {r['layer_shape']} {r['layer_matmul_gflops']:.0f} "
             f"GFLOP/s, elementwise {r['elementwise_gelem_per_s']:.2f} Gelem/s; network alone bounds the loop at "
             f"{r['network_bound_env_steps_per_s_at_layer_matmul']:,} env-steps/s (its own shapes) / "
-            f"{r['network_bound_env_steps_per_s_at_peak']:,} (at the peak)",
+            f"{r['network_bound_env_steps_per_s_at_peak']:,} (at the peak); one shared-network gradient of "
+            f"{r['shared_network_gradient']['rows']} rows: {r['shared_network_gradient']['vmap_over_agents_ms']} ms "
+            f"vmapped over the agents, {r['shared_network_gradient']['flat_product_ms']} ms as one flat product",
             flush=True,
         )
     write_results(args.out, rows)

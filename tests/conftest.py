@@ -27,3 +27,5 @@ if _dir is not None:
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _dir)
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+else:  # off for the CLI called in-process and its children as well (it turns the cache on by default)
+    os.environ.setdefault("DCDAC_COMPILATION_CACHE", "0")

@@ -115,3 +115,28 @@ def test_train_bad_set_gives_message(pair, msg):
     with pytest.raises(SystemExit) as e:
         main(["train", "--scenario", "1v0", "--set", pair, "--out", "unused-run-dir"])
     assert msg in str(e.value)
+
+
+def test_compilation_cache_setting():
+    from dcdac_jax.cli import use_compilation_cache
+
+    env = {"XDG_CACHE_HOME": "/c"}
+    assert use_compilation_cache(env) == "/c/dcdac-jax/jax"  # on by default, the user's cache directory
+    assert env["JAX_COMPILATION_CACHE_DIR"] == "/c/dcdac-jax/jax"
+    assert use_compilation_cache({"DCDAC_COMPILATION_CACHE": "/d"}) == "/d"
+    assert use_compilation_cache({"DCDAC_COMPILATION_CACHE": "/d", "JAX_COMPILATION_CACHE_DIR": "/j"}) == "/j"
+    off = {"DCDAC_COMPILATION_CACHE": "0", "XDG_CACHE_HOME": "/c"}
+    assert use_compilation_cache(off) is None and "JAX_COMPILATION_CACHE_DIR" not in off
+
+
+def test_cli_fills_the_compilation_cache(tmp_path):
+    """The console command's compiled programs land in the cache (the variables are set before
+    anything imports JAX; when the parser imported it first, nothing was written)."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "DCDAC_COMPILATION"))}
+    env |= {"XDG_CACHE_HOME": str(tmp_path), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "4", "--lanes", "4"]
+    r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", *argv], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert any((tmp_path / "dcdac-jax" / "jax").iterdir())
