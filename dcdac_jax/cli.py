@@ -416,6 +416,22 @@ def use_compilation_cache(environ=os.environ) -> str | None:
     return environ["JAX_COMPILATION_CACHE_DIR"]
 
 
+def enable_compilation_cache() -> str | None:
+    """:func:`use_compilation_cache` for a script that may have imported JAX already (e.g.
+    ``experiments/paper.py``): also sets JAX's configuration, which takes effect if nothing has
+    been compiled yet. Returns the directory (None when off)."""
+    directory = use_compilation_cache(os.environ)
+    if directory is not None and "jax" in sys.modules:
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", directory)
+        jax.config.update(
+            "jax_persistent_cache_min_compile_time_secs",
+            float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
+        )
+    return directory
+
+
 def main(argv=None):
     use_compilation_cache()  # before anything imports JAX (the parser's --version does)
     args = build_parser().parse_args(argv)

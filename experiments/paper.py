@@ -34,6 +34,7 @@ import os
 import sys
 from pathlib import Path
 
+from dcdac_jax.cli import enable_compilation_cache
 from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 from dcdac_jax.train import STEPS_PER_ITERATION
 
@@ -147,6 +148,7 @@ def main(argv=None):
     ap.add_argument("--eval-episodes", type=int, default=None)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    enable_compilation_cache()  # as the dcdac command: later runs of a shape load its programs
     if args.exp == "table2":
         lines = table2()
         Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")

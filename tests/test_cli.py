@@ -140,3 +140,21 @@ def test_cli_fills_the_compilation_cache(tmp_path):
     r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", *argv], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert any((tmp_path / "dcdac-jax" / "jax").iterdir())
+
+
+def test_scripts_that_imported_jax_first_still_fill_the_cache(tmp_path):
+    """``enable_compilation_cache`` (experiments/paper.py) after ``import jax``, before any compile."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "DCDAC_COMPILATION"))}
+    env |= {"XDG_CACHE_HOME": str(tmp_path), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    code = (
+        "import jax, jax.numpy as jnp\n"
+        "from dcdac_jax.cli import enable_compilation_cache\n"
+        "print(enable_compilation_cache())\n"
+        "jax.block_until_ready(jax.jit(lambda x: jnp.sin(x) @ x.T)(jnp.ones((64, 64))))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(tmp_path / "dcdac-jax" / "jax")
+    assert any((tmp_path / "dcdac-jax" / "jax").iterdir())
