@@ -169,12 +169,24 @@ def plan(
     return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants, named, seed_major)
 
 
-def _finished(run_dir: Path, cfg: TrainConfig) -> bool:
+def _trained(run_dir: Path, cfg: TrainConfig) -> bool:
+    """Every chunk of the run is in its ``metrics.csv``."""
     path = run_dir / "metrics.csv"
-    if not path.exists() or not (run_dir / "eval.json").exists():
+    if not path.exists():
         return False
     with path.open() as f:
         return sum(1 for _ in csv.DictReader(f)) >= cfg.num_chunks
+
+
+def _evaluated(run_dir: Path, name: str, episodes: int) -> bool:
+    """The run's ``eval.json`` is this sweep's evaluation: the variant's name as its policy and
+    ``episodes`` episodes (``dcdac train``'s own evaluation, 1,000 episodes on the run's key with
+    the demonstrator beside, is not)."""
+    path = run_dir / "eval.json"
+    if not path.exists():
+        return False
+    ev = json.loads(path.read_text())
+    return ev.get("policy") == name and ev.get("episodes") == episodes and "demonstrator" not in ev
 
 
 def mean_std(x) -> str:
@@ -217,7 +229,7 @@ def run_sweep(
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
     rows, skipped, pending = [], [], []
     runs = [(name, seed, ov, cfg, out / "runs" / f"{name}-s{seed}") for name, seed, ov, cfg in sweep.runs()]
-    todo = []
+    todo, unevaluated = [], []
     for i, (name, seed, _, cfg, run_dir) in enumerate(runs):
         if (run_dir / "config.json").exists():
             saved, _ = read_run(run_dir)
@@ -225,12 +237,18 @@ def run_sweep(
                 skipped.append(str(run_dir))
                 log(f"[{i + 1}/{len(runs)}] {run_dir}: its config.json is not this sweep's; left alone")
                 continue
-        if _finished(run_dir, cfg):
+        if _trained(run_dir, cfg) and _evaluated(run_dir, name, eval_episodes):
             log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
+        elif _trained(run_dir, cfg):
+            unevaluated.append(i)
         elif only is not None and name not in only:
             pending.append(str(run_dir))
         else:
             todo.append(i)
+    for i in unevaluated:  # trained (here or by `dcdac train`), not evaluated the sweep's way
+        name, seed, _, _, run_dir = runs[i]
+        log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: trained, evaluating ({eval_episodes} episodes)")
+        evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {})
     if vmap and todo:
         log(f"training {len(todo)} runs as one vmapped program")
         t0 = time.perf_counter()

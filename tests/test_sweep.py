@@ -70,6 +70,24 @@ def test_killed_sweep_continues_and_keeps_finished_runs(swept, tmp_path):
                                                                             a["env_steps"])  # fmt: skip
 
 
+def test_a_run_trained_elsewhere_is_evaluated_the_sweeps_way_not_retrained(swept, tmp_path):
+    """A run directory that ``dcdac train`` finished (its own evaluation: other episodes, the
+    demonstrator beside) is evaluated again as the sweep evaluates, with the sweep's key."""
+    out = tmp_path / "trained"
+    shutil.copytree(swept, out)
+    run = out / "runs" / "lr0.001-s1"
+    own = {"policy": f"trained:{run}", "episodes": 1000, "goal_rate": 0.999, "ci95_low": 0.99, "ci95_high": 1.0,
+           "demonstrator": {"policy": "scripted", "episodes": 1000}}  # fmt: skip
+    (run / "eval.json").write_text(json.dumps(own))
+    stamp = (run / "metrics.csv").stat().st_mtime_ns
+    main(["sweep", *BASE, *GRID, "--out", str(out)])
+    assert (run / "metrics.csv").stat().st_mtime_ns == stamp  # not retrained
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["policy"] == "lr0.001" and ev["episodes"] == 8 and "demonstrator" not in ev
+    before = {(r["variant"], r["seed"]): r["goal_rate"] for r in read_rows(swept)}
+    assert {(r["variant"], r["seed"]): r["goal_rate"] for r in read_rows(out)} == before  # the same key and episodes
+
+
 def test_a_run_with_another_config_is_named_and_left_alone(swept, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(swept, out)
