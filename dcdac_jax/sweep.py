@@ -169,6 +169,19 @@ def plan(
     return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants, named, seed_major)
 
 
+def _same_spec(stored: dict, spec: dict) -> bool:
+    """Whether a stored ``sweep.json`` describes ``spec``'s sweep: equal apart from how the base
+    configuration is written (a sweep written before a ``TrainConfig`` field was added lacks it)."""
+    if not isinstance(stored, dict) or not isinstance(stored.get("base"), dict):
+        return False
+    try:
+        base = TrainConfig.from_dict(stored["base"])
+    except (TypeError, ValueError):
+        return False
+    rest = {k: v for k, v in stored.items() if k != "base"}
+    return base == TrainConfig.from_dict(spec["base"]) and rest == {k: v for k, v in spec.items() if k != "base"}
+
+
 def _trained(run_dir: Path, cfg: TrainConfig) -> bool:
     """Every chunk of the run is in its ``metrics.csv``."""
     path = run_dir / "metrics.csv"
@@ -223,7 +236,7 @@ def run_sweep(
     out.mkdir(parents=True, exist_ok=True)
     spec_path = out / "sweep.json"
     spec = sweep.spec()
-    if spec_path.exists() and json.loads(spec_path.read_text()) != spec:
+    if spec_path.exists() and not _same_spec(json.loads(spec_path.read_text()), spec):
         raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
     spec_path.write_text(json.dumps(spec, indent=2))
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")

@@ -102,6 +102,30 @@ def test_a_run_with_another_config_is_named_and_left_alone(swept, tmp_path):
     assert "Left alone" in (out / "results.md").read_text()
 
 
+def test_a_sweep_written_before_a_config_field_was_added_is_the_same_sweep(swept, tmp_path):
+    """A ``sweep.json`` (and run ``config.json``) that lacks a field added since (``c_e_off``) is
+    the same sweep, not "another sweep": nothing is retrained; a different value still is another."""
+    out = tmp_path / "older"
+    shutil.copytree(swept, out)
+    spec = json.loads((out / "sweep.json").read_text())
+    assert "c_e_off" in spec["base"]
+    del spec["base"]["c_e_off"]
+    (out / "sweep.json").write_text(json.dumps(spec))
+    for cfg_path in (out / "runs").glob("*/config.json"):
+        cfg = json.loads(cfg_path.read_text())
+        del cfg["c_e_off"]
+        cfg_path.write_text(json.dumps(cfg))
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*.csv")}
+    main(["sweep", *BASE, *GRID, "--out", str(out)])
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert read_rows(out) == [dict(r, run_dir=r["run_dir"].replace(str(swept), str(out))) for r in read_rows(swept)]
+    spec["base"]["c_e"] = 0.5
+    (out / "sweep.json").write_text(json.dumps(spec))
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", *BASE, *GRID, "--out", str(out)])
+    assert "holds another sweep" in str(e.value.code)
+
+
 @pytest.mark.parametrize("grid, match", [
     (["--grid", "bogus=1,2"], "no field 'bogus'"),
     (["--grid", "lr=fast,0.1"], r"TrainConfig\.lr: must be a finite number"),

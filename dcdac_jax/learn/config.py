@@ -82,6 +82,9 @@ class TrainConfig:
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
+        c_e_off: the entropy cost once the beta controller's beta is 0 (the demonstrations
+            switched off), for the algorithms with demonstrations; ``None`` (default): ``c_e``
+            throughout. Not in the paper; measured in docs/training.md.
         beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
             ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
             1.2M env steps without a gain, counted once the learner is above the demonstrator,
@@ -117,6 +120,7 @@ class TrainConfig:
     gamma: float = 0.99
     c_v: float = 0.5
     c_e: float = 0.003
+    c_e_off: float | None = None
     rho_bar: float = 1.0
     c_bar: float = 1.0
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
@@ -243,6 +247,10 @@ class TrainConfig:
             v = getattr(self, name)
             if not _is_num(v) or not math.isfinite(v) or v < 0:
                 bad(name, f"must be a finite number >= 0, got {v!r}")
+        if self.c_e_off is not None and (
+            not _is_num(self.c_e_off) or not math.isfinite(self.c_e_off) or self.c_e_off < 0
+        ):
+            bad("c_e_off", f"must be null (c_e throughout) or a finite number >= 0, got {self.c_e_off!r}")
         for name in ("gamma", "gae_lambda"):
             v = getattr(self, name)
             if not _is_num(v) or not 0.0 <= v <= 1.0:
