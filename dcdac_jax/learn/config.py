@@ -82,9 +82,10 @@ class TrainConfig:
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
-        c_e_off: the entropy cost once the beta controller's beta is 0 (the demonstrations
-            switched off), for the algorithms with demonstrations; ``None`` (default): ``c_e``
-            throughout. Not in the paper; measured in docs/training.md.
+        c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
+            is 0 (the demonstrations switched off), for the algorithms with demonstrations;
+            ``None`` (default): ``c_e`` and ``lr`` throughout. Not in the paper; measured in
+            docs/training.md.
         beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
             ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
             1.2M env steps without a gain, counted once the learner is above the demonstrator,
@@ -115,6 +116,7 @@ class TrainConfig:
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
     lr: float = 2e-3
+    lr_off: float | None = None
     lr_schedule: str = "constant"
     max_grad_norm: float = 40.0
     gamma: float = 0.99
@@ -247,10 +249,10 @@ class TrainConfig:
             v = getattr(self, name)
             if not _is_num(v) or not math.isfinite(v) or v < 0:
                 bad(name, f"must be a finite number >= 0, got {v!r}")
-        if self.c_e_off is not None and (
-            not _is_num(self.c_e_off) or not math.isfinite(self.c_e_off) or self.c_e_off < 0
-        ):
-            bad("c_e_off", f"must be null (c_e throughout) or a finite number >= 0, got {self.c_e_off!r}")
+        for name, low, op in (("c_e_off", "c_e", ">= 0"), ("lr_off", "lr", "> 0")):
+            v = getattr(self, name)
+            if v is not None and (not _is_num(v) or not math.isfinite(v) or v < 0 or (op == "> 0" and v == 0)):
+                bad(name, f"must be null ({low} throughout) or a finite number {op}, got {v!r}")
         for name in ("gamma", "gae_lambda"):
             v = getattr(self, name)
             if not _is_num(v) or not 0.0 <= v <= 1.0:

@@ -217,9 +217,13 @@ class Learner:
     def update(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict]:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
         hp = self.hyper(inputs)
-        switch_entropy = self.config.uses_demo and self.config.c_e_off is not None
-        if switch_entropy:  # the entropy cost once the demonstrations are off
-            hp = dataclasses.replace(hp, c_e=jnp.where(state.beta.beta > 0, hp.c_e, jnp.float32(self.config.c_e_off)))
+        off = {  # the values once the demonstrations are off (beta 0)
+            name: jnp.where(state.beta.beta > 0, getattr(hp, name), jnp.float32(v))
+            for name, v in (("c_e", self.config.c_e_off), ("lr", self.config.lr_off))
+            if v is not None and self.config.uses_demo
+        }
+        if off:
+            hp = dataclasses.replace(hp, **off)
         cfg = WithValues(self.config, hp, VALUE_FIELDS)
         key, k_roll, k_demo, k_beta, k_learn = jax.random.split(state.key, 5)
         (env_state, obs), traj = rollout(
@@ -252,8 +256,10 @@ class Learner:
             k_learn,
         )
         aux["goal_rate"] = goal_rate_from_counts(roll.goals, roll.episodes)
-        if switch_entropy:
+        if "c_e" in off:
             aux["entropy_cost"] = hp.c_e
+        if "lr" in off:
+            aux["learning_rate"] = hp.lr
         new = state.replace(
             params=params,
             opt_state=opt_state,

@@ -32,6 +32,8 @@ BAD = [
     (dict(c_e_off=-0.1), "c_e_off"),
     (dict(c_e_off=float("nan")), "c_e_off"),
     (dict(c_e_off="0"), "c_e_off"),
+    (dict(lr_off=0.0), "lr_off"),
+    (dict(lr_off=-1e-3), "lr_off"),
     (dict(demo_advantage="nope"), "demo_advantage"),
     (dict(algo="ippo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),
     (dict(algo="dcdac-ppo", num_lanes=8, num_workers=2, ppo_minibatches=3), "ppo_minibatches"),

@@ -148,22 +148,26 @@ def test_dcdac_ppo_with_a_single_minibatch_step(demo_buf):
     assert r.config.demo_draws == 1 and float(m["loss_demo"]) != 0.0
 
 
-def test_entropy_cost_once_beta_is_zero(demo_buf):
-    # c_e_off replaces c_e exactly when the controller's beta is 0: a run with beta 0 throughout
-    # and (c_e 0.003, c_e_off 0.05) trains as one with c_e 0.05; with beta > 0 it keeps c_e
-    off = Run(tiny(algo="dcdac-ppo", beta=BetaConfig(schedule="fixed", beta0=0.0), c_e_off=0.05), demo_buf)
-    plain = Run(tiny(algo="dcdac-ppo", beta=BetaConfig(schedule="fixed", beta0=0.0), c_e=0.05), demo_buf)
-    assert off.config.c_e == 0.003
+def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
+    # c_e_off / lr_off replace c_e / lr exactly when the controller's beta is 0: a run with beta 0
+    # throughout and (c_e 0.003, c_e_off 0.05, lr 2e-3, lr_off 5e-4) trains as one with c_e 0.05,
+    # lr 5e-4; with beta > 0 it keeps c_e and lr
+    zero = BetaConfig(schedule="fixed", beta0=0.0)
+    off = Run(tiny(algo="dcdac-ppo", beta=zero, c_e_off=0.05, lr_off=5e-4), demo_buf)
+    plain = Run(tiny(algo="dcdac-ppo", beta=zero, c_e=0.05, lr=5e-4), demo_buf)
+    assert off.config.c_e == 0.003 and off.config.lr == 2e-3
     s0 = off.init(jax.random.PRNGKey(3))
     s_off, m_off = off.chunk(s0)
     s_plain, m_plain = plain.chunk(plain.init(jax.random.PRNGKey(3)))
     np.testing.assert_allclose(np.asarray(m_off["entropy_cost"]), 0.05, rtol=1e-6)
-    assert "entropy_cost" not in m_plain
+    np.testing.assert_allclose(np.asarray(m_off["learning_rate"]), 5e-4, rtol=1e-6)
+    assert "entropy_cost" not in m_plain and "learning_rate" not in m_plain
     for a, b in zip(jax.tree.leaves(s_off.params), jax.tree.leaves(s_plain.params), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
     on = s0.replace(beta=s0.beta.replace(beta=jnp.float32(0.25)))  # same program, beta > 0
     _, m_on = off.chunk(on)
     np.testing.assert_allclose(np.asarray(m_on["entropy_cost"]), 0.003, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(m_on["learning_rate"]), 2e-3, rtol=1e-6)
     assert float(jnp.mean(m_on["beta_weight"])) == pytest.approx(0.25)
 
 
