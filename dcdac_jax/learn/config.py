@@ -84,8 +84,8 @@ class TrainConfig:
             V-trace truncations.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
             is 0 (the demonstrations switched off), for the algorithms with demonstrations;
-            ``None`` (default): ``c_e`` and ``lr`` throughout. Not in the paper; measured in
-            docs/training.md.
+            ``None`` (default): ``c_e`` and ``lr`` throughout (``lr_schedule`` scales either
+            learning rate). Not in the paper; measured in docs/training.md.
         beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
             ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
             1.2M env steps without a gain, counted once the learner is above the demonstrator,
