@@ -169,8 +169,8 @@ def plan(
     return Sweep(Path(out), base, grid, tuple(set_pairs), seeds, variants, named, seed_major)
 
 
-def _same_spec(stored: dict, spec: dict) -> bool:
-    """Whether a stored ``sweep.json`` describes ``spec``'s sweep: equal apart from how the base
+def _same_spec(stored: dict, sweep: Sweep) -> bool:
+    """Whether a stored ``sweep.json`` describes ``sweep``: equal apart from how the base
     configuration is written (a sweep written before a ``TrainConfig`` field was added lacks it)."""
     if not isinstance(stored, dict) or not isinstance(stored.get("base"), dict):
         return False
@@ -178,8 +178,8 @@ def _same_spec(stored: dict, spec: dict) -> bool:
         base = TrainConfig.from_dict(stored["base"])
     except (TypeError, ValueError):
         return False
-    rest = {k: v for k, v in stored.items() if k != "base"}
-    return base == TrainConfig.from_dict(spec["base"]) and rest == {k: v for k, v in spec.items() if k != "base"}
+    rest = {k: v for k, v in sweep.spec().items() if k != "base"}
+    return base == sweep.base and {k: v for k, v in stored.items() if k != "base"} == rest
 
 
 def _trained(run_dir: Path, cfg: TrainConfig) -> bool:
@@ -236,7 +236,7 @@ def run_sweep(
     out.mkdir(parents=True, exist_ok=True)
     spec_path = out / "sweep.json"
     spec = sweep.spec()
-    if spec_path.exists() and not _same_spec(json.loads(spec_path.read_text()), spec):
+    if spec_path.exists() and not _same_spec(json.loads(spec_path.read_text()), sweep):
         raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
     spec_path.write_text(json.dumps(spec, indent=2))
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
@@ -250,9 +250,10 @@ def run_sweep(
                 skipped.append(str(run_dir))
                 log(f"[{i + 1}/{len(runs)}] {run_dir}: its config.json is not this sweep's; left alone")
                 continue
-        if _trained(run_dir, cfg) and _evaluated(run_dir, name, eval_episodes):
+        trained = _trained(run_dir, cfg)
+        if trained and _evaluated(run_dir, name, eval_episodes):
             log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: finished, not retrained")
-        elif _trained(run_dir, cfg):
+        elif trained:
             unevaluated.append(i)
         elif only is not None and name not in only:
             pending.append(str(run_dir))

@@ -80,14 +80,14 @@ def main(argv=None) -> None:
                 r = load(RESULTS / pattern.format(fig=fig_name, s=s, seed=seed))
                 if r is None:
                     continue
-                after = windows(r, None)[1][4:]  # the windows that start at or after the switch
+                curves = [windows(r, key) for key in (None, "entropy")]  # goal rate, entropy
+                after = curves[0][1][4:]  # the windows that start at or after the switch
                 off, ev = r["off"], r["eval"]
                 cells = [s, label, seed, f"{off / 1e6:.2f}M", f"{rate(r, off - 1e6, off):.3f}",
                          f"{rate(r, off, off + 1e6):.3f}", f"{after.min():.3f}",
                          f"{ev['goal_rate']:.3f} ({ev['episodes']} episodes)"]  # fmt: skip
                 lines.append("| " + " | ".join(map(str, cells)) + " |")
-                for col, key in enumerate((None, "entropy")):
-                    x, y = windows(r, key)
+                for col, (x, y) in enumerate(curves):
                     axes[row, col].plot(x, y, color=f"C{i}", alpha=0.8, label=label if seed == 0 else None)
         for col, name in enumerate(("training goal rate", "policy entropy (nats)")):
             ax = axes[row, col]
