@@ -16,11 +16,12 @@ the paper's numbers. Running the command again continues a killed sweep (finishe
 runs go seed-major, so a partial sweep already compares every method.
 
 Every method is a set of overrides on the defaults with ``algo=dcdac`` (the paper's V-trace
-learner) and beta kept at 0.1 (:data:`BASE`). Fig. 5 / 6 methods: ``dcdac-ppo-adaptive`` (our
-defaults: DCDAC's demonstration term and adaptive beta on IPPO's clipped-surrogate update, not in
-the paper; the plateau rule judged above the demonstrator) and ``dcdac-ppo`` (the same with beta
-kept at 0.1); ``dcdac`` (the V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on
-the defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
+learner), beta kept at 0.1 and one learning rate throughout (:data:`BASE`). Fig. 5 / 6 methods:
+``dcdac-ppo-adaptive`` (our defaults, :data:`DEFAULTS`: DCDAC's demonstration term and adaptive
+beta on IPPO's clipped-surrogate update, not in the paper; the plateau rule judged above the
+demonstrator, the learning rate a quarter once beta is 0) and ``dcdac-ppo`` (beta kept at
+0.1); ``dcdac`` (the V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on the
+defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
 ``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and
 ``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta on the V-trace learner and has
 ``dcdac-ppo-adaptive`` (the defaults) and ``dcdac-ppo`` beside.
@@ -44,18 +45,21 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
     "fig7": dict(scenario="2v5", iterations=2000),
 }
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
-PAPER_SETTINGS = ["lr=6e-4", "lr_schedule=constant", "demo_advantage=return_minus_value", "beta.schedule=plateau",
-                  "beta.beta0=0.1", "beta.patience=10", "beta.gate=none", "share_params=false", "c_e=0.01",
-                  "env_overrides={}"]  # fmt: skip
+PAPER_SETTINGS = ["lr=6e-4", "lr_off=null", "lr_schedule=constant", "demo_advantage=return_minus_value",
+                  "beta.schedule=plateau", "beta.beta0=0.1", "beta.patience=10", "beta.gate=none",
+                  "share_params=false", "c_e=0.01", "env_overrides={}"]  # fmt: skip
 """DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs): its
-learning rate, eq. (4) as written, the plateau rule with patience 10 judged on the learner's own
+learning rate (one throughout), eq. (4) as written, the plateau rule with patience 10 judged on the learner's own
 curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer and 1 to each
 teammate); the paper gives no entropy cost (0.01, the common choice)."""
 
 
-BASE = ["beta.schedule=fixed"]
-"""The figures' ``--set`` pairs under every method: beta kept at beta0 (the methods that adapt it
-say so), the controller the figures were first run with."""
+BASE = ["beta.schedule=fixed", "lr_off=null"]
+"""The figures' ``--set`` pairs under every method: beta kept at beta0 and one learning rate
+throughout (the methods that adapt beta, or lower the learning rate once it is 0, say so), the
+settings the figures were first run with."""
+DEFAULTS = ["algo=dcdac-ppo", "beta.schedule=plateau", "lr_off=5e-4"]
+"""``dcdac-ppo-adaptive``, the ``dcdac train`` defaults, as ``--set`` pairs on top of :data:`BASE`."""
 
 
 def methods(exp: str) -> dict[str, list[str]]:
@@ -69,7 +73,7 @@ def methods(exp: str) -> dict[str, list[str]]:
             "dcdac-paper": PAPER_SETTINGS,
             "dcdac-adaptive": ["beta.schedule=plateau"],  # the plateau rule, judged above the demonstrator
             "dcdac-ppo": ["algo=dcdac-ppo"],
-            "dcdac-ppo-adaptive": ["algo=dcdac-ppo", "beta.schedule=plateau"],
+            "dcdac-ppo-adaptive": DEFAULTS,
         }
     fixed = lambda b: ["beta.schedule=fixed", f"beta.beta0={b}"]  # noqa: E731
     return {
@@ -82,7 +86,7 @@ def methods(exp: str) -> dict[str, list[str]]:
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
         "dcdac-ppo": ["algo=dcdac-ppo"] + fixed(0.1),
-        "dcdac-ppo-adaptive": ["algo=dcdac-ppo", "beta.schedule=plateau"],  # the defaults
+        "dcdac-ppo-adaptive": DEFAULTS,
     }
 
 

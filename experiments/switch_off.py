@@ -3,9 +3,10 @@
     python experiments/switch_off.py [--out experiments/results/switch_off]
 
 For DCDAC-PPO's runs with the adaptive rule (the defaults, Figs. 5-7's ``dcdac-ppo-adaptive``)
-and the levers measured against them (``c_e_off``, ``lr_off``, the smooth schedule; same seeds
-and datasets), aligns every run at the update where beta reached 0 and draws, per scenario, the
-training goal rate and the policy entropy (0.5M-step windows) against env steps since then.
+and the variants measured against them (the former defaults' one learning rate ``lr_off=null``,
+``c_e_off=0`` and the smooth schedule, both with one learning rate; same seeds and datasets),
+aligns every run at the update where beta reached 0 and draws, per scenario, the training goal
+rate and the policy entropy (0.5M-step windows) against env steps since then.
 Writes ``OUT/switch_off.png`` and ``OUT/switch_off.md`` (per run: where beta reached 0, the
 training goal rate over the 1M steps before and after, the lowest 0.5M-step window after, the
 evaluated goal rate). Reads ``metrics.csv`` and ``eval.json`` of committed run directories.
@@ -23,10 +24,10 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENARIOS = {"2v2": "fig5", "2v5": "fig7", "4v5": "fig6"}
 GROUPS = {  # label -> run directories per scenario, relative to RESULTS ({fig}, {s}: scenario)
-    "defaults (lr 2e-3 after)": "{fig}/runs/dcdac-ppo-adaptive-s{seed}",
-    "c_e_off=0": "ceoff0-{s}/runs/base-s{seed}",
-    "lr_off=5e-4": "lroff5e-4-{s}/runs/base-s{seed}",
-    "smooth schedule": "dcdac-ppo-smooth-{s}/runs/base-s{seed}",
+    "defaults (lr_off=5e-4)": "{fig}/runs/dcdac-ppo-adaptive-s{seed}",
+    "lr_off=null (lr 2e-3 after)": "lroff-null-{s}/runs/base-s{seed}",
+    "c_e_off=0 (lr 2e-3 after)": "ceoff0-{s}/runs/base-s{seed}",
+    "smooth schedule (lr 2e-3)": "dcdac-ppo-smooth-{s}/runs/base-s{seed}",
 }
 WINDOW = 500_000
 

@@ -26,9 +26,9 @@ def test_every_figure_is_a_valid_seed_major_sweep(exp, tmp_path):
 
 def test_methods_carry_their_settings(tmp_path):
     cfgs = {n: c for n, s, _, c in paper.paper_sweep("fig5", tmp_path, 1, 10).runs()}
-    kept = ["beta.schedule=fixed"]
+    kept = ["beta.schedule=fixed", "lr_off=null"]  # beta kept at 0.1, one learning rate
     assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
-    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", None, 30_000, [], kept, 1).base  # the defaults, beta kept
+    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", None, 30_000, [], kept, 1).base  # DCDAC-PPO, beta kept
     assert cfgs["dcdac-ppo-adaptive"] == paper.plan("x", "2v2", None, 30_000, [], [], 1).base  # the defaults
     assert [cfgs[m].algo for m in ("impala", "bc", "ippo")] == ["impala", "bc", "ippo"]
     p = cfgs["dcdac-paper"]
@@ -43,10 +43,13 @@ def test_methods_carry_their_settings(tmp_path):
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
     assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
     assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
-    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", None, 30_000, [], kept, 1).base  # the defaults, beta kept
+    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", None, 30_000, [], kept, 1).base  # DCDAC-PPO, beta kept
     assert f7["dcdac-ppo-adaptive"] == paper.plan("x", "2v5", None, 30_000, [], [], 1).base  # the defaults
     adaptive = cfgs["dcdac-ppo-adaptive"]
     assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == ("dcdac-ppo", "plateau", "demonstrator")
+    assert (adaptive.lr, adaptive.lr_off) == (2e-3, 5e-4)  # a quarter once beta is 0
+    others = [c for n, c in (cfgs | {"f7-" + k: v for k, v in f7.items()}).items() if not n.endswith("ppo-adaptive")]
+    assert all(c.lr_off is None for c in others)  # the figures' other methods: one learning rate, as they were run
 
 
 def test_table2_reads_the_sweeps_results(tmp_path):

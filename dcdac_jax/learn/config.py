@@ -42,7 +42,7 @@ BETA_ALGOS = ("dcdac", "dcdac-ppo")
 """The algorithms whose demonstration weight is the run's beta controller (``TrainConfig.beta``)."""
 DEMO_MODES = ("weight", "sample")
 LR_SCHEDULES = ("constant", "linear")
-SINCE_V1 = {"beta.gate": "none", "env_overrides": {}}
+SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None}
 """Fields added after the first run directories were written, with the value those runs had:
 :meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
 TEAM_GOAL_REWARD = {"reward_goal_teammate": 5.0}
@@ -83,9 +83,10 @@ class TrainConfig:
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
-            is 0 (the demonstrations switched off), for the algorithms with demonstrations;
-            ``None`` (default): ``c_e`` and ``lr`` throughout (``lr_schedule`` scales either
-            learning rate). Not in the paper; measured in docs/training.md.
+            is 0 (the demonstrations switched off), for DCDAC and DCDAC-PPO (:data:`BETA_ALGOS`);
+            ``None``: ``c_e`` / ``lr`` throughout (``lr_schedule`` scales either learning rate).
+            Defaults: ``c_e_off=None``, ``lr_off=5e-4`` (a quarter of ``lr``; the paper keeps one
+            learning rate: ``lr_off=null``). Not in the paper; measured in docs/training.md.
         beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
             ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
             1.2M env steps without a gain, counted once the learner is above the demonstrator,
@@ -116,7 +117,7 @@ class TrainConfig:
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
     lr: float = 2e-3
-    lr_off: float | None = None
+    lr_off: float | None = 5e-4
     lr_schedule: str = "constant"
     max_grad_norm: float = 40.0
     gamma: float = 0.99
@@ -315,6 +316,7 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.from_dict: unknown key(s) {unknown}")
         kw = dict(d)
         kw.setdefault("env_overrides", dict(SINCE_V1["env_overrides"]))  # runs from before the field: HFO's reward
+        kw.setdefault("lr_off", SINCE_V1["lr_off"])  # runs from before the field: lr throughout
         if "beta" in kw and not isinstance(kw["beta"], Mapping):
             raise ValueError(f"TrainConfig.beta: must be a JSON object of BetaConfig fields, got {kw['beta']!r}")
         if "beta" in kw:

@@ -220,7 +220,7 @@ class Learner:
         off = {  # the values once the demonstrations are off (beta 0)
             name: jnp.where(state.beta.beta > 0, getattr(hp, name), jnp.float32(v))
             for name, v in (("c_e", self.config.c_e_off), ("lr", self.config.lr_off))
-            if v is not None and self.config.uses_demo
+            if v is not None and self.config.algo in BETA_ALGOS
         }
         if off:
             hp = dataclasses.replace(hp, **off)

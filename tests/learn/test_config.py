@@ -83,6 +83,8 @@ def test_derived_sizes():
     assert TrainConfig().algo == "dcdac-ppo" and TrainConfig(num_workers=4).worker_lags == (0, 0, 0, 0)
     b = TrainConfig().beta  # the adaptive rule from 0.1, judged above the demonstrator
     assert (b.schedule, b.beta0, b.patience, b.gate) == ("plateau", 0.1, 30, "demonstrator")
+    d = TrainConfig()  # a quarter of the learning rate once beta is 0; the entropy cost kept
+    assert (d.lr, d.lr_off, d.c_e, d.c_e_off) == (2e-3, 5e-4, 0.003, None)
     assert TrainConfig(algo="ippo", num_workers=4, policy_lag=2).worker_lags == (0, 0, 0, 0)
     dp = TrainConfig(algo="dcdac-ppo", num_workers=4, policy_lag=2, ppo_epochs=3, ppo_minibatches=2)
     assert dp.worker_lags == (0, 0, 0, 0)  # on-policy, as PPO's ratio needs
@@ -131,6 +133,15 @@ def test_run_config_written_before_env_overrides_loads_with_hfo_reward():
     d = TrainConfig().to_dict()
     del d["env_overrides"]
     assert TrainConfig.from_dict(d).env_overrides == {}
+
+
+def test_run_config_written_before_lr_off_loads_with_one_learning_rate():
+    d = TrainConfig().to_dict()
+    assert d["lr_off"] == 5e-4
+    del d["lr_off"]  # runs written before the field trained with lr throughout
+    assert TrainConfig.from_dict(d).lr_off is None
+    assert TrainConfig.from_dict({**d, "lr_off": None}).lr_off is None
+    assert TrainConfig.from_dict({**d, "lr_off": 1e-3}).lr_off == 1e-3
 
 
 def test_old_run_config_with_per_worker_false_still_loads():

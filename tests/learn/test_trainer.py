@@ -154,7 +154,7 @@ def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
     # lr 5e-4; with beta > 0 it keeps c_e and lr
     zero = BetaConfig(schedule="fixed", beta0=0.0)
     off = Run(tiny(algo="dcdac-ppo", beta=zero, c_e_off=0.05, lr_off=5e-4), demo_buf)
-    plain = Run(tiny(algo="dcdac-ppo", beta=zero, c_e=0.05, lr=5e-4), demo_buf)
+    plain = Run(tiny(algo="dcdac-ppo", beta=zero, c_e=0.05, lr=5e-4, lr_off=None), demo_buf)
     assert off.config.c_e == 0.003 and off.config.lr == 2e-3
     s0 = off.init(jax.random.PRNGKey(3))
     s_off, m_off = off.chunk(s0)
@@ -169,6 +169,16 @@ def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
     np.testing.assert_allclose(np.asarray(m_on["entropy_cost"]), 0.003, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(m_on["learning_rate"]), 2e-3, rtol=1e-6)
     assert float(jnp.mean(m_on["beta_weight"])) == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("name", ["bc", "ippo", "impala_sync"])
+def test_lr_off_is_for_the_beta_controlled_algorithms_only(runs, name):
+    # the default lr_off (5e-4) never applies to BC (beta fixed at 1) nor to IPPO / IMPALA (fixed
+    # at 0, which would otherwise read as "demonstrations off" from the first update)
+    r = runs(name)
+    assert r.config.lr_off == 5e-4
+    _, m = r.chunk(r.init(jax.random.PRNGKey(0)))
+    assert "learning_rate" not in m and "entropy_cost" not in m
 
 
 def test_sampled_demo_weight_is_bernoulli_of_beta(runs):
