@@ -4,7 +4,7 @@
 
 For DCDAC-PPO's runs with the adaptive rule (the defaults, Figs. 5-7's ``dcdac-ppo-adaptive``)
 and the variants measured against them (the former defaults' one learning rate ``lr_off=null``,
-``c_e_off=0`` and the smooth schedule, both with one learning rate; same seeds and datasets),
+a smaller ``lr_off``, ``c_e_off=0`` and the smooth schedule, both with one learning rate; same seeds and datasets),
 aligns every run at the update where beta reached 0 and draws, per scenario, the training goal
 rate and the policy entropy (0.5M-step windows) against env steps since then.
 Writes ``OUT/switch_off.png`` and ``OUT/switch_off.md`` (per run: where beta reached 0, the
@@ -26,6 +26,7 @@ SCENARIOS = {"2v2": "fig5", "2v5": "fig7", "4v5": "fig6"}
 GROUPS = {  # label -> run directories per scenario, relative to RESULTS ({fig}, {s}: scenario)
     "defaults (lr_off=5e-4)": "{fig}/runs/dcdac-ppo-adaptive-s{seed}",
     "lr_off=null (lr 2e-3 after)": "lroff-null-{s}/runs/base-s{seed}",
+    "lr_off=2.5e-4": "lroff2.5e-4-{s}/runs/base-s{seed}",
     "c_e_off=0 (lr 2e-3 after)": "ceoff0-{s}/runs/base-s{seed}",
     "smooth schedule (lr 2e-3)": "dcdac-ppo-smooth-{s}/runs/base-s{seed}",
 }
