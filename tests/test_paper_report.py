@@ -68,3 +68,25 @@ def test_table2_reads_the_sweeps_results(tmp_path):
         f"| {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | 0.520 | 0.630 |"
     )
     assert len(lines) == 3  # no fig6 results: no 4v5 row
+
+
+@pytest.mark.parametrize("exp", ["fig5", "fig6", "fig7"])
+def test_the_committed_runs_are_the_figures_runs(exp):
+    # a change of the defaults must leave every committed figure run the plan's run (else
+    # `paper.py` would leave it alone, or retrain it); checked on the committed config.json files
+    import dataclasses
+
+    from dcdac_jax.run_dir import read_run
+    from dcdac_jax.sweep import _same_spec
+
+    out = Path(__file__).parents[1] / "experiments" / "results" / exp
+    sweep = paper.paper_sweep(exp, out, 3, paper.PAPER[exp]["iterations"])
+    assert _same_spec(json.loads((out / "sweep.json").read_text()), sweep)
+    found = 0
+    for name, seed, _, cfg in sweep.runs():
+        run = out / "runs" / f"{name}-s{seed}"
+        saved, demos = read_run(run)
+        assert dataclasses.replace(saved, env_steps=cfg.env_steps) == cfg, run
+        assert demos is not None or not cfg.uses_demo
+        found += 1
+    assert found == 3 * len(paper.methods(exp))
