@@ -16,6 +16,7 @@ import pytest
 from dcdac_jax.cli import main
 from dcdac_jax.learn import TrainConfig
 from dcdac_jax.learn.beta import BetaConfig
+from dcdac_jax.learn.config import apply_overrides
 from dcdac_jax.learn.hyper import VALUE_KEYS, Hyper, hyper_of, static_key
 from dcdac_jax.learn.trainer import controller_config
 from dcdac_jax.train_vmap import check_vmappable, run_training_vmapped
@@ -62,6 +63,31 @@ def assert_same_metrics(a_rows, b_rows, rtol=1e-5, atol=1e-6):
             assert (np.isnan(x) and np.isnan(y)) or np.isclose(x, y, rtol=rtol, atol=atol), (t, k, x, y)
 
 
+def test_vmapped_training_reproduces_the_sequential_runs(tmp_path, small_demos):
+    # the default suite's check (the whole `dcdac sweep --vmap` against `dcdac sweep`, with
+    # evaluation, kill and resume, is under -m slow): two runs that differ in a value (beta0) and
+    # the seed, one after another and as one vmapped program, give the same metrics
+    from dcdac_jax.train import run_training
+
+    base = apply_overrides(TrainConfig(scenario="1v1", algo="dcdac", env_steps=128), SETS).validate()
+    cfgs = [
+        dataclasses.replace(base, beta=dataclasses.replace(base.beta, beta0=b), seed=s) for b, s in ((0.1, 0), (0.9, 1))
+    ]
+    seq = [tmp_path / "seq0", tmp_path / "seq1"]
+    for cfg, d in zip(cfgs, seq, strict=True):
+        run_training(cfg, d, progress=False, log=lambda *a: None)
+    vm = [tmp_path / "vm0", tmp_path / "vm1"]
+    run_training_vmapped(cfgs, vm, progress=False, log=lambda *a: None)
+    for a, b in zip(seq, vm, strict=True):
+        assert len(metrics(a)) == 2  # 128 env steps = 2 chunks of 2 updates x 8 lanes x 4 steps
+        assert_same_metrics(metrics(a), metrics(b))
+        assert (b / "checkpoints" / "2").is_dir()
+    assert [float(metrics(d)[-1]["beta"]) for d in vm] == pytest.approx([0.1, 0.9])  # values of one program
+    sha = [json.loads((d / "config.json").read_text())["demos"]["sha256"] for d in vm]
+    assert sha[0] != sha[1]  # each seed its own demonstrations
+
+
+@pytest.mark.slow
 def test_vmapped_sweep_reproduces_the_sequential_runs(both):
     seq, vm = both
     for name in RUNS:
@@ -88,6 +114,7 @@ def test_vmapped_sweep_reproduces_the_sequential_runs(both):
     assert len(rows) == 4 and (vm / "results.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_killed_vmapped_sweep_continues_to_the_same_results(both, tmp_path, small_demos):
     _, vm = both
     out = tmp_path / "killed"
@@ -108,6 +135,7 @@ def test_killed_vmapped_sweep_continues_to_the_same_results(both, tmp_path, smal
     assert before == after
 
 
+@pytest.mark.slow
 def test_a_vmapped_run_resumes_alone_with_dcdac_train(both, tmp_path, small_demos):
     _, vm = both
     run = tmp_path / "one"
