@@ -7,6 +7,7 @@ that names it, before anything is compiled.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -315,8 +316,9 @@ class TrainConfig:
         if unknown:
             raise ValueError(f"TrainConfig.from_dict: unknown key(s) {unknown}")
         kw = dict(d)
-        kw.setdefault("env_overrides", dict(SINCE_V1["env_overrides"]))  # runs from before the field: HFO's reward
-        kw.setdefault("lr_off", SINCE_V1["lr_off"])  # runs from before the field: lr throughout
+        for name, value in SINCE_V1.items():  # the top-level fields; beta's below
+            if "." not in name:
+                kw.setdefault(name, copy.deepcopy(value))
         if "beta" in kw and not isinstance(kw["beta"], Mapping):
             raise ValueError(f"TrainConfig.beta: must be a JSON object of BetaConfig fields, got {kw['beta']!r}")
         if "beta" in kw:
