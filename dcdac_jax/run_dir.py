@@ -10,6 +10,7 @@ A directory that holds anything else is not a run and is refused before any work
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -17,7 +18,7 @@ from typing import Any
 
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["RUN_FILE", "check_new_run_dir", "make_writable_dir", "read_run", "write_run"]
+__all__ = ["RUN_FILE", "check_new_run_dir", "continues_run", "make_writable_dir", "read_run", "write_run"]
 
 RUN_FILE = "config.json"
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
@@ -42,6 +43,12 @@ def read_run(run_dir) -> tuple[TrainConfig, dict[str, Any] | None]:
         return TrainConfig.from_dict(d), demos
     except (TypeError, ValueError) as e:
         raise ValueError(f"{path}: {e}") from None
+
+
+def continues_run(saved: TrainConfig, config: TrainConfig) -> bool:
+    """Whether ``config`` continues the run whose ``config.json`` holds ``saved``: equal apart from
+    ``env_steps`` (a run may be extended, nothing else)."""
+    return dataclasses.replace(saved, env_steps=config.env_steps) == config
 
 
 def write_run(run_dir, config: TrainConfig, demos: dict[str, Any] | None) -> None:

@@ -33,7 +33,7 @@ import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.hyper import VALUE_KEYS
-from dcdac_jax.run_dir import read_run
+from dcdac_jax.run_dir import continues_run, read_run
 
 __all__ = ["Sweep", "mean_std", "parse_grid", "run_sweep"]
 
@@ -246,7 +246,7 @@ def run_sweep(
     for i, (name, seed, _, cfg, run_dir) in enumerate(runs):
         if (run_dir / "config.json").exists():
             saved, _ = read_run(run_dir)
-            if dataclasses.replace(saved, env_steps=cfg.env_steps) != cfg:
+            if not continues_run(saved, cfg):
                 skipped.append(str(run_dir))
                 log(f"[{i + 1}/{len(runs)}] {run_dir}: its config.json is not this sweep's; left alone")
                 continue

@@ -28,7 +28,7 @@ from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.demo_buffer import make_demo_buffer
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.trainer import first_nonfinite, make_train
-from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
+from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, write_run
 from dcdac_jax.soccer.params import EnvParams
 
 STEPS_PER_ITERATION = 3000  # env steps per iteration, the paper's unit of training time
@@ -386,7 +386,7 @@ def run_training(
     record = None
     if resume:
         saved, record = read_run(out_dir)
-        if dataclasses.replace(saved, env_steps=config.env_steps) != config:
+        if not continues_run(saved, config):
             raise ValueError(f"--resume {out_dir}: only env_steps may differ from the run's {RUN_FILE}")
     elif lead:
         check_new_run_dir(out_dir)

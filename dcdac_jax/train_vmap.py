@@ -11,7 +11,6 @@ so a vmapped run can be resumed, evaluated or continued on its own like any othe
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ from dcdac_jax.learn.beta import beta_init
 from dcdac_jax.learn.demo_buffer import pad_demo_buffers
 from dcdac_jax.learn.hyper import VALUE_KEYS, hyper_of, stack_hyper, static_key
 from dcdac_jax.learn.trainer import ChunkInputs, controller_config, first_nonfinite, make_train
-from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, read_run, write_run
+from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, write_run
 from dcdac_jax.train import (
     TrainingStopped,
     _read_csv,
@@ -95,7 +94,7 @@ def run_training_vmapped(
     for i, (cfg, d) in enumerate(zip(configs, out_dirs, strict=True)):
         if resumed[i]:
             saved, records[i] = read_run(d)
-            if dataclasses.replace(saved, env_steps=cfg.env_steps) != cfg:
+            if not continues_run(saved, cfg):
                 raise ValueError(f"{d}: only env_steps may differ from the run's {RUN_FILE}")
         else:
             check_new_run_dir(d)

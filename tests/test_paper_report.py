@@ -74,9 +74,7 @@ def test_table2_reads_the_sweeps_results(tmp_path):
 def test_the_committed_runs_are_the_figures_runs(exp):
     # a change of the defaults must leave every committed figure run the plan's run (else
     # `paper.py` would leave it alone, or retrain it); checked on the committed config.json files
-    import dataclasses
-
-    from dcdac_jax.run_dir import read_run
+    from dcdac_jax.run_dir import continues_run, read_run
     from dcdac_jax.sweep import _same_spec
 
     out = Path(__file__).parents[1] / "experiments" / "results" / exp
@@ -86,7 +84,7 @@ def test_the_committed_runs_are_the_figures_runs(exp):
     for name, seed, _, cfg in sweep.runs():
         run = out / "runs" / f"{name}-s{seed}"
         saved, demos = read_run(run)
-        assert dataclasses.replace(saved, env_steps=cfg.env_steps) == cfg, run
+        assert continues_run(saved, cfg), run
         assert demos is not None or not cfg.uses_demo
         found += 1
     assert found == 3 * len(paper.methods(exp))
