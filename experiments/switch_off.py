@@ -83,7 +83,8 @@ def main(argv=None) -> None:
                 if r is None:
                     continue
                 curves = [windows(r, key) for key in (None, "entropy")]  # goal rate, entropy
-                after = curves[0][1][4:]  # the windows that start at or after the switch
+                x, y = curves[0]
+                after = y[x > 0]  # the windows that start at or after the switch (centres > 0)
                 off, ev = r["off"], r["eval"]
                 cells = [s, label, seed, f"{off / 1e6:.2f}M", f"{rate(r, off - 1e6, off):.3f}",
                          f"{rate(r, off, off + 1e6):.3f}", f"{after.min():.3f}",
