@@ -49,9 +49,9 @@ PAPER_SETTINGS = ["lr=6e-4", "lr_off=null", "lr_schedule=constant", "demo_advant
                   "beta.schedule=plateau", "beta.beta0=0.1", "beta.patience=10", "beta.gate=none",
                   "share_params=false", "c_e=0.01", "env_overrides={}"]  # fmt: skip
 """DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs): its
-learning rate (one throughout), eq. (4) as written, the plateau rule with patience 10 judged on the learner's own
-curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer and 1 to each
-teammate); the paper gives no entropy cost (0.01, the common choice)."""
+learning rate (one throughout), eq. (4) as written, the plateau rule with patience 10 judged on
+the learner's own curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer
+and 1 to each teammate); the paper gives no entropy cost (0.01, the common choice)."""
 
 
 BASE = ["beta.schedule=fixed", "lr_off=null"]

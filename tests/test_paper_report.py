@@ -48,7 +48,7 @@ def test_methods_carry_their_settings(tmp_path):
     adaptive = cfgs["dcdac-ppo-adaptive"]
     assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == ("dcdac-ppo", "plateau", "demonstrator")
     assert (adaptive.lr, adaptive.lr_off) == (2e-3, 5e-4)  # a quarter once beta is 0
-    others = [c for n, c in (cfgs | {"f7-" + k: v for k, v in f7.items()}).items() if not n.endswith("ppo-adaptive")]
+    others = [c for figure in (cfgs, f7) for n, c in figure.items() if n != "dcdac-ppo-adaptive"]
     assert all(c.lr_off is None for c in others)  # the figures' other methods: one learning rate, as they were run
 
 
