@@ -68,6 +68,18 @@ def test_crossed_goal_line_geometry():
     assert not cg([52.0, -6.5], [53.0, -7.5])
 
 
+def test_goal_mouth_includes_the_post_radius():
+    # crossings at |y| = 7.035, between the goal's half width 7.01 and 7.01 + post radius 0.06 = 7.07:
+    # the ball passes inside the posts' outer edge, so it is a goal on both sides of the goal
+    cg = lambda prev, ball, params=DP2: bool(crossed_goal(jnp.array(prev), jnp.array(ball), params))
+    for sign in (1.0, -1.0):
+        prev, ball = [52.0, sign * 6.45], [53.0, sign * 7.45]
+        assert cg(prev, ball)
+        assert judge(post(ball, prev))[1:] == (GOAL, True, False)
+        # with posts of no radius the same crossing is wide: the radius decides it
+        assert not cg(prev, ball, DP2.replace(goal_post_radius=0.0))
+
+
 def test_analyse_goal_terminates_and_beats_other_rules():
     s, outcome, te, tr = judge(post([53.0, 0.0], [52.0, 0.0]))
     assert (outcome, te, tr) == (GOAL, True, False)
