@@ -1,6 +1,6 @@
 """The issue-18 ablation runs: one table and one figure from their run directories.
 
-    python experiments/ablation.py [DIR]      # default experiments/results/ablation
+    python experiments/ablation.py [DIR]      # default experiments/results/departures
 
 Each subdirectory of DIR is a ``dcdac train`` run (``config.json``, ``metrics.csv`` and, for the
 runs that finished, ``eval.json``; checkpoints and datasets are not kept). Writes
@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.run_dir import read_run
 from dcdac_jax.train import final_goal_rate
+from dcdac_jax.run_dir import read_run
 
 SHOWN = ("scenario", "env_steps", "share_params", "lr", "lr_schedule", "c_e", "beta", "env_overrides")
 
@@ -116,7 +116,7 @@ def plot(root: Path, names: list[str], png: Path) -> None:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("dir", nargs="?", default="experiments/results/ablation")
+    ap.add_argument("dir", nargs="?", default="experiments/results/departures")
     args = ap.parse_args(argv)
     root = Path(args.dir)
     runs = sorted((d for d in root.iterdir() if (d / "metrics.csv").exists()), key=lambda d: d.name)

@@ -200,7 +200,7 @@ def main(argv=None):
     ap.add_argument("--lanes", type=int, default=64)
     ap.add_argument("--seconds", type=float, default=3.0, help="timed run per row (loops)")
     ap.add_argument("--rollout-steps", type=int, default=500, help="scan length of the rollout row")
-    ap.add_argument("--out", default="experiments/results/bench_adapters.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/bench_adapters.json")
     args = ap.parse_args(argv)
     sc, single, lanes, sec = args.scenario, args.single_scenario, args.lanes, args.seconds
     runs = [

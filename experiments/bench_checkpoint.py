@@ -31,7 +31,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--scenario", default="2v2")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--chunks", type=int, default=5, help="chunks per mode and round")
-    ap.add_argument("--out", default="experiments/results/bench_checkpoint.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/bench_checkpoint.json")
     args = ap.parse_args(argv)
 
     import jax

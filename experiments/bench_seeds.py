@@ -66,7 +66,7 @@ def main(argv=None):
     ap.add_argument("--algo", default="dcdac")
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 4])
     ap.add_argument("--chunks", type=int, default=3)
-    ap.add_argument("--out", default="experiments/results/bench_seeds.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/bench_seeds.json")
     args = ap.parse_args(argv)
     if min(args.seeds) < 1 or args.chunks < 1:
         ap.error("--seeds and --chunks must be >= 1")

@@ -139,7 +139,7 @@ def main(argv=None):
     ap.add_argument("--algo", default="dcdac")
     ap.add_argument("--chunks", type=int, default=3)
     add_step_argument(ap)
-    ap.add_argument("--out", default="experiments/results/bench_train.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
     ap.add_argument("--worker", nargs=4, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:

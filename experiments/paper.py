@@ -8,7 +8,7 @@ and Table 2 (demonstrator vs DCDAC), each over seeds.
     python experiments/paper.py table2                  # from the fig5 / fig6 results present
 
 Each figure is one ``dcdac sweep`` (:mod:`dcdac_jax.sweep`) over the figure's named methods and
-seeds 0..N-1, in ``--out`` (default ``experiments/results/<exp>[-quick]``) with the sweep's
+seeds 0..N-1, in ``--out`` (default ``experiments/results/figures/<exp>[-quick]``) with the sweep's
 layout: ``runs/<method>-s<seed>/`` (each a ``dcdac train`` run directory that collects its own
 demonstrations, as ``dcdac train`` does for its seed), ``results.md`` / ``results.csv`` /
 ``results.json``, ``demonstrator.json`` and the curves as ``<exp>.png``; ``results.md`` ends with
@@ -36,8 +36,8 @@ import sys
 from pathlib import Path
 
 from dcdac_jax.cli import enable_compilation_cache
-from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 from dcdac_jax.train import STEPS_PER_ITERATION
+from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 
 PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
     "fig5": dict(scenario="2v2", iterations=2000, demonstrator=0.52, dcdac=0.63),
@@ -45,6 +45,8 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
     "fig7": dict(scenario="2v5", iterations=2000),
 }
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
+FIGURES = Path("experiments/results/figures")
+"""Where the figures' sweeps and ``table2.md`` live (relative to the repository root)."""
 PAPER_SETTINGS = ["lr=6e-4", "lr_off=null", "lr_schedule=constant", "demo_advantage=return_minus_value",
                   "beta.schedule=plateau", "beta.beta0=0.1", "beta.patience=10", "beta.gate=none",
                   "share_params=false", "c_e=0.01", "env_overrides={}"]  # fmt: skip
@@ -110,7 +112,7 @@ def paper_line(exp: str) -> str:
     return f"Paper (Table 2): demonstrator {p['demonstrator']:.3f}, DCDAC {p['dcdac']:.3f}."
 
 
-def table2(results_dir: Path = Path("experiments/results")) -> list[str]:
+def table2(results_dir: Path = FIGURES) -> list[str]:
     """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
     2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-ppo-adaptive``), the same
     with beta kept at 0.1 (``dcdac-ppo``) and the V-trace learner with beta kept (``-`` where a
@@ -155,11 +157,11 @@ def main(argv=None):
     enable_compilation_cache()  # as the dcdac command: later runs of a shape load its programs
     if args.exp == "table2":
         lines = table2()
-        Path("experiments/results/table2.md").write_text("\n".join(lines) + "\n")
+        (FIGURES / "table2.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
         return
     iterations = args.iterations or (QUICK_ITERATIONS[args.exp] if args.quick else PAPER[args.exp]["iterations"])
-    out = Path(args.out or f"experiments/results/{args.exp}{'-quick' if args.quick else ''}")
+    out = Path(args.out or FIGURES / f"{args.exp}{'-quick' if args.quick else ''}")
     check_only(args.exp, args.only)
     sweep = paper_sweep(args.exp, out, args.seeds or (2 if args.quick else 3), iterations)
     run_sweep(sweep, eval_episodes=args.eval_episodes or (300 if args.quick else 2000), progress=sys.stderr.isatty(),

@@ -26,9 +26,9 @@ from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
 from dcdac_jax.run_dir import read_run
 
 SOURCES = {  # scenario -> (figure, its sweep directory, the run of the defaults' seed 0)
-    "2v2": ("fig5", Path("experiments/results/fig5"), "dcdac-ppo-adaptive-s0"),
-    "2v5": ("fig7", Path("experiments/results/fig7"), "dcdac-ppo-adaptive-s0"),
-    "4v5": ("fig6", Path("experiments/results/fig6"), "dcdac-ppo-adaptive-s0"),
+    "2v2": ("fig5", Path("experiments/results/figures/fig5"), "dcdac-ppo-adaptive-s0"),
+    "2v5": ("fig7", Path("experiments/results/figures/fig7"), "dcdac-ppo-adaptive-s0"),
+    "4v5": ("fig6", Path("experiments/results/figures/fig6"), "dcdac-ppo-adaptive-s0"),
 }
 EVAL_EPISODES = 2000
 EVAL_SEED = 7

@@ -19,7 +19,7 @@ its own shapes. JSON to ``--out``.
 
     python experiments/profile_train.py                       # 2v2 and 4v5
     python experiments/profile_train.py --scenarios 4v5 --repeats 20
-    python experiments/profile_train.py --algo dcdac-ppo --out experiments/results/profile_train_ppo.json
+    python experiments/profile_train.py --algo dcdac-ppo --out experiments/results/benchmarks/profile_train_ppo.json
 """
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ def main(argv=None):
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--algo", default="dcdac", help="learner to profile (dcdac: V-trace; dcdac-ppo: the defaults)")
-    ap.add_argument("--out", default="experiments/results/profile_train.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/profile_train.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, 1)
     rows = []

@@ -1,6 +1,6 @@
 """What happens when the adaptive rule switches the demonstrations off: one figure, one table.
 
-    python experiments/switch_off.py [--out experiments/results/switch_off]
+    python experiments/switch_off.py [--out experiments/results/figures/switch-off]
 
 For DCDAC-PPO's runs with the adaptive rule (the defaults, Figs. 5-7's ``dcdac-ppo-adaptive``)
 and the variants measured against them (the former defaults' one learning rate ``lr_off=null``,
@@ -24,11 +24,11 @@ import numpy as np
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENARIOS = {"2v2": "fig5", "2v5": "fig7", "4v5": "fig6"}
 GROUPS = {  # label -> run directories per scenario, relative to RESULTS ({fig}, {s}: scenario)
-    "defaults (lr_off=5e-4)": "{fig}/runs/dcdac-ppo-adaptive-s{seed}",
-    "lr_off=null (lr 2e-3 after)": "lroff-null-{s}/runs/base-s{seed}",
-    "lr_off=2.5e-4": "lroff2.5e-4-{s}/runs/base-s{seed}",
-    "c_e_off=0 (lr 2e-3 after)": "ceoff0-{s}/runs/base-s{seed}",
-    "smooth schedule (lr 2e-3)": "dcdac-ppo-smooth-{s}/runs/base-s{seed}",
+    "defaults (lr_off=5e-4)": "figures/{fig}/runs/dcdac-ppo-adaptive-s{seed}",
+    "lr_off=null (lr 2e-3 after)": "ablations/{s}-ppo-lr_off-null/runs/base-s{seed}",
+    "lr_off=2.5e-4": "ablations/{s}-ppo-lr_off-2.5e-4/runs/base-s{seed}",
+    "c_e_off=0 (lr 2e-3 after)": "ablations/{s}-ppo-lr_off-null-c_e_off-0/runs/base-s{seed}",
+    "smooth schedule (lr 2e-3)": "ablations/{s}-ppo-lr_off-null-smooth0.9/runs/base-s{seed}",
 }
 WINDOW = 500_000
 
@@ -66,7 +66,7 @@ def windows(r: dict, key: str | None) -> tuple[np.ndarray, np.ndarray]:
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", type=Path, default=RESULTS / "switch_off")
+    ap.add_argument("--out", type=Path, default=RESULTS / "figures" / "switch-off")
     args = ap.parse_args(argv)
     import matplotlib
 

@@ -77,7 +77,7 @@ def test_the_committed_runs_are_the_figures_runs(exp):
     from dcdac_jax.run_dir import continues_run, read_run
     from dcdac_jax.sweep import _same_spec
 
-    out = Path(__file__).parents[1] / "experiments" / "results" / exp
+    out = Path(__file__).parents[1] / paper.FIGURES / exp
     sweep = paper.paper_sweep(exp, out, 3, paper.PAPER[exp]["iterations"])
     assert _same_spec(json.loads((out / "sweep.json").read_text()), sweep)
     found = 0
