@@ -88,3 +88,20 @@ def test_the_committed_runs_are_the_figures_runs(exp):
         assert demos is not None or not cfg.uses_demo
         found += 1
     assert found == 3 * len(paper.methods(exp))
+
+
+def test_every_results_folder_is_in_the_index():
+    # experiments/results/README.md names every folder (ablation names may be written {2v2,4v5}-...)
+    import re
+
+    results = Path(__file__).parents[1] / "experiments" / "results"
+    named = set()
+    for token in re.findall(r"`([^`]+)`", (results / "README.md").read_text()):
+        m = re.search(r"\{([^}]+)\}", token)
+        alternatives = [token] if m is None else [token[: m.start()] + a + token[m.end() :] for a in m[1].split(",")]
+        named.update(t.strip("/") for t in alternatives)
+    for top in ("figures", "ablations", "departures", "benchmarks", "examples"):
+        for entry in sorted((results / top).iterdir()):
+            assert entry.name in named or f"{top}/{entry.name}" in named, f"{top}/{entry.name} is not in the index"
+    tops = {p.name for p in results.iterdir()} - {"README.md"}
+    assert all(f"{t}/" in (results / "README.md").read_text() for t in tops), tops

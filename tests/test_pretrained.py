@@ -51,3 +51,19 @@ def test_unknown_pretrained_name_lists_the_available_ones():
         main(["eval", "--policy", "pretrained:3v3", "--episodes", "8"])
     with pytest.raises(SystemExit, match="trained on 4v5, not 2v2"):
         main(["eval", "--policy", "pretrained:4v5", "--scenario", "2v2", "--episodes", "8"])
+
+
+def test_each_team_names_its_run_and_is_stored_once():
+    # index.json's source is a committed run directory; no committed result is a byte copy of a team
+    import hashlib
+    from pathlib import Path
+
+    from dcdac_jax.policies import PRETRAINED_DIR
+
+    root = Path(__file__).parents[1]
+    digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
+    teams = {digest(PRETRAINED_DIR / e["file"]): name for name, e in pretrained_index().items()}
+    for name, entry in pretrained_index().items():
+        assert (root / entry["source"] / "config.json").is_file(), name
+    copies = [p for p in (root / "experiments" / "results").rglob("*.npz") if digest(p) in teams]
+    assert not copies, copies
