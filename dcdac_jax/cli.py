@@ -13,24 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import time
 from pathlib import Path
 
+from dcdac_jax.jax_setup import enable_compilation_cache, start_jax, use_compilation_cache
+from dcdac_jax.logs import progress_printer
 
-def _progress_printer(label: str):
-    start = time.perf_counter()
-
-    def show(done, total):
-        frac = done / max(total, 1)
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{label} [{bar:<30s}] {done}/{total} {time.perf_counter() - start:5.1f}s")
-        if done >= total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-    return show
+__all__ = ["build_parser", "config_from_args", "enable_compilation_cache", "main", "use_compilation_cache"]
 
 
 def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrite: bool = True) -> Path:
@@ -61,45 +50,10 @@ def positive(name: str, value) -> None:
 POLICY_HELP = "scripted, random, pretrained:<scenario> (a committed team), a training run directory or an exported .npz"
 
 
-def _is_trained(spec: str) -> bool:
-    from dcdac_jax.policies import PRETRAINED_PREFIX
-
-    return spec.startswith(PRETRAINED_PREFIX) or Path(spec).is_dir() or spec.endswith(".npz")
-
-
-def _policy_scenario(spec: str) -> str | None:
-    """The scenario a trained ``--policy`` was trained on (None for scripted / random): a run's
-    ``config.json``, or the exported file's meta (small)."""
-    if not _is_trained(spec):
-        return None
-    if Path(spec).is_dir():
-        from dcdac_jax.run_dir import read_run
-
-        return read_run(spec)[0].scenario
-    from dcdac_jax.policies import load_policy
-
-    return load_policy(spec).scenario
-
-
-def _policy(env, spec: str, greedy: bool = False):
-    from dcdac_jax import evaluate as ev
-    from dcdac_jax.policies import PRETRAINED_PREFIX
-
-    if spec == "scripted":
-        return ev.scripted_policy(env, env.default_params), "scripted"
-    if spec == "random":
-        return ev.random_policy(env), "random"
-    if not _is_trained(spec):
-        raise SystemExit(f"--policy must be one of: {POLICY_HELP}; {spec!r} is none")
-    from dcdac_jax.train import load_policy
-
-    label = spec if spec.startswith(PRETRAINED_PREFIX) else f"trained:{spec}"
-    return load_policy(spec, env, greedy), label + (" (greedy)" if greedy else "")
-
-
 def cmd_eval(args):
     import jax
 
+    from dcdac_jax import evaluate as ev
     from dcdac_jax.evaluate import evaluate, format_result
     from dcdac_jax.rollout import check_lane_memory
     from dcdac_jax.soccer import make_env
@@ -111,12 +65,12 @@ def cmd_eval(args):
     if args.rcg:
         positive("--rcg-episodes", args.rcg_episodes)
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    if args.greedy and not _is_trained(args.policy):
+    if args.greedy and not ev.is_trained_spec(args.policy):
         raise ValueError(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
-    scenario = args.scenario or _policy_scenario(args.policy)
+    scenario = args.scenario or ev.policy_spec_scenario(args.policy)
     env = make_env(scenario or "2v2")
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
-    policy, name = _policy(env, args.policy, args.greedy)
+    policy, name = ev.policy_from_spec(env, args.policy, args.greedy)
     res = evaluate(
         env,
         policy,
@@ -124,7 +78,7 @@ def cmd_eval(args):
         jax.random.key(args.seed),
         name=name,
         lanes=args.lanes,
-        progress=_progress_printer(f"eval {env.name}"),
+        progress=progress_printer(f"eval {env.name}"),
     )
     print(format_result(res))
     if args.json:
@@ -160,7 +114,7 @@ def cmd_demo(args):
         args.out,
         jax.random.key(args.seed),
         lanes=args.lanes,
-        progress=_progress_printer(f"demo {env.name}"),
+        progress=progress_printer(f"demo {env.name}"),
     )
     print(
         f"wrote {path}: {st['episodes']} episodes ({st['goals']} goals, goal rate "
@@ -172,6 +126,7 @@ def cmd_demo(args):
 def cmd_render(args):
     import jax
 
+    from dcdac_jax import evaluate as ev
     from dcdac_jax.soccer import make_env, rcg, render
 
     png = args.out if args.out is not None or args.rcg else "episode.png"  # --rcg alone draws no picture
@@ -181,8 +136,8 @@ def cmd_render(args):
         writable_output(args.gif, "--gif", suffixes=(".gif",))
     if args.rcg:
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    env = make_env(args.scenario or _policy_scenario(args.policy) or "2v2")
-    policy, _ = _policy(env, args.policy)
+    env = make_env(args.scenario or ev.policy_spec_scenario(args.policy) or "2v2")
+    policy, _ = ev.policy_from_spec(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
     if png:
         render.plot_episode(ep, png)
@@ -212,30 +167,70 @@ def cmd_bench(args):
     )
 
 
-def start_jax(args):
-    """Before JAX starts its backend: split the CPU into host devices, join a multi-process run.
+RUN_FLAGS = (  # (argument, flag, TrainConfig field or None)
+    ("scenario", "--scenario", "scenario"),
+    ("algo", "--algo", "algo"),
+    ("seed", "--seed", "seed"),
+    ("lanes", "--lanes", "num_lanes"),
+    ("workers", "--workers", "num_workers"),
+    ("policy_lag", "--policy-lag", "policy_lag"),
+    ("demo_mode", "--demo-mode", "demo_mode"),
+    ("beta", "--beta", None),
+    ("beta0", "--beta0", None),
+    ("set", "--set", None),
+    ("out", "--out", None),
+)
+"""``dcdac train`` flags that define a run: refused with ``--resume`` (the run's are in its config.json)."""
 
-    Nothing here may touch the backend before ``jax.distributed.initialize``.
+
+def config_from_args(args):
+    """TrainConfig, run directory and resume flag from ``dcdac train`` arguments.
+
+    With ``--resume DIR`` the configuration is the run's own; ``--env-steps`` may extend it (saved
+    in its config.json once the resumed start-up succeeds) and the flags of :data:`RUN_FLAGS`
+    are refused.
     """
-    host_devices = getattr(args, "host_devices", None)
-    if host_devices is not None:
-        positive("--host-devices", host_devices)
-        from dcdac_jax.bench import with_host_devices
+    import dataclasses
 
-        with_host_devices(os.environ, host_devices)
-    if getattr(args, "coordinator", None) or os.environ.get("DCDAC_DISTRIBUTED"):
-        import jax
+    from dcdac_jax.learn.config import TrainConfig, apply_overrides
+    from dcdac_jax.run_dir import RUN_FILE, read_run
 
-        # CPU collectives across processes (ignored by accelerator backends)
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        # explicit flags, else JAX's own detection (SLURM, Open MPI, TPU pods, ...)
-        jax.distributed.initialize(
-            coordinator_address=args.coordinator, num_processes=args.num_processes, process_id=args.process_id
-        )
+    if args.resume:
+        out = Path(args.resume)
+        given = [flag for name, flag, _ in RUN_FLAGS if getattr(args, name, None) not in (None, [])]
+        if given:
+            raise ValueError(
+                f"--resume {out}: {', '.join(given)} cannot be changed on an existing run (its settings are in "
+                f"{out / RUN_FILE}); only --env-steps can extend it. Start a new run with --out for other settings"
+            )
+        config, _ = read_run(out)
+        if args.env_steps is not None:
+            config = dataclasses.replace(config, env_steps=args.env_steps)
+        config.validate()
+        return config, out, True
+    fields = [(arg, field) for arg, _, field in RUN_FLAGS if field is not None] + [("env_steps", "env_steps")]
+    kw = {field: getattr(args, arg) for arg, field in fields if getattr(args, arg, None) is not None}
+    config = TrainConfig(**kw)
+    if args.beta is not None or args.beta0 is not None:
+        beta = config.beta
+        try:
+            beta = dataclasses.replace(
+                beta,
+                **({"schedule": args.beta} if args.beta else {}),
+                **({"beta0": args.beta0} if args.beta0 is not None else {}),
+            )
+        except ValueError as e:
+            raise ValueError(f"TrainConfig.beta: {e}") from None
+        config = dataclasses.replace(config, beta=beta)
+    config = apply_overrides(config, getattr(args, "set", None) or [])
+    config.validate()
+    out = Path(args.out) if args.out else Path("runs") / f"{config.scenario}-{config.algo}-s{config.seed}"
+    return config, out, False
 
 
 def cmd_train(args):
-    from dcdac_jax.train import config_from_args, final_evaluation, format_comparison, run_training
+    from dcdac_jax.evaluate import final_evaluation, format_comparison
+    from dcdac_jax.train import run_training
 
     config, out_dir, resume = config_from_args(args)  # checked before JAX starts
     if not isinstance(args.eval_episodes, int) or args.eval_episodes < 0:
@@ -394,42 +389,6 @@ def build_parser():
     b.add_argument("--out", default="bench_env.json")
     b.set_defaults(fn=cmd_bench)
     return ap
-
-
-def use_compilation_cache(environ=os.environ) -> str | None:
-    """Turn on JAX's persistent compilation cache (on by default): ``DCDAC_COMPILATION_CACHE`` is a
-    directory, ``1`` or unset for the user's cache directory (``~/.cache/dcdac-jax/jax``), ``0``
-    for off. An explicit ``JAX_COMPILATION_CACHE_DIR`` wins. Returns the directory used (None when
-    off). A later run of the same program (the same configuration's shapes) loads its compiled
-    executables instead of compiling them; the executables, and so the results, are the same.
-    Must run before JAX is imported: JAX reads these environment variables once, at import (they
-    reach child processes too).
-    """
-    choice = environ.get("DCDAC_COMPILATION_CACHE", "1")
-    if choice == "0":
-        return None
-    if choice in ("", "1"):
-        base = Path(environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-        choice = str(base / "dcdac-jax" / "jax")
-    environ.setdefault("JAX_COMPILATION_CACHE_DIR", choice)
-    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
-    return environ["JAX_COMPILATION_CACHE_DIR"]
-
-
-def enable_compilation_cache() -> str | None:
-    """:func:`use_compilation_cache` for a script that may have imported JAX already (e.g.
-    ``experiments/paper.py``): also sets JAX's configuration, which takes effect if nothing has
-    been compiled yet. Returns the directory (None when off)."""
-    directory = use_compilation_cache(os.environ)
-    if directory is not None and "jax" in sys.modules:
-        import jax
-
-        jax.config.update("jax_compilation_cache_dir", directory)
-        jax.config.update(
-            "jax_persistent_cache_min_compile_time_secs",
-            float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]),
-        )
-    return directory
 
 
 def main(argv=None):

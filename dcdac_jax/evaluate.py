@@ -3,19 +3,28 @@
 A policy is ``policy(key, state, obs) -> int32 [A]`` for one lane (vmapped here). Built-ins:
 ``scripted`` (the demonstrator), ``random`` (uniform over the 12 actions); a trained one is
 ``dcdac_jax.policies.load_policy(run_dir).lane_policy()``. The goal rate comes with a 95% Wilson interval.
+
+A run's evaluations: :func:`evaluate_run` (its ``eval.json``), :func:`evaluate_demonstrator`
+(computed once per sweep) and :func:`final_evaluation` (the end of ``dcdac train``: the trained
+team and the demonstrator side by side, ``curves.png`` redrawn with the demonstrator's line).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import numpy as np
 
 from dcdac_jax.demo.policy import scripted_actions
+from dcdac_jax.files import read_csv, write_json
+from dcdac_jax.logs import TensorBoardLog, plot_curves, run_title
 from dcdac_jax.rollout import lane_policy, reset_lanes, rollout
+from dcdac_jax.run_dir import read_run
 from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
 from dcdac_jax.soccer.actions import random_policy as uniform_policy
 
@@ -145,3 +154,111 @@ def format_result(res: EvalResult) -> str:
         f"{res.episodes} episodes; {parts}; mean length {res.mean_length:.1f} cycles; "
         f"kick faults {100 * res.kick_fault_rate:.2f}% of agent-steps"
     )
+
+
+def trained_lane_policy(source, env: Env, greedy: bool = False):
+    """One-lane policy ``(key, state, obs) -> actions`` of a trained policy (a run's newest good
+    checkpoint, an exported policy file, or ``"pretrained:<scenario>"``) for ``env``;
+    ``ValueError`` when its parameters are not finite or it was trained on another scenario."""
+    from dcdac_jax.policies import load_policy
+
+    policy = load_policy(source)
+    if policy.scenario != env.name:
+        raise ValueError(f"{source}: trained on {policy.scenario}, not {env.name}")
+    return policy.lane_policy(greedy)
+
+
+def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = None) -> dict:
+    """Evaluate a run's newest good checkpoint on ``episodes`` fresh episodes and write its
+    ``eval.json``: the ``EvalResult.as_row()`` of the policy, plus ``extra``. Returns the row."""
+    run_dir = Path(run_dir)
+    env = read_run(run_dir)[0].make_env()
+    row = evaluate(env, trained_lane_policy(run_dir, env), episodes, key, name=name).as_row() | (extra or {})
+    write_json(run_dir / "eval.json", row)
+    return row
+
+
+def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
+    """The scripted demonstrator's ``EvalResult.as_row()`` on ``env`` (key 999), computed once and
+    kept in ``path`` (a sweep's or experiment's ``demonstrator.json``)."""
+    path = Path(path)
+    if not path.exists():
+        res = evaluate(env, scripted_policy(env, env.default_params), episodes, jax.random.key(999), name="scripted")
+        write_json(path, res.as_row())
+    return json.loads(path.read_text())
+
+
+def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False) -> dict:
+    """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
+    episodes each; write ``eval.json`` (the policy's row with the demonstrator's under
+    ``"demonstrator"``) and redraw ``curves.png`` with the demonstrator's line. Returns that row."""
+    run_dir = Path(run_dir)
+    config, _ = read_run(run_dir)
+    env = config.make_env()
+    k_pol, k_demo = jax.random.split(jax.random.key(seed))
+    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, k_demo, name="scripted")
+    row = evaluate_run(run_dir, episodes, k_pol, f"trained:{run_dir}", {"demonstrator": demo.as_row()})
+    plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
+                demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
+    if tensorboard:
+        rows, _ = read_csv(run_dir / "metrics.csv")
+        tb = TensorBoardLog(run_dir)
+        policy = {k: v for k, v in row.items() if k != "demonstrator"}
+        tb.evaluation({"policy": policy, "demonstrator": row["demonstrator"]},
+                      int(float(rows[-1]["env_steps"])) if rows else 0)  # fmt: skip
+        tb.close()
+    return row
+
+
+def format_comparison(row: dict) -> str:
+    """One line: the trained team's goal rate and interval beside the demonstrator's (a
+    :func:`final_evaluation` row)."""
+    p, d = row, row["demonstrator"]
+    verdict = ("above" if p["ci95_low"] > d["ci95_high"] else "below" if p["ci95_high"] < d["ci95_low"]
+               else "level with")  # fmt: skip
+    return (
+        f"{p['scenario']}: trained team goal rate {p['goal_rate']:.3f} "
+        f"(95% CI {p['ci95_low']:.3f}-{p['ci95_high']:.3f}), "
+        f"demonstrator {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}), over {p['episodes']} episodes "
+        f"each: {verdict} the demonstrator"
+    )
+
+
+def is_trained_spec(spec: str) -> bool:
+    """Whether a ``--policy`` spec names a trained policy (pretrained, run directory or .npz)."""
+    from dcdac_jax.policies import PRETRAINED_PREFIX
+
+    return spec.startswith(PRETRAINED_PREFIX) or Path(spec).is_dir() or spec.endswith(".npz")
+
+
+def policy_spec_scenario(spec: str) -> str | None:
+    """The scenario a trained ``--policy`` was trained on (None for scripted / random): a run's
+    ``config.json``, or the exported file's meta (small)."""
+    if not is_trained_spec(spec):
+        return None
+    if Path(spec).is_dir():
+        from dcdac_jax.run_dir import read_run
+
+        return read_run(spec)[0].scenario
+    from dcdac_jax.policies import load_policy
+
+    return load_policy(spec).scenario
+
+
+def policy_from_spec(env, spec: str, greedy: bool = False):
+    """``(one-lane policy, label)`` of a ``--policy`` spec: ``scripted``, ``random``,
+    ``pretrained:<scenario>``, a run directory or an exported ``.npz`` (``greedy``: a trained
+    policy's most likely actions)."""
+    from dcdac_jax.policies import PRETRAINED_PREFIX
+
+    if spec == "scripted":
+        return scripted_policy(env, env.default_params), "scripted"
+    if spec == "random":
+        return random_policy(env), "random"
+    if not is_trained_spec(spec):
+        raise ValueError(
+            f"--policy must be one of: scripted, random, pretrained:<scenario>, a training run directory or an "
+            f"exported .npz; {spec!r} is none"
+        )
+    label = spec if spec.startswith(PRETRAINED_PREFIX) else f"trained:{spec}"
+    return trained_lane_policy(spec, env, greedy), label + (" (greedy)" if greedy else "")

@@ -17,12 +17,10 @@ anything is compiled.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import itertools
 import json
 import math
-import os
 import sys
 import time
 import warnings
@@ -31,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from dcdac_jax.files import atomic_file, read_csv, write_csv, write_json, write_text
 from dcdac_jax.learn.config import TrainConfig, apply_overrides
 from dcdac_jax.learn.hyper import VALUE_KEYS
 from dcdac_jax.run_dir import continues_run, read_run
@@ -184,11 +183,7 @@ def _same_spec(stored: dict, sweep: Sweep) -> bool:
 
 def _trained(run_dir: Path, cfg: TrainConfig) -> bool:
     """Every chunk of the run is in its ``metrics.csv``."""
-    path = run_dir / "metrics.csv"
-    if not path.exists():
-        return False
-    with path.open() as f:
-        return sum(1 for _ in csv.DictReader(f)) >= cfg.num_chunks
+    return len(read_csv(run_dir / "metrics.csv")[0]) >= cfg.num_chunks
 
 
 def _evaluated(run_dir: Path, name: str, episodes: int) -> bool:
@@ -220,14 +215,14 @@ def run_sweep(
     ``only``: variant names to train; the other variants' unfinished runs are left for a later
     call (listed as ``pending`` in the results) and their finished ones reported as usual.
 
-    ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program
-    (:func:`dcdac_jax.train_vmap.run_training_vmapped`) instead of one after another; each
-    still has its own run directory.
+    ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program (one
+    group of :func:`dcdac_jax.train.run_group`) instead of one after another; each still has its
+    own run directory.
     """
     import jax
 
-    from dcdac_jax.train import evaluate_demonstrator, evaluate_run, run_training
-    from dcdac_jax.train_vmap import run_training_vmapped
+    from dcdac_jax.evaluate import evaluate_demonstrator, evaluate_run
+    from dcdac_jax.train import run_group
 
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not isinstance(eval_episodes, int) or eval_episodes < 1:
@@ -238,7 +233,7 @@ def run_sweep(
     spec = sweep.spec()
     if spec_path.exists() and not _same_spec(json.loads(spec_path.read_text()), sweep):
         raise ValueError(f"{out} holds another sweep ({spec_path} differs); choose another --out")
-    spec_path.write_text(json.dumps(spec, indent=2))
+    write_json(spec_path, spec)
     demonstrator = evaluate_demonstrator(sweep.base.make_env(), eval_episodes, out / "demonstrator.json")
     rows, skipped, pending = [], [], []
     runs = [(name, seed, ov, cfg, out / "runs" / f"{name}-s{seed}") for name, seed, ov, cfg in sweep.runs()]
@@ -263,31 +258,25 @@ def run_sweep(
         name, seed, _, _, run_dir = runs[i]
         log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: trained, evaluating ({eval_episodes} episodes)")
         evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {})
-    if vmap and todo:
-        log(f"training {len(todo)} runs as one vmapped program")
+    groups = [todo] if vmap and todo else [[i] for i in todo]  # one vmapped program, or one run at a time
+    for group in groups:
+        if vmap:
+            log(f"training {len(group)} runs as one vmapped program")
+        else:
+            name, seed, _, _, run_dir = runs[group[0]]
+            log(f"[{group[0] + 1}/{len(runs)}] training {name} seed {seed} -> {run_dir}")
         t0 = time.perf_counter()
-        run_training_vmapped([runs[i][3] for i in todo], [runs[i][4] for i in todo], progress=progress,
-                             log=lambda *a: None)  # fmt: skip
+        run_group([runs[i][3] for i in group], [runs[i][4] for i in group], progress=progress, log=lambda *a: None)
         wall = time.perf_counter() - t0
-        for i in todo:
+        for i in group:
             name, seed, _, _, run_dir = runs[i]
-            extra = {"train_wall_s": round(wall, 1), "vmapped_runs": len(todo)}
+            extra = {"train_wall_s": round(wall, 1)} | ({"vmapped_runs": len(group)} if vmap else {})
             evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, extra)
-    elif todo:
-        for i in todo:
-            name, seed, _, cfg, run_dir = runs[i]
-            log(f"[{i + 1}/{len(runs)}] training {name} seed {seed} -> {run_dir}")
-            t0 = time.perf_counter()
-            run_training(cfg, run_dir, resume=(run_dir / "config.json").exists(), progress=progress,
-                         log=lambda *a: None)  # fmt: skip
-            wall = time.perf_counter() - t0
-            evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {"train_wall_s": round(wall, 1)})
     for name, seed, overrides, _, run_dir in runs:
         if str(run_dir) in skipped or str(run_dir) in pending:
             continue
         ev = json.loads((run_dir / "eval.json").read_text())
-        with (run_dir / "metrics.csv").open() as f:
-            last = list(csv.DictReader(f))[-1]
+        last = read_csv(run_dir / "metrics.csv")[0][-1]
         rows.append(dict(variant=name, seed=seed, **{k: json.dumps(v) for k, v in overrides.items()},
                          goal_rate=ev["goal_rate"], ci95_low=ev["ci95_low"], ci95_high=ev["ci95_high"],
                          episodes=ev["episodes"], env_steps=int(float(last["env_steps"])),
@@ -302,13 +291,8 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
     keys = list(sweep.grid)
     fields = ["variant", "seed", *keys, "goal_rate", "ci95_low", "ci95_high", "episodes", "env_steps", "wall_s",
               "run_dir"]  # fmt: skip
-    with (out / "results.csv.tmp").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(out / "results.csv.tmp", out / "results.csv")
-    (out / "results.json.tmp").write_text(json.dumps(results, indent=2))
-    os.replace(out / "results.json.tmp", out / "results.json")
+    write_csv(out / "results.csv", rows, fields)
+    write_json(out / "results.json", results)
     d = results["demonstrator"]
     lines = [
         f"# Sweep: {sweep.base.scenario} {sweep.base.algo}, {sweep.seeds} seed(s), "
@@ -339,7 +323,7 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
     if results.get("pending"):
         lines += [f"Not trained yet ({len(results['pending'])} runs; the same command without `--only` trains "
                   "them): " + ", ".join(Path(p).name for p in results["pending"]), ""]  # fmt: skip
-    (out / "results.md").write_text("\n".join(lines))
+    write_text(out / "results.md", "\n".join(lines))
     _plot(out, sweep, rows, d)
 
 
@@ -370,8 +354,7 @@ def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
     for k, (name, _, _) in enumerate(sweep.variants):
         curves = []
         for r in (r for r in rows if r["variant"] == name):
-            with open(Path(r["run_dir"]) / "metrics.csv") as f:
-                m = list(csv.DictReader(f))
+            m = read_csv(Path(r["run_dir"]) / "metrics.csv")[0]
             x = np.array([float(v["env_steps"]) for v in m])
             g = np.array([float(v["goal_rate"]) if v["goal_rate"] not in ("", "nan") else np.nan for v in m])
             curves.append((x, g))
@@ -397,6 +380,6 @@ def _plot(out: Path, sweep: Sweep, rows, demonstrator) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    fig.savefig(out / "results.tmp.png", dpi=110)
+    with atomic_file(out / "results.png", "wb") as f:
+        fig.savefig(f, dpi=110, format="png")
     plt.close(fig)
-    os.replace(out / "results.tmp.png", out / "results.png")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.train import final_goal_rate
+from dcdac_jax.logs import final_goal_rate
 from dcdac_jax.run_dir import read_run
 
 SHOWN = ("scenario", "env_steps", "share_params", "lr", "lr_schedule", "c_e", "beta", "env_overrides")

@@ -36,7 +36,7 @@ import sys
 from pathlib import Path
 
 from dcdac_jax.cli import enable_compilation_cache
-from dcdac_jax.train import STEPS_PER_ITERATION
+from dcdac_jax.logs import STEPS_PER_ITERATION
 from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 
 PAPER = {  # what the paper reports (Table 2, Figs. 5-7)

@@ -22,7 +22,7 @@ def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
         load_dataset(out, scenario="2v2")
     # collected with the training defaults' reward, so `dcdac train --demos` takes it
     assert ds.meta["env_params"]["reward_goal_teammate"] == TrainConfig().env_overrides["reward_goal_teammate"]
-    from dcdac_jax.train import check_dataset_reward
+    from dcdac_jax.run_demos import check_dataset_reward
 
     check_dataset_reward(out, ds.meta, TrainConfig(scenario="1v1").make_env())
     hfo = tmp_path / "hfo.npz"
@@ -70,9 +70,8 @@ def test_step_keeps_state_types(name):
 
 
 def test_train_set_overrides_reach_the_config():
-    from dcdac_jax.cli import build_parser
+    from dcdac_jax.cli import build_parser, config_from_args
     from dcdac_jax.learn.config import TrainConfig
-    from dcdac_jax.train import config_from_args
 
     args = build_parser().parse_args(
         [

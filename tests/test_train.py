@@ -111,7 +111,7 @@ def test_tensorboard_events_read_back_equal_the_csv(tmp_path):
 
 
 def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
-    from dcdac_jax.train import final_evaluation, format_comparison
+    from dcdac_jax.evaluate import final_evaluation, format_comparison
 
     run = tmp_path / "copy"
     shutil.copytree(full_run, run)
@@ -127,8 +127,8 @@ def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
 
 
 def test_a_dataset_with_another_reward_is_refused():
+    from dcdac_jax.run_demos import check_dataset_reward
     from dcdac_jax.soccer import make_env
-    from dcdac_jax.train import check_dataset_reward
 
     goal, shaped = make_env("2v2", sparse_reward=True), make_env("2v2")
     check_dataset_reward("d.npz", {"env_params": {"sparse_reward": True}}, goal)

@@ -1,5 +1,5 @@
-"""Vmapped training (dcdac_jax/train_vmap.py, ``dcdac sweep --vmap``): the same runs as one after
-another, resumable, and grids that cannot be vmapped refused before anything compiles."""
+"""Vmapped training (a group of runs in ``dcdac_jax.train.run_group``, ``dcdac sweep --vmap``): the same
+runs as one after another, resumable, and grids that cannot be vmapped refused before anything compiles."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from dcdac_jax.learn.beta import BetaConfig
 from dcdac_jax.learn.config import apply_overrides
 from dcdac_jax.learn.hyper import VALUE_KEYS, Hyper, hyper_of, static_key
 from dcdac_jax.learn.trainer import controller_config
-from dcdac_jax.train_vmap import check_vmappable, run_training_vmapped
+from dcdac_jax.train import check_vmappable, run_group
 
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
 SETS = ["num_lanes=8", "num_workers=2", "rollout_len=4", "hidden=[16]", "updates_per_chunk=2", "demo_batch=8",
@@ -34,7 +34,7 @@ TIMING = {"sps", "wall_s"}
 @pytest.fixture(scope="module")
 def small_demos():
     mp = pytest.MonkeyPatch()
-    mp.setattr("dcdac_jax.train.DEMO_EPISODES", 12)  # a few scripted episodes per seed are enough here
+    mp.setattr("dcdac_jax.run_demos.DEMO_EPISODES", 12)  # a few scripted episodes per seed are enough here
     yield
     mp.undo()
 
@@ -77,7 +77,7 @@ def test_vmapped_training_reproduces_the_sequential_runs(tmp_path, small_demos):
     for cfg, d in zip(cfgs, seq, strict=True):
         run_training(cfg, d, progress=False, log=lambda *a: None)
     vm = [tmp_path / "vm0", tmp_path / "vm1"]
-    run_training_vmapped(cfgs, vm, progress=False, log=lambda *a: None)
+    run_group(cfgs, vm, progress=False, log=lambda *a: None)
     for a, b in zip(seq, vm, strict=True):
         assert len(metrics(a)) == 2  # 128 env steps = 2 chunks of 2 updates x 8 lanes x 4 steps
         assert_same_metrics(metrics(a), metrics(b))
@@ -169,7 +169,7 @@ def test_bad_checkpoint_every_stops_the_vmapped_loop_before_anything_is_written(
     cfg = TrainConfig(scenario="1v1", num_lanes=8, num_workers=2)
     outs = [tmp_path / "a", tmp_path / "b"]
     with pytest.raises(ValueError, match="--checkpoint-every must be an integer >= 1"):
-        run_training_vmapped([cfg, dataclasses.replace(cfg, seed=1)], outs, checkpoint_every=every)
+        run_group([cfg, dataclasses.replace(cfg, seed=1)], outs, checkpoint_every=every)
     assert not any(o.exists() for o in outs)
 
 

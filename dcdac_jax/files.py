@@ -1,0 +1,73 @@
+"""Files written whole or not at all, and the CSV tables of runs and sweeps.
+
+Every file the package writes goes through :func:`atomic_file`: the content is written to a
+hidden temporary file beside the target (``.<name>.<random>.tmp``), flushed to disk, then renamed
+over the target, so a crash leaves the old file or the new one, never a torn one. The temporary
+file is removed when writing fails.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import uuid
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+__all__ = ["atomic_file", "read_csv", "temporary_name", "write_csv", "write_json", "write_text"]
+
+
+def temporary_name(path: Path) -> Path:
+    """The temporary file :func:`atomic_file` writes before ``path``: ``.<name>.<random>.tmp`` beside it."""
+    return path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+
+
+@contextlib.contextmanager
+def atomic_file(path, mode: str = "w", **open_kw) -> Iterator[IO[Any]]:
+    """``with atomic_file(path) as f: f.write(...)``: the file object of a temporary file that
+    replaces ``path`` (its directory made if missing) when the block ends without an error."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path)
+    try:
+        with open(tmp, mode.replace("w", "x"), **open_kw) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text(path, text: str, encoding: str = "utf-8") -> Path:
+    """Write ``text`` to ``path`` atomically; returns ``path``."""
+    with atomic_file(path, "w", encoding=encoding, newline="") as f:
+        f.write(text)
+    return Path(path)
+
+
+def write_json(path, obj, indent: int = 2) -> Path:
+    """Write ``obj`` as indented JSON to ``path`` atomically; returns ``path``."""
+    return write_text(path, json.dumps(obj, indent=indent))
+
+
+def read_csv(path) -> tuple[list[dict[str, str]], list[str] | None]:
+    """``(rows, column names)`` of a CSV file with a header; ``([], None)`` when it does not exist."""
+    path = Path(path)
+    if not path.exists():
+        return [], None
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader), list(reader.fieldnames) if reader.fieldnames is not None else None
+
+
+def write_csv(path, rows: Sequence[dict], fields: Sequence[str]) -> Path:
+    """Write ``rows`` under the header ``fields`` atomically (keys outside ``fields`` are dropped)."""
+    with atomic_file(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(fields), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    return Path(path)
