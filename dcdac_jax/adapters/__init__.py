@@ -5,5 +5,19 @@
 - ``dcdac_jax.adapters.gymnasium``: a Gymnasium ``Env`` for one attacker and a ``VectorEnv`` over
   many lanes (numpy in and out), plus ``register_gymnasium()`` for ``gymnasium.make``.
 
-Nothing is imported here: import the module of the library you installed.
+Nothing is imported here: import the module of the library you installed. Importing one without
+its library raises ``ModuleNotFoundError`` naming the extra to install.
 """
+
+from __future__ import annotations
+
+
+def missing_extra(module: str, extra: str, err: ModuleNotFoundError) -> ModuleNotFoundError:
+    """The error for adapter ``module`` whose library failed to import with ``err``: it names the
+    missing top-level package and the package extra that installs it."""
+    missing = err.name.split(".")[0] if err.name else None
+    return ModuleNotFoundError(
+        f"{module} needs the {extra!r} extra ({missing or str(err)!r} is not installed): "
+        f"pip install 'dcdac-jax[{extra}]'",
+        name=missing,
+    )

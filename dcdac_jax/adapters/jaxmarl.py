@@ -6,6 +6,13 @@ have ``__all__``; the episode ends for all agents at once. ``step`` is JaxMARL's
 here, then its auto-reset from a fresh ``reset``), so JaxMARL's wrappers (``LogWrapper``, ...)
 run on it unchanged. Every one of the 12 actions is available at every step.
 
+JaxMARL's conventions, which its baselines rely on: each agent's action is an integer of shape
+``()`` or ``(1,)``; every ``infos`` leaf is per agent, shape ``[num_agents]`` in the agents' order
+(a baseline reshapes each leaf of a batch of lanes to ``num_agents * num_envs`` actors):
+``outcome`` (int32, see ``soccer.referee``), ``episode_length`` (int32, cycles so far),
+``terminated``, ``truncated`` (bool, the same for every agent) and ``kick_fault`` (bool, this agent
+kicked without the ball).
+
     from dcdac_jax.adapters.jaxmarl import HFOJaxMARL
     env = HFOJaxMARL("HFO-2v2-v0")
     obs, state = env.reset(key)
@@ -18,8 +25,14 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-from jaxmarl.environments.multi_agent_env import MultiAgentEnv
-from jaxmarl.environments.spaces import Box, Discrete
+
+from dcdac_jax.adapters import missing_extra
+
+try:
+    from jaxmarl.environments.multi_agent_env import MultiAgentEnv
+    from jaxmarl.environments.spaces import Box, Discrete
+except ModuleNotFoundError as err:
+    raise missing_extra(__name__, "jaxmarl", err) from err
 
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.registry import env_id, make
@@ -55,22 +68,36 @@ class HFOJaxMARL(MultiAgentEnv):
         obs, state = self.hfo.reset(key, self.params)
         return self._split(obs), state
 
+    def _actions(self, actions) -> jax.Array:
+        """The agents' actions as int32 ``[A]``; each must have shape ``()`` or ``(1,)``."""
+        out = []
+        for a in self.agents:
+            x = jnp.asarray(actions[a])
+            if x.shape not in ((), (1,)):
+                raise ValueError(
+                    f"{self.hfo.name}: the action of {a} must have shape () or (1,) (one lane; vmap over lanes), "
+                    f"got {x.shape}"
+                )
+            out.append(x.reshape(()))
+        return jnp.stack(out).astype(jnp.int32)
+
     def step_env(self, key, state, actions):
-        acts = jnp.stack([jnp.asarray(actions[a]) for a in self.agents]).astype(jnp.int32)
         obs, state, reward, terminated, truncated, info = self.hfo.step_env(
             key,
             state,  # pyright: ignore[reportArgumentType]  (jaxmarl types it as its base State)
-            acts,
+            self._actions(actions),
             self.params,
         )
         done = terminated | truncated
         dones = {a: done for a in self.agents}
         dones["__all__"] = done
+        per_agent = lambda x: jnp.broadcast_to(x, (self.num_agents,))
         infos = {
-            "outcome": info["outcome"],
-            "episode_length": info["episode_length"],
-            "terminated": terminated,
-            "truncated": truncated,
+            "outcome": per_agent(info["outcome"]),
+            "episode_length": per_agent(info["episode_length"]),
+            "terminated": per_agent(terminated),
+            "truncated": per_agent(truncated),
+            "kick_fault": info["kick_fault"],
         }
         return self._split(obs), state, self._split(reward), dones, infos
 
