@@ -36,13 +36,19 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-import gymnasium
 import jax
 import jax.numpy as jnp
 import numpy as np
-from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+
+from dcdac_jax.adapters import missing_extra
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+    from gymnasium.vector import AutoresetMode, VectorEnv
+    from gymnasium.vector.utils import batch_space
+except ModuleNotFoundError as err:
+    raise missing_extra(__name__, "gymnasium", err) from err
 
 from dcdac_jax.rollout import reset_lanes
 from dcdac_jax.soccer.env import Env
