@@ -19,6 +19,8 @@ import functools
 import json
 import os
 import sys
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,7 @@ import numpy as np
 from flax import traverse_util
 
 from dcdac_jax.learn.networks import ActorCritic, apply_agents
+from dcdac_jax.soccer.params import parse_scenario
 from dcdac_jax.soccer.registry import SIM_VERSION, env_id
 
 __all__ = ["EXPORT_FORMAT", "PRETRAINED_PREFIX", "Policy", "load_policy", "pretrained_index", "pretrained_names"]
@@ -58,9 +61,23 @@ class Policy:
     def net(self) -> ActorCritic:
         return ActorCritic(hidden=tuple(self.hidden), num_actions=12)
 
+    @property
+    def obs_shape(self) -> tuple[int, int]:
+        """``(A, D)``: the attackers and the features each observes in the policy's scenario."""
+        sc = parse_scenario(self.scenario)
+        return sc.num_offense, sc.obs_dim
+
     def logits(self, obs) -> jax.Array:
-        """``obs [..., A, D] -> logits [..., A, 12]``."""
-        return apply_agents(self.net, self.params, jnp.asarray(obs))[0]
+        """``obs [..., A, D] -> logits [..., A, 12]``; ``ValueError`` for observations of another shape
+        (a static check: jittable)."""
+        obs = jnp.asarray(obs)
+        a, d = self.obs_shape
+        if obs.ndim < 2 or tuple(obs.shape[-2:]) != (a, d):
+            raise ValueError(
+                f"{self.scenario} policy: observations must have shape [..., A, D] = [..., {a}, {d}] "
+                f"({a} attackers, {d} features each), got {tuple(obs.shape)}"
+            )
+        return apply_agents(self.net, self.params, obs)[0]
 
     def act(self, key, obs) -> jax.Array:
         """Actions sampled from the policy (how it was trained and evaluated): int32 ``[..., A]``."""
@@ -112,16 +129,93 @@ def _lane_fn(hidden: tuple[int, ...], greedy: bool):
     return fn
 
 
+_EXPECTED = f"expected an .npz written by Policy.export: parameter arrays 'p:<name>' and a {_META!r} meta member"
+_UNREADABLE = (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error, KeyError, NotImplementedError)
+
+
+def _not_a_policy(path: Path, why: str) -> ValueError:
+    return ValueError(f"{path}: not a dcdac-jax policy file: {why}; {_EXPECTED}")
+
+
+def _member(path: Path, z, name: str) -> np.ndarray:
+    """Member ``name`` of the open archive ``z``; ``ValueError`` (not numpy's) if unreadable."""
+    try:
+        return z[name]
+    except ValueError:  # an object array: numpy refuses it without allow_pickle
+        raise _not_a_policy(path, f"member {name!r} holds Python objects, not numbers") from None
+    except _UNREADABLE as e:
+        raise _not_a_policy(path, f"member {name!r} is unreadable ({type(e).__name__}: {e})") from None
+
+
+def _read_meta(path: Path, z) -> dict[str, Any]:
+    members = list(z.files)
+    if _META not in members:
+        if "__meta__" in members:
+            raise _not_a_policy(path, "it looks like a demonstration dataset (a '__meta__' member)")
+        shown = ", ".join(repr(m) for m in members[:5]) + (", ..." if len(members) > 5 else "")
+        raise _not_a_policy(path, f"no {_META!r} member (it holds {shown or 'nothing'})")
+    raw = _member(path, z, _META)
+    try:
+        meta = json.loads(raw.tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise _not_a_policy(path, f"its {_META!r} member is not JSON") from None
+    if not isinstance(meta, dict) or meta.get("format") != EXPORT_FORMAT:
+        fmt = meta.get("format") if isinstance(meta, dict) else None
+        raise _not_a_policy(path, f"its meta format is {fmt!r}, not {EXPORT_FORMAT!r}")
+    hidden = meta.get("hidden")
+    if not isinstance(meta.get("scenario"), str) or not (
+        isinstance(hidden, list) and all(isinstance(h, int) and h > 0 for h in hidden)
+    ):
+        raise _not_a_policy(path, "its meta lacks a scenario name or a list of hidden sizes")
+    try:
+        parse_scenario(meta["scenario"])
+    except ValueError as e:
+        raise _not_a_policy(path, f"its meta scenario is invalid ({e})") from None
+    return meta
+
+
+def _shapes(tree) -> dict[str, tuple[int, ...]]:
+    """Each leaf's shape by its ``/``-joined path (``params/torso_0/kernel``)."""
+    return {"/".join(str(getattr(k, "key", k)) for k in p): tuple(np.shape(x))
+            for p, x in jax.tree_util.tree_leaves_with_path(tree)}  # fmt: skip
+
+
+def _check_structure(path: Path, policy: Policy) -> None:
+    """The parameters are the network of the meta's scenario and hidden sizes, with one leading
+    agent axis (``A`` copies or 1 shared)."""
+    a, d = policy.obs_shape
+    want = _shapes(jax.eval_shape(lambda: policy.net.init(jax.random.key(0), jnp.zeros((d,)))))
+    got = _shapes(policy.params)
+    copies = {shape[0] for shape in got.values() if shape}
+    lead = copies.pop() if len(copies) == 1 else None
+    if set(got) != set(want) or lead not in (1, a) or any(got[k] != (lead, *want[k]) for k in want):
+        wrong = sorted(set(got) ^ set(want)) or sorted(k for k in want if got[k][1:] != want[k]) or sorted(got)
+        raise _not_a_policy(
+            path,
+            f"its parameters are not the {policy.scenario} network with hidden sizes {list(policy.hidden)} "
+            f"and {'1 copy' if a == 1 else f'1 (shared) or {a} copies'} (first mismatch: {wrong[0]!r})",
+        )
+
+
 def _load_export(path: Path) -> Policy:
-    with np.load(path, allow_pickle=False) as z:
-        if _META not in z.files:
-            raise ValueError(f"{path}: not an exported policy (no {_META} member)")
-        meta = json.loads(z[_META].tobytes().decode("utf-8"))
-        if meta.get("format") != EXPORT_FORMAT:
-            raise ValueError(f"{path}: format {meta.get('format')!r} is not {EXPORT_FORMAT!r}")
-        flat = {k[2:]: jnp.asarray(z[k]) for k in z.files if k.startswith("p:")}
+    try:
+        z = np.load(path, allow_pickle=False)
+    except PermissionError:
+        raise
+    except _UNREADABLE as e:
+        why = "neither a zip archive nor an .npy array" if isinstance(e, ValueError) else f"{type(e).__name__}: {e}"
+        raise _not_a_policy(path, f"not an .npz archive ({why})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise _not_a_policy(path, f"a single .npy array of shape {np.shape(z)}, not an .npz archive")
+    with z:
+        meta = _read_meta(path, z)
+        flat = {k[2:]: jnp.asarray(_member(path, z, k)) for k in z.files if k.startswith("p:")}
+    if not flat:
+        raise _not_a_policy(path, "no parameter arrays ('p:<name>' members)")
     params = traverse_util.unflatten_dict(flat, sep="/")
-    return _checked(Policy(str(meta["scenario"]), tuple(meta["hidden"]), params, str(path)))
+    policy = _checked(Policy(str(meta["scenario"]), tuple(meta["hidden"]), params, str(path)))
+    _check_structure(path, policy)
+    return policy
 
 
 def _checked(policy: Policy) -> Policy:
