@@ -185,7 +185,7 @@ def bench_env_main(argv=None):
         help="CPU only: split the CPU into this many devices (default: one per core)",
     )
     add_step_argument(ap)
-    ap.add_argument("--out", default="experiments/results/bench_env.json")
+    ap.add_argument("--out", default="experiments/results/benchmarks/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
 

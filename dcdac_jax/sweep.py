@@ -30,8 +30,7 @@ from typing import Any
 import numpy as np
 
 from dcdac_jax.files import atomic_file, read_csv, write_csv, write_json, write_text
-from dcdac_jax.learn.config import TrainConfig, apply_overrides
-from dcdac_jax.learn.hyper import VALUE_KEYS
+from dcdac_jax.learn.config import VALUE_KEYS, TrainConfig, apply_overrides
 from dcdac_jax.run_dir import continues_run, read_run
 
 __all__ = ["Sweep", "mean_std", "parse_grid", "run_sweep"]
@@ -118,7 +117,7 @@ def plan(
     seed_major: bool = False,
 ) -> Sweep:
     """Every run's configuration, validated (``ValueError`` naming the grid value) before any work;
-    with ``vmap``, also that the grid varies only values (:data:`dcdac_jax.learn.hyper.VALUE_KEYS`).
+    with ``vmap``, also that the grid varies only values (:data:`dcdac_jax.learn.config.VALUE_KEYS`).
 
     ``named``: ``{name: [KEY=VALUE, ...]}``, named override sets (e.g. the methods of a paper
     figure) applied on top of the ``--set`` pairs, each crossed with the grid.

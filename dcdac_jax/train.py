@@ -1,7 +1,7 @@
 """The chunked host loop of ``dcdac train`` and ``dcdac sweep``: one loop for a group of runs.
 
 A group is one run, or several runs whose configurations share one compiled program (they
-differ only in the seed and the value fields of :mod:`dcdac_jax.learn.hyper`), trained in
+differ only in the seed and the values of ``TrainConfig.values()``), trained in
 lockstep as ``jit(vmap(update_chunk))`` over a leading run axis. One run alone is jitted as it
 is, and may be sharded over devices. The learner (``dcdac_jax.learn.trainer.make_train``) gives
 one chunk = ``updates_per_chunk`` updates as a pure function; this loop runs chunks and, for
@@ -25,11 +25,10 @@ import jax.numpy as jnp
 from dcdac_jax.checkpoint import Checkpoints
 from dcdac_jax.files import read_csv, write_csv
 from dcdac_jax.learn.beta import beta_init
-from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.learn.config import VALUE_KEYS, TrainConfig
 from dcdac_jax.learn.demo_buffer import pad_demo_buffers
-from dcdac_jax.learn.hyper import VALUE_KEYS, hyper_of, stack_hyper, static_key
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
-from dcdac_jax.learn.trainer import ChunkInputs, controller_config, first_nonfinite, make_train
+from dcdac_jax.learn.trainer import ChunkInputs, first_nonfinite, make_train
 from dcdac_jax.logs import TensorBoardLog, chunk_row, csv_fields, plot_curves, run_title, write_progress
 from dcdac_jax.run_demos import prepare_demos
 from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, write_run
@@ -58,15 +57,15 @@ def checkpoint_due(chunks_done: int, total: int, every: int) -> bool:
 
 def check_vmappable(configs) -> None:
     """``ValueError`` naming the first field, other than the seed and the value fields
-    (:data:`dcdac_jax.learn.hyper.VALUE_KEYS`), in which two configurations differ."""
+    (:data:`dcdac_jax.learn.config.VALUE_KEYS`), in which two configurations differ."""
     if not configs:
         raise ValueError("no configurations to train")
-    ref = static_key(configs[0])
+    ref = configs[0].program_key()
     steps = {c.env_steps for c in configs}
     if len(steps) > 1:
         raise ValueError(f"vmapped runs need one env_steps, got {sorted(steps)}")
     for cfg in configs[1:]:
-        key = static_key(cfg)
+        key = cfg.program_key()
         for name in sorted(set(ref) | set(key)):
             if ref.get(name) != key.get(name):
                 if isinstance(ref.get(name), dict) and isinstance(key.get(name), dict):
@@ -202,7 +201,7 @@ def run_group(
     elif n == 1:
         fresh = [learner.init(jax.random.key(configs[0].seed))]
     else:
-        fresh = [learner.init(jax.random.key(c.seed)).replace(beta=beta_init(controller_config(c))) for c in configs]
+        fresh = [learner.init(jax.random.key(c.seed)).replace(beta=beta_init(c.controller)) for c in configs]
     for run in runs:
         run.ckpt = Checkpoints(run.out_dir / "checkpoints", background=True)
 
@@ -246,9 +245,9 @@ def run_group(
         inputs = ChunkInputs(
             env_params=learner.inputs.env_params,
             demo=pad_demo_buffers([r.demos for r in runs]) if uses_demo else None,
-            hyper=stack_hyper([hyper_of(c, controller_config(c)) for c in configs]),
+            values=jax.tree.map(lambda *xs: jnp.stack(xs), *[c.values() for c in configs]),
         )
-        in_axes = (0, ChunkInputs(env_params=None, demo=0 if uses_demo else None, hyper=0))  # pyright: ignore[reportArgumentType]
+        in_axes = (0, ChunkInputs(env_params=None, demo=0 if uses_demo else None, values=0))  # pyright: ignore[reportArgumentType]
         update_chunk = jax.jit(jax.vmap(learner.update_chunk, in_axes=in_axes))
         run_state = lambda s, i: jax.tree.map(lambda x: x[i], s)
         run_metrics = run_state

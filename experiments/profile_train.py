@@ -110,7 +110,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     from dcdac_jax.learn import TrainConfig, make_train
     from dcdac_jax.learn.config import PPO_ALGOS
     from dcdac_jax.learn.demo_buffer import sample_demo
-    from dcdac_jax.learn.optim import make_optimizer
+    from dcdac_jax.learn.state import LearnBatch
     from dcdac_jax.learn.trainer import LEARNERS
     from dcdac_jax.rollout import rollout
 
@@ -132,7 +132,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
 
     (_, last_obs), traj = jax.jit(acting)(state)
     demo_key = jax.random.key(1)
-    opt = make_optimizer(cfg.lr, cfg.max_grad_norm)
+    step = LEARNERS[cfg.algo](cfg, learner.net, learner.optimizer)
 
     def learn(s, traj, last_obs):
         demo = None
@@ -140,8 +140,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
             demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch * cfg.demo_draws)
             if cfg.algo in PPO_ALGOS:
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
-        fn = LEARNERS[cfg.algo]
-        return fn(cfg, learner.net, opt, s.params, s.opt_state, traj, last_obs, demo, 0.1, demo_key)[:2]
+        return step(s.params, s.opt_state, LearnBatch(traj, last_obs, demo, 0.1), demo_key)[:2]
 
     t = dict(
         update=best_time(update, state, inputs, repeats=repeats),

@@ -16,9 +16,7 @@ import pytest
 from dcdac_jax.cli import main
 from dcdac_jax.learn import TrainConfig
 from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.config import apply_overrides
-from dcdac_jax.learn.hyper import VALUE_KEYS, Hyper, hyper_of, static_key
-from dcdac_jax.learn.trainer import controller_config
+from dcdac_jax.learn.config import VALUE_KEYS, apply_overrides
 from dcdac_jax.train import check_vmappable, run_group
 
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
@@ -186,18 +184,26 @@ def test_check_vmappable_names_the_static_field():
         check_vmappable([a, dataclasses.replace(a, env_steps=10)])
 
 
-def test_hyper_holds_every_value_key_of_the_config():
-    cfg = TrainConfig(lr=1e-4, c_e=0.03, gamma=0.97, beta=BetaConfig(beta0=0.25, patience=7, horizon=11))
-    h = hyper_of(cfg, controller_config(cfg))
-    assert {f.name for f in dataclasses.fields(Hyper)} == {k.split(".")[-1] for k in VALUE_KEYS if k != "seed"}
+def test_values_hold_every_value_key_of_the_config():
+    cfg = TrainConfig(lr=1e-4, c_e=0.03, gamma=0.97, lr_off=2e-5, beta=BetaConfig(beta0=0.25, patience=7, horizon=11))
+    v = cfg.values()
+    assert set(v) - {"beta"} == {k for k in VALUE_KEYS if k != "seed" and "." not in k} - {
+        "c_e_off"
+    }  # None: not a value
+    assert set(v["beta"]) == {k.split(".")[1] for k in VALUE_KEYS if k.startswith("beta.")}
     for key in VALUE_KEYS:
-        if key == "seed":
-            continue
         obj = cfg.beta if key.startswith("beta.") else cfg
         field = key.split(".")[-1]
-        assert float(getattr(h, field)) == pytest.approx(getattr(obj, field))
-    assert h.patience.dtype == np.int32 and h.lr.dtype == np.float32
+        if key == "seed" or getattr(obj, field) is None:
+            continue
+        got = v["beta"][field] if key.startswith("beta.") else v[field]
+        assert float(got) == pytest.approx(getattr(obj, field))
+    assert v["beta"]["patience"].dtype == np.int32 and v["lr"].dtype == np.float32
     # IMPALA's controller is fixed at 0 whatever beta0 the config carries
     imp = TrainConfig(algo="impala", beta=BetaConfig(beta0=0.5))
-    assert float(hyper_of(imp, controller_config(imp)).beta0) == 0.0
-    assert "lr" not in static_key(cfg) and "beta0" not in static_key(cfg)["beta"] and "hidden" in static_key(cfg)
+    assert float(imp.values()["beta"]["beta0"]) == 0.0
+    key = cfg.program_key()
+    assert key["lr"] == "value" and key["beta"]["beta0"] == "value" and key["hidden"] == [128, 128]
+    assert key["c_e_off"] is None and key["lr_off"] == "value"  # whether an optional value is set shapes it
+    assert key == dataclasses.replace(cfg, seed=5, lr=0.5, lr_off=1e-3).program_key()
+    assert key != dataclasses.replace(cfg, lr_off=None).program_key()

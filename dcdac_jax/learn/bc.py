@@ -11,20 +11,27 @@ import jax
 from dcdac_jax.learn import losses as L
 from dcdac_jax.learn.networks import apply_agents
 from dcdac_jax.learn.optim import apply_gradients
+from dcdac_jax.learn.state import LearnBatch
 
-__all__ = ["update"]
+__all__ = ["make_step"]
 
 
-def update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_weight, key):
-    """One cross-entropy step on ``demo = (obs, action, ret)`` -> ``(params, opt_state, metrics)``."""
-    del cfg, traj, last_obs, beta_weight, key
+def make_step(cfg, net, optimizer):
+    """The learner step ``(params, opt_state, batch: LearnBatch, key) -> (params, opt_state,
+    metrics)``: one cross-entropy step on ``batch.demo = (obs, action, ret)``."""
+    del cfg
 
-    def loss_fn(p):
-        d_obs, d_act, _ = demo
-        logits_d, _ = apply_agents(net, p, d_obs)
-        ce = L.bc_loss(logits_d, d_act)
-        return ce, ce
+    def step(params, opt_state, batch: LearnBatch, key):
+        del key
 
-    grads, ce = jax.grad(loss_fn, has_aux=True)(params)
-    params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
-    return params, opt_state, dict(loss_total=ce, loss_demo=ce, grad_norm=gnorm)
+        def loss_fn(p):
+            d_obs, d_act, _ = batch.demo
+            logits_d, _ = apply_agents(net, p, d_obs)
+            ce = L.bc_loss(logits_d, d_act)
+            return ce, ce
+
+        grads, ce = jax.grad(loss_fn, has_aux=True)(params)
+        params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
+        return params, opt_state, dict(loss_total=ce, loss_demo=ce, grad_norm=gnorm)
+
+    return step

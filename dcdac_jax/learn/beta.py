@@ -39,13 +39,14 @@ e.g. with :func:`goal_rate_from_counts`).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import numbers
-from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 SCHEDULES = ("fixed", "plateau", "smooth", "linear")
@@ -53,6 +54,24 @@ GATES = ("none", "demonstrator")
 DEFAULT_PATIENCE = 30
 """Reporting windows without improvement before the plateau switch (the paper's 10 switched
 demonstrations off too early in 2v2; docs/training.md has the measurements)."""
+
+
+def value_fields(cls) -> tuple[str, ...]:
+    """The fields of a configuration dataclass marked as values (metadata ``{"value": True}``)."""
+    return tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("value"))
+
+
+def with_values(config, values: dict):
+    """A copy of ``config`` whose value fields hold ``values`` (traced arrays inside a compiled
+    update), set without validation: what the learners and the controller compute with."""
+    new = copy.copy(config)
+    for name, v in values.items():
+        object.__setattr__(new, name, v)
+    return new
+
+
+_VALUE = {"value": True}
+_INT_VALUES = ("patience", "horizon")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,12 +92,12 @@ class BetaConfig:
     """
 
     schedule: str = "plateau"
-    beta0: float = 0.1
-    patience: int = DEFAULT_PATIENCE
-    min_delta: float = 0.01
-    decay_rate: float = 0.5
-    floor: float = 1e-3
-    horizon: int = 1000
+    beta0: float = dataclasses.field(default=0.1, metadata=_VALUE)
+    patience: int = dataclasses.field(default=DEFAULT_PATIENCE, metadata=_VALUE)
+    min_delta: float = dataclasses.field(default=0.01, metadata=_VALUE)
+    decay_rate: float = dataclasses.field(default=0.5, metadata=_VALUE)
+    floor: float = dataclasses.field(default=1e-3, metadata=_VALUE)
+    horizon: int = dataclasses.field(default=1000, metadata=_VALUE)
     gate: str = "demonstrator"
 
     def __post_init__(self):
@@ -106,6 +125,11 @@ class BetaConfig:
             raise ValueError(f"BetaConfig.decay_rate must be in (0, 1], got {self.decay_rate}")
         if not (float(self.floor) >= 0.0):
             raise ValueError(f"BetaConfig.floor must be >= 0, got {self.floor}")
+
+    def values(self) -> dict[str, jax.Array]:
+        """The value fields as scalars (``patience``, ``horizon`` int32, the rest float32)."""
+        return {f: jnp.asarray(np.int32(v) if f in _INT_VALUES else np.float32(v))
+                for f in value_fields(BetaConfig) for v in [getattr(self, f)]}  # fmt: skip
 
 
 @struct.dataclass
@@ -137,13 +161,13 @@ def beta_init(cfg: BetaConfig) -> BetaState:
 
 
 def beta_update(
-    cfg: BetaConfig | Any, state: BetaState, goal_rate: jax.Array | float, demo_rate: jax.Array | float | None = None
+    cfg: BetaConfig, state: BetaState, goal_rate: jax.Array | float, demo_rate: jax.Array | float | None = None
 ) -> BetaState:
     """Advance the controller by one reporting window with the window's goal rate.
 
     Args:
-        cfg: configuration (a static argument under ``jit``), or a view of it whose numbers are
-            values (``learn.hyper.WithValues``); the schedule is always static.
+        cfg: configuration; its value fields may hold arrays (:func:`with_values`), the schedule
+            and the gate are static.
         state: current :class:`BetaState`.
         goal_rate: goals / episodes over the window (scalar).
             NaN (no episode ended) leaves ``best`` / ``since_best`` / beta unchanged.
@@ -179,7 +203,7 @@ def beta_update(
     elif cfg.schedule == "plateau":
         beta = jnp.where(off | (since_best >= cfg.patience), 0.0, beta)
     elif cfg.schedule == "smooth":
-        start = jnp.maximum(1, cfg.patience // 2)  # patience may be a value (learn.hyper)
+        start = jnp.maximum(1, cfg.patience // 2)  # patience may be an array (with_values)
         decayed = jnp.where(stalled & (since_best >= start), beta * cfg.decay_rate, beta)
         beta = jnp.where(off | (decayed < cfg.floor), 0.0, decayed)
     elif cfg.schedule == "linear":

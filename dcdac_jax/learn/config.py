@@ -17,7 +17,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from dcdac_jax.learn.beta import BetaConfig
+from dcdac_jax.learn.beta import BetaConfig, value_fields
 from dcdac_jax.learn.losses import DEMO_ADVANTAGES
 from dcdac_jax.soccer import make_env, parse_scenario
 from dcdac_jax.soccer.env import Env
@@ -30,6 +30,8 @@ __all__ = [
     "PPO_ALGOS",
     "DEMO_MODES",
     "LR_SCHEDULES",
+    "VALUE_FIELDS",
+    "VALUE_KEYS",
     "TrainConfig",
     "apply_overrides",
 ]
@@ -49,6 +51,17 @@ SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None}
 TEAM_GOAL_REWARD = {"reward_goal_teammate": 5.0}
 """The defaults' ``env_overrides``: on a goal every attacker is paid HFO's scorer reward (5), not
 only the last holder (HFO pays the teammates 1); the paper's reward is ``env_overrides={}``."""
+VALUE = {"value": True}
+"""Field metadata of a *value*: a number the compiled update reads as an argument, not a constant,
+so configurations that differ only in values (and the seed) share one compiled program and can
+be trained together under ``jax.vmap`` (:meth:`TrainConfig.values`)."""
+
+
+def value_field(default):
+    """A dataclass field holding a value (:data:`VALUE`)."""
+    return dataclasses.field(default=default, metadata=VALUE)
+
+
 MAX_ENV_STEPS = 2**31
 """The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
 
@@ -117,16 +130,16 @@ class TrainConfig:
     num_workers: int = 4
     policy_lag: int = 2
     hidden: tuple[int, ...] = (128, 128)
-    lr: float = 2e-3
-    lr_off: float | None = 5e-4
+    lr: float = value_field(2e-3)
+    lr_off: float | None = value_field(5e-4)
     lr_schedule: str = "constant"
-    max_grad_norm: float = 40.0
-    gamma: float = 0.99
-    c_v: float = 0.5
-    c_e: float = 0.003
-    c_e_off: float | None = None
-    rho_bar: float = 1.0
-    c_bar: float = 1.0
+    max_grad_norm: float = value_field(40.0)
+    gamma: float = value_field(0.99)
+    c_v: float = value_field(0.5)
+    c_e: float = value_field(0.003)
+    c_e_off: float | None = value_field(None)
+    rho_bar: float = value_field(1.0)
+    c_bar: float = value_field(1.0)
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
     demo_mode: str = "weight"
     demo_batch: int = 256
@@ -135,8 +148,8 @@ class TrainConfig:
     updates_per_chunk: int = 10
     ppo_epochs: int = 4
     ppo_minibatches: int = 4
-    ppo_clip: float = 0.2
-    gae_lambda: float = 0.95
+    ppo_clip: float = value_field(0.2)
+    gae_lambda: float = value_field(0.95)
     env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=lambda: dict(TEAM_GOAL_REWARD))
 
     def __post_init__(self):
@@ -197,6 +210,34 @@ class TrainConfig:
         if self.algo in ("bc",) + PPO_ALGOS:
             return (0,) * self.num_workers
         return tuple(w % self.policy_lag for w in range(self.num_workers))
+
+    @property
+    def controller(self) -> BetaConfig:
+        """The beta controller a run uses: :attr:`beta` for DCDAC and DCDAC-PPO; fixed at 0 for
+        IMPALA and IPPO (no demonstration term) and at 1 for BC (only the demonstration term)."""
+        if self.algo in BETA_ALGOS:
+            return self.beta
+        return BetaConfig(schedule="fixed", beta0=1.0 if self.algo == "bc" else 0.0)
+
+    # --- values --------------------------------------------------------------------------------
+    def values(self) -> dict[str, Any]:
+        """The values a compiled update reads as arguments: every :data:`VALUE_FIELDS` field that is
+        not None as a float32 scalar, and under ``"beta"`` the controller's (:attr:`controller`)
+        ``BetaConfig.values()``. Stacked over runs, the argument of a vmapped group."""
+        vals: dict[str, Any] = {f: jnp.asarray(np.float32(v)) for f in VALUE_FIELDS for v in [getattr(self, f)]
+                                if v is not None}  # fmt: skip
+        vals["beta"] = self.controller.values()
+        return vals
+
+    def program_key(self) -> dict[str, Any]:
+        """:meth:`to_dict` without what does not shape the compiled program (the seed, ``env_steps``
+        and the values; an optional value keeps whether it is set): equal for configurations that
+        share one program."""
+        d = self.to_dict()
+        for f in ("seed", "env_steps", *VALUE_FIELDS):
+            d[f] = None if d[f] is None else "value"
+        d["beta"] = {k: "value" if k in BETA_VALUE_FIELDS else v for k, v in d["beta"].items()}
+        return d
 
     # --- validation ----------------------------------------------------------------------------
     def validate(self) -> TrainConfig:
@@ -377,3 +418,11 @@ def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
         else:
             d[head] = value
     return TrainConfig.from_dict(d)
+
+
+VALUE_FIELDS = value_fields(TrainConfig)
+"""``TrainConfig`` fields that are values (:data:`VALUE`)."""
+BETA_VALUE_FIELDS = value_fields(BetaConfig)
+"""``BetaConfig`` fields that are values."""
+VALUE_KEYS = ("seed", *VALUE_FIELDS, *(f"beta.{f}" for f in BETA_VALUE_FIELDS))
+"""Dotted ``--set`` / ``--grid`` keys whose values a vmapped group may vary (the seed too)."""

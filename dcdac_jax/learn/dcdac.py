@@ -23,12 +23,13 @@ import jax.numpy as jnp
 from dcdac_jax.learn import losses as L
 from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
 from dcdac_jax.learn.optim import apply_gradients
+from dcdac_jax.learn.state import LearnBatch
 from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
 from dcdac_jax.vtrace import VTraceOutput, vtrace
 
 sg = jax.lax.stop_gradient
 
-__all__ = ["RLTerms", "demo_loss_of", "loss", "rl_terms", "update"]
+__all__ = ["RLTerms", "demo_loss_of", "loss", "make_step", "rl_terms"]
 
 
 class RLTerms(NamedTuple):
@@ -83,16 +84,22 @@ def loss(cfg, net, params, traj, obs_all, rewards, discounts, demo, beta_weight)
     return total, aux
 
 
-def update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_weight, key):
-    """One learner step -> ``(params, opt_state, metrics)``; ``key`` is unused (same signature as
-    the other learners)."""
-    del key
-    rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
-    obs_all = jnp.concatenate([traj.obs, last_obs[None]], axis=0)
-    grads, aux = jax.grad(
-        lambda p: loss(cfg, net, p, traj, obs_all, rewards, discounts, demo, beta_weight), has_aux=True
-    )(params)
-    params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
-    aux["grad_norm"] = gnorm
-    aux["beta_weight"] = beta_weight
-    return params, opt_state, aux
+def make_step(cfg, net, optimizer):
+    """The learner step ``(params, opt_state, batch: LearnBatch, key) -> (params, opt_state,
+    metrics)`` of ``cfg`` (one gradient step of eq. 7; ``key`` unused)."""
+
+    def step(params, opt_state, batch: LearnBatch, key):
+        del key
+        traj = batch.traj
+        rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
+        obs_all = jnp.concatenate([traj.obs, batch.last_obs[None]], axis=0)
+        grads, aux = jax.grad(
+            lambda p: loss(cfg, net, p, traj, obs_all, rewards, discounts, batch.demo, batch.beta_weight),
+            has_aux=True,
+        )(params)
+        params, opt_state, gnorm = apply_gradients(optimizer, params, opt_state, grads)
+        aux["grad_norm"] = gnorm
+        aux["beta_weight"] = batch.beta_weight
+        return params, opt_state, aux
+
+    return step

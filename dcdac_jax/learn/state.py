@@ -17,7 +17,25 @@ from dcdac_jax.learn.policy_lag import PolicyLag
 from dcdac_jax.rollout import Transition
 from dcdac_jax.soccer.referee import GOAL, NUM_OUTCOMES
 
-__all__ = ["EpisodeStats", "TrainState", "episode_stats"]
+__all__ = ["EpisodeStats", "LearnBatch", "TrainState", "episode_stats"]
+
+
+@struct.dataclass
+class LearnBatch:
+    """What one learner step trains on.
+
+    Attributes:
+        traj: the rollout, :class:`~dcdac_jax.rollout.Transition` ``[T, L, ...]``.
+        last_obs: the observation after its last step, ``[L, A, D]``.
+        demo: demonstration rows ``(obs, action, ret)`` (``[B, ...]``, or ``[S, B, ...]`` one batch
+            per PPO minibatch step), None without demonstrations.
+        beta_weight: the weight of the demonstration loss in eq. (7), float32 ``[]`` (stop-gradient).
+    """
+
+    traj: Transition
+    last_obs: jax.Array
+    demo: Any = None
+    beta_weight: Any = None
 
 
 @struct.dataclass

@@ -39,14 +39,13 @@ from flax import struct
 from jax.sharding import Mesh, PartitionSpec
 
 from dcdac_jax.learn import bc, dcdac, ppo
-from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts
+from dcdac_jax.learn.beta import BetaConfig, beta_init, beta_update, goal_rate_from_counts, with_values
 from dcdac_jax.learn.config import BETA_ALGOS, PPO_ALGOS, TrainConfig
 from dcdac_jax.learn.demo_buffer import DemoBuffer, sample_demo
-from dcdac_jax.learn.hyper import BETA_VALUE_FIELDS, VALUE_FIELDS, Hyper, WithValues, hyper_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, init_agent_params, sample_actions
-from dcdac_jax.learn.optim import make_optimizer
+from dcdac_jax.learn.optim import make_optimizer, set_hyperparams
 from dcdac_jax.learn.policy_lag import lag_init, lag_push, worker_params
-from dcdac_jax.learn.state import EpisodeStats, TrainState, episode_stats
+from dcdac_jax.learn.state import EpisodeStats, LearnBatch, TrainState, episode_stats
 from dcdac_jax.rollout import rollout
 from dcdac_jax.soccer.env import Env
 from dcdac_jax.soccer.params import EnvParams
@@ -63,26 +62,27 @@ __all__ = [
 ]
 
 LEARNERS: dict[str, Callable] = {
-    "dcdac": dcdac.update,
-    "impala": dcdac.update,
-    "bc": bc.update,
-    "ippo": ppo.update,
-    "dcdac-ppo": ppo.update,
+    "dcdac": dcdac.make_step,
+    "impala": dcdac.make_step,
+    "bc": bc.make_step,
+    "ippo": ppo.make_step,
+    "dcdac-ppo": ppo.make_step,
 }
-"""``algo -> update(cfg, net, optimizer, params, opt_state, traj, last_obs, demo, beta_weight, key)``."""
+"""``algo -> make_step(cfg, net, optimizer)``, whose ``step(params, opt_state, batch: LearnBatch,
+key) -> (params, opt_state, metrics)`` is one learner step."""
 
 
 @struct.dataclass
 class ChunkInputs:
     """What ``update_chunk`` reads besides the state: the environment parameters, the
-    demonstration buffer (``None`` for IMPALA and IPPO) and the hyperparameter values
-    (:class:`~dcdac_jax.learn.hyper.Hyper`; ``None`` = the learner's config). Arguments, not
-    constants, so that the compiled program does not embed them and a ``vmap`` over stacked
-    inputs and states trains several configurations at once."""
+    demonstration buffer (``None`` for IMPALA and IPPO) and the configuration's values
+    (``TrainConfig.values()``; ``None`` = the learner's config). Arguments, not constants, so
+    that the compiled program does not embed them and a ``vmap`` over stacked inputs and states
+    trains several configurations at once."""
 
     env_params: EnvParams
     demo: DemoBuffer | None = None
-    hyper: Hyper | None = None
+    values: dict | None = None
 
 
 def to_key_data(key) -> jax.Array:
@@ -91,14 +91,6 @@ def to_key_data(key) -> jax.Array:
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         return jax.random.key_data(key)
     return key.astype(jnp.uint32)
-
-
-def controller_config(cfg: TrainConfig) -> BetaConfig:
-    """The beta controller a run uses: ``cfg.beta`` for DCDAC and DCDAC-PPO; fixed at 0 for IMPALA and IPPO
-    (no demonstration term) and at 1 for BC (only the demonstration term)."""
-    if cfg.algo in BETA_ALGOS:
-        return cfg.beta
-    return BetaConfig(schedule="fixed", beta0=1.0 if cfg.algo == "bc" else 0.0)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -203,9 +195,13 @@ class Learner:
             beta = jax.random.bernoulli(key, jnp.clip(beta, 0.0, 1.0)).astype(jnp.float32)
         return jax.lax.stop_gradient(beta)
 
-    def hyper(self, inputs: ChunkInputs) -> Hyper:
-        """The hyperparameter values of ``inputs`` (the config's when it has none)."""
-        return inputs.hyper if inputs.hyper is not None else hyper_of(self.config, self.beta_config)
+    def configs(self, inputs: ChunkInputs) -> tuple[TrainConfig, BetaConfig]:
+        """The run's configuration and beta controller with the values of ``inputs`` (the config's
+        own when it has none): what the update computes with."""
+        values = inputs.values if inputs.values is not None else self.config.values()
+        values = dict(values)
+        beta = values.pop("beta")
+        return with_values(self.config, values), with_values(self.beta_config, beta)
 
     def lane_step(self):
         """The batched env step of the rollout: ``env.step_lanes``, per device on a mesh."""
@@ -216,15 +212,13 @@ class Learner:
 
     def update(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict]:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
-        hp = self.hyper(inputs)
+        cfg, _ = self.configs(inputs)
         off = {  # the values once the demonstrations are off (beta 0)
-            name: jnp.where(state.beta.beta > 0, getattr(hp, name), jnp.float32(v))
-            for name, v in (("c_e", self.config.c_e_off), ("lr", self.config.lr_off))
-            if v is not None and self.config.algo in BETA_ALGOS
+            name: jnp.where(state.beta.beta > 0, getattr(cfg, name), getattr(cfg, f"{name}_off"))
+            for name in ("c_e", "lr")
+            if getattr(self.config, f"{name}_off") is not None and self.config.algo in BETA_ALGOS
         }
-        if off:
-            hp = dataclasses.replace(hp, **off)
-        cfg = WithValues(self.config, hp, VALUE_FIELDS)
+        cfg = with_values(cfg, off)
         key, k_roll, k_demo, k_beta, k_learn = jax.random.split(state.key, 5)
         (env_state, obs), traj = rollout(
             self.env,
@@ -243,23 +237,15 @@ class Learner:
             demo = sample_demo(k_demo, inputs.demo, cfg.demo_batch * cfg.demo_draws)
             if cfg.algo in PPO_ALGOS:  # one batch per minibatch step, even a single one: [draws, demo_batch, ...]
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
-        params, opt_state, aux = LEARNERS[cfg.algo](
-            cfg,
-            self.net,
-            make_optimizer(hp.lr * self.config.lr_scale(state.update), hp.max_grad_norm),
-            state.params,
-            state.opt_state,
-            traj,
-            obs,
-            demo,
-            self.beta_weight(state.beta.beta, k_beta),
-            k_learn,
-        )
+        step = LEARNERS[cfg.algo](cfg, self.net, self.optimizer)
+        opt_state = set_hyperparams(state.opt_state, cfg.lr * self.config.lr_scale(state.update), cfg.max_grad_norm)
+        batch = LearnBatch(traj=traj, last_obs=obs, demo=demo, beta_weight=self.beta_weight(state.beta.beta, k_beta))
+        params, opt_state, aux = step(state.params, opt_state, batch, k_learn)
         aux["goal_rate"] = goal_rate_from_counts(roll.goals, roll.episodes)
         if "c_e" in off:
-            aux["entropy_cost"] = hp.c_e
+            aux["entropy_cost"] = cfg.c_e
         if "lr" in off:
-            aux["learning_rate"] = hp.lr
+            aux["learning_rate"] = cfg.lr
         new = state.replace(
             params=params,
             opt_state=opt_state,
@@ -288,7 +274,7 @@ class Learner:
         st = state.stats
         state = state.replace(
             beta=beta_update(
-                WithValues(self.beta_config, self.hyper(inputs), BETA_VALUE_FIELDS),
+                self.configs(inputs)[1],
                 state.beta,
                 goal_rate_from_counts(st.goals, st.episodes),
                 None if inputs.demo is None else inputs.demo.goal_rate,
@@ -324,14 +310,14 @@ class Learner:
 
 def _build(cfg: TrainConfig, demo_buffer: DemoBuffer | None) -> Learner:
     env = cfg.make_env()
-    beta_config = controller_config(cfg)
+    beta_config = cfg.controller
     return Learner(
         config=cfg,
         env=env,
         net=ActorCritic(hidden=tuple(cfg.hidden), num_actions=env.num_actions),
         optimizer=make_optimizer(cfg.lr, cfg.max_grad_norm),
         beta_config=beta_config,
-        inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer, hyper=hyper_of(cfg, beta_config)),
+        inputs=ChunkInputs(env_params=env.default_params, demo=demo_buffer, values=cfg.values()),
     )
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from dcdac_jax.learn import bc
 from dcdac_jax.learn.networks import ActorCritic, apply_agents
 from dcdac_jax.learn.optim import make_optimizer
+from dcdac_jax.learn.state import LearnBatch
 
 A, D, B = 2, 6, 32
 
@@ -30,7 +31,7 @@ def test_bc_steps_reduce_the_cross_entropy_and_report_it():
         lsm = logits - np.log(np.exp(logits).sum(-1, keepdims=True))
         return -np.mean(np.take_along_axis(lsm, np.asarray(demo[1])[..., None], -1))
 
-    step = jax.jit(lambda p, o: bc.update(None, net, opt, p, o, None, None, demo, None, None))
+    step = jax.jit(lambda p, o: bc.make_step(None, net, opt)(p, o, LearnBatch(None, None, demo), None))
     o = opt.init(params)
     first = None
     for _ in range(30):

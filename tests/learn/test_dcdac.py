@@ -16,6 +16,7 @@ from learnhelpers import tiny
 from dcdac_jax.learn import dcdac
 from dcdac_jax.learn.networks import ActorCritic, apply_agents
 from dcdac_jax.learn.optim import make_optimizer
+from dcdac_jax.learn.state import LearnBatch
 from dcdac_jax.rollout import Transition
 
 T, L, A, D = 4, 3, 2, 5
@@ -151,9 +152,9 @@ def test_update_is_one_clipped_adam_step_down_the_loss_gradient(lagged):
     cfg, net, params, traj, last, _ = lagged
     lr = 1e-3
     opt = make_optimizer(lr, 40.0)
-    new, _, aux = jax.jit(lambda p, o: dcdac.update(cfg, net, opt, p, o, traj, last, None, jnp.float32(0.0), None))(
-        params, opt.init(params)
-    )
+    new, _, aux = jax.jit(
+        lambda p, o: dcdac.make_step(cfg, net, opt)(p, o, LearnBatch(traj, last, None, jnp.float32(0.0)), None)
+    )(params, opt.init(params))
     from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
 
     rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)

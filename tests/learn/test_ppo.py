@@ -13,6 +13,7 @@ from dcdac_jax.learn import ppo
 from dcdac_jax.learn.dcdac import demo_loss_of
 from dcdac_jax.learn.networks import ActorCritic, apply_agents, log_prob_entropy
 from dcdac_jax.learn.optim import apply_gradients, make_optimizer
+from dcdac_jax.learn.state import LearnBatch
 from dcdac_jax.rollout import Transition
 
 T, L, A, D = 4, 8, 2, 5
@@ -45,7 +46,7 @@ def _setup():
 def test_ppo_update_metrics_and_on_policy_start():
     cfg, net, params, traj, last = _setup()
     opt = make_optimizer(1e-3, 40.0)
-    new, _, aux = jax.jit(lambda p, o, k: ppo.update(cfg, net, opt, p, o, traj, last, None, None, k))(
+    new, _, aux = jax.jit(lambda p, o, k: ppo.make_step(cfg, net, opt)(p, o, LearnBatch(traj, last), k))(
         params, opt.init(params), jax.random.key(0)
     )
     assert set(aux) == {
@@ -82,9 +83,9 @@ def test_dcdac_ppo_beta_one_is_one_demonstration_step_per_minibatch():
     cfg = dataclasses.replace(cfg, algo="dcdac-ppo")
     demo = _demo_batches(cfg.demo_draws)
     opt = make_optimizer(1e-3, 40.0)
-    new, _, aux = jax.jit(lambda p, o, k: ppo.update(cfg, net, opt, p, o, traj, last, demo, jnp.float32(1.0), k))(
-        params, opt.init(params), jax.random.key(0)
-    )
+    new, _, aux = jax.jit(
+        lambda p, o, k: ppo.make_step(cfg, net, opt)(p, o, LearnBatch(traj, last, demo, jnp.float32(1.0)), k)
+    )(params, opt.init(params), jax.random.key(0))
     ref, ref_opt, losses = params, opt.init(params), []
     for s in range(cfg.demo_draws):
         batch = jax.tree.map(lambda x: x[s], demo)
@@ -97,9 +98,8 @@ def test_dcdac_ppo_beta_one_is_one_demonstration_step_per_minibatch():
     assert float(aux["beta_weight"]) == 1.0
     # the batches are used one per step: the same batches in reverse order give other parameters
     rev = jax.tree.map(lambda x: x[::-1], demo)
-    other, _, _ = ppo.update(
-        cfg, net, opt, params, opt.init(params), traj, last, rev, jnp.float32(1.0), jax.random.key(0)
-    )
+    step = ppo.make_step(cfg, net, opt)
+    other, _, _ = step(params, opt.init(params), LearnBatch(traj, last, rev, jnp.float32(1.0)), jax.random.key(0))
     assert max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(other), jax.tree.leaves(new))) > 0
 
 
@@ -107,10 +107,12 @@ def test_dcdac_ppo_beta_zero_is_ippo():
     cfg, net, params, traj, last = _setup()
     opt = make_optimizer(1e-3, 40.0)
     key = jax.random.key(5)
-    ippo, _, aux_i = ppo.update(cfg, net, opt, params, opt.init(params), traj, last, None, None, key)
+    ippo, _, aux_i = ppo.make_step(cfg, net, opt)(params, opt.init(params), LearnBatch(traj, last), key)
     cfg_d = dataclasses.replace(cfg, algo="dcdac-ppo")
     demo = _demo_batches(cfg_d.demo_draws)
-    mixed, _, aux_d = ppo.update(cfg_d, net, opt, params, opt.init(params), traj, last, demo, jnp.float32(0.0), key)
+    mixed, _, aux_d = ppo.make_step(cfg_d, net, opt)(
+        params, opt.init(params), LearnBatch(traj, last, demo, jnp.float32(0.0)), key
+    )
     for a, b in zip(jax.tree.leaves(mixed), jax.tree.leaves(ippo)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(float(aux_d["loss_pg"]), float(aux_i["loss_pg"]), rtol=1e-5, atol=1e-7)
