@@ -19,6 +19,7 @@ LAYERS = {
     "evaluate": 4,
     "train": 4,
     "logs": 4,
+    "wandb_log": 4,
     "run_demos": 4,
     "jax_setup": 4,
     "bench": 4,
