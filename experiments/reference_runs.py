@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-TIMING_COLUMNS = {"sps", "wall_s"}
+TIMING_COLUMNS = {"sps", "wall_s", "train_wall_s"}
 TINY = ["--lanes", "32", "--set", "rollout_len=8", "--set", "updates_per_chunk=2", "--set", "demo_batch=32",
         "--set", "hidden=[32,32]", "--set", "env_overrides.max_trial_time=60"]  # fmt: skip
 STEPS = str(32 * 8 * 2 * 3)  # three chunks
@@ -78,7 +78,7 @@ def digest_run(run_dir: Path) -> dict:
     out: dict = {"metrics": rows}
     if (run_dir / "eval.json").exists():
         ev = json.loads((run_dir / "eval.json").read_text())
-        out["eval"] = {k: v for k, v in ev.items() if k not in ("policy", "name")}
+        out["eval"] = {k: v for k, v in ev.items() if k not in ("policy", "name", *TIMING_COLUMNS)}
     return out
 
 
