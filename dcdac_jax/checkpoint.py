@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
+
+from dcdac_jax.files import write_json
 
 __all__ = ["Checkpoints", "CorruptCheckpoint", "state_checksum"]
 
@@ -84,9 +85,7 @@ class Checkpoints:
         if digest is not None and jax.process_index() == 0:
             sums = {k: v for k, v in self._sums().items() if k in kept}
             sums[str(step)] = digest
-            tmp = self._sums_path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(sums, indent=1))
-            os.replace(tmp, self._sums_path)
+            write_json(self._sums_path, sums, indent=1)
         self.mgr.save(step, args=self._ocp.args.StandardSave(state))
         if not self.background:
             self.wait()

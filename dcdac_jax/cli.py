@@ -16,29 +16,11 @@ import json
 import sys
 from pathlib import Path
 
+from dcdac_jax.files import writable_output
 from dcdac_jax.jax_setup import enable_compilation_cache, start_jax, use_compilation_cache
 from dcdac_jax.logs import progress_printer
 
 __all__ = ["build_parser", "config_from_args", "enable_compilation_cache", "main", "use_compilation_cache"]
-
-
-def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrite: bool = True) -> Path:
-    """``path`` checked before any work: not a directory, one of ``suffixes`` (when given), not an
-    existing file unless ``overwrite``, and its directory writable (made if missing)."""
-    out = Path(path)
-    if out.is_dir():
-        raise ValueError(f"{flag} {out}: is a directory; give a file name")
-    if suffixes and out.suffix.lower() not in suffixes:
-        raise ValueError(f"{flag} {out}: the file name must end in {' or '.join(suffixes)}")
-    if out.exists() and not overwrite:
-        raise ValueError(f"{flag} {out}: exists already; remove it or pass --force to overwrite")
-    from dcdac_jax.run_dir import make_writable_dir
-
-    try:
-        make_writable_dir(out.parent)
-    except OSError as e:
-        raise ValueError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
-    return out
 
 
 def positive(name: str, value) -> None:
@@ -47,6 +29,7 @@ def positive(name: str, value) -> None:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
+WANDB_HELP = "also log to Weights & Biases (the wandb extra; WANDB_MODE=offline works without a network)"
 POLICY_HELP = "scripted, random, pretrained:<scenario> (a committed team), a training run directory or an exported .npz"
 
 
@@ -97,7 +80,8 @@ def cmd_demo(args):
     import jax
 
     from dcdac_jax.demo.collect import collect_to_file
-    from dcdac_jax.learn.config import TrainConfig, apply_overrides
+    from dcdac_jax.learn.config import TrainConfig
+    from dcdac_jax.learn.overrides import apply_overrides
 
     positive("--episodes", args.episodes)
     positive("--lanes", args.lanes)
@@ -153,18 +137,8 @@ def cmd_render(args):
 def cmd_bench(args):
     from dcdac_jax.bench import bench_env_main
 
-    bench_env_main(
-        [
-            "--scenarios",
-            *args.scenarios,
-            "--lanes",
-            *map(str, args.lanes),
-            "--steps",
-            str(args.steps),
-            "--out",
-            args.out,
-        ]
-    )
+    argv = ["--scenarios", *args.scenarios, "--lanes", *map(str, args.lanes), "--steps", str(args.steps)]
+    bench_env_main([*argv, "--out", args.out])
 
 
 RUN_FLAGS = (  # (argument, flag, TrainConfig field or None)
@@ -192,7 +166,8 @@ def config_from_args(args):
     """
     import dataclasses
 
-    from dcdac_jax.learn.config import TrainConfig, apply_overrides
+    from dcdac_jax.learn.config import TrainConfig
+    from dcdac_jax.learn.overrides import apply_overrides
     from dcdac_jax.run_dir import RUN_FILE, read_run
 
     if args.resume:
@@ -244,13 +219,16 @@ def cmd_train(args):
         progress=not args.quiet,
         devices=args.devices,
         tensorboard=args.tensorboard,
+        wandb=args.wandb,
         checkpoint_every=args.checkpoint_every,
     )
     import jax
 
     if args.eval_episodes and jax.process_index() == 0:
         sys.stderr.write(f"evaluating the trained team and the demonstrator on {args.eval_episodes} episodes each\n")
-        results = final_evaluation(out_dir, args.eval_episodes, seed=config.seed, tensorboard=args.tensorboard)
+        results = final_evaluation(
+            out_dir, args.eval_episodes, seed=config.seed, tensorboard=args.tensorboard, wandb=args.wandb
+        )
         print(format_comparison(results))
         print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, checkpoints)")
 
@@ -266,7 +244,9 @@ def cmd_sweep(args):
     n = sum(1 for _ in sweep.runs())
     mode = " (one vmapped program)" if args.vmap else ""
     sys.stderr.write(f"sweep: {len(sweep.variants)} variant(s) x {args.seeds} seed(s) = {n} runs{mode} -> {args.out}\n")
-    results = run_sweep(sweep, eval_episodes=args.eval_episodes, progress=not args.quiet, vmap=args.vmap)
+    results = run_sweep(
+        sweep, eval_episodes=args.eval_episodes, progress=not args.quiet, vmap=args.vmap, wandb=args.wandb
+    )
     print((Path(args.out) / "results.md").read_text())
     print(f"wrote {args.out}/results.csv, results.json, results.md, results.png ({len(results['runs'])} runs)")
 
@@ -320,6 +300,7 @@ def build_parser():
     t.add_argument(
         "--tensorboard", action="store_true", help="also write TensorBoard event files (run_dir/tensorboard)"
     )
+    t.add_argument("--wandb", action="store_true", help=WANDB_HELP)
     t.add_argument(
         "--checkpoint-every",
         type=int,
@@ -346,6 +327,7 @@ def build_parser():
     w.add_argument("--out", required=True, help="sweep directory (runs/, results.*)")
     w.add_argument("--vmap", action="store_true",
                    help="train all runs as one jit(vmap) program (grids over seeds and values only)")  # fmt: skip
+    w.add_argument("--wandb", action="store_true", help=WANDB_HELP + "; one W&B run per run, grouped by sweep")
     w.add_argument("--quiet", action="store_true")
     w.set_defaults(fn=cmd_sweep)
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from dcdac_jax.demo.policy import scripted_actions
 from dcdac_jax.files import read_csv, write_json
-from dcdac_jax.logs import TensorBoardLog, plot_curves, run_title
+from dcdac_jax.logs import open_logs, plot_curves, run_title
 from dcdac_jax.rollout import lane_policy, reset_lanes, rollout
 from dcdac_jax.run_dir import read_run
 from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
@@ -188,10 +188,13 @@ def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
     return json.loads(path.read_text())
 
 
-def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False) -> dict:
+def final_evaluation(
+    run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False, wandb: bool = False
+) -> dict:
     """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
     episodes each; write ``eval.json`` (the policy's row with the demonstrator's under
-    ``"demonstrator"``) and redraw ``curves.png`` with the demonstrator's line. Returns that row."""
+    ``"demonstrator"``) and redraw ``curves.png`` with the demonstrator's line; with
+    ``tensorboard`` / ``wandb`` also log both and the curves there. Returns that row."""
     run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
     env = config.make_env()
@@ -200,13 +203,13 @@ def final_evaluation(run_dir, episodes: int = 1000, *, seed: int = 0, log=None, 
     row = evaluate_run(run_dir, episodes, k_pol, f"trained:{run_dir}", {"demonstrator": demo.as_row()})
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
-    if tensorboard:
-        rows, _ = read_csv(run_dir / "metrics.csv")
-        tb = TensorBoardLog(run_dir)
-        policy = {k: v for k, v in row.items() if k != "demonstrator"}
-        tb.evaluation({"policy": policy, "demonstrator": row["demonstrator"]},
-                      int(float(rows[-1]["env_steps"])) if rows else 0)  # fmt: skip
-        tb.close()
+    rows, _ = read_csv(run_dir / "metrics.csv")
+    env_steps = int(float(rows[-1]["env_steps"])) if rows else 0
+    policy = {k: v for k, v in row.items() if k != "demonstrator"}
+    for lg in open_logs(run_dir, tensorboard=tensorboard, wandb=wandb):
+        lg.evaluation({"policy": policy, "demonstrator": row["demonstrator"]}, env_steps)
+        lg.image(run_dir / "curves.png", "curves_with_demonstrator")
+        lg.close()
     return row
 
 

@@ -17,7 +17,16 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-__all__ = ["atomic_file", "read_csv", "temporary_name", "write_csv", "write_json", "write_text"]
+__all__ = [
+    "atomic_file",
+    "make_writable_dir",
+    "read_csv",
+    "temporary_name",
+    "writable_output",
+    "write_csv",
+    "write_json",
+    "write_text",
+]
 
 
 def temporary_name(path: Path) -> Path:
@@ -71,3 +80,28 @@ def write_csv(path, rows: Sequence[dict], fields: Sequence[str]) -> Path:
         writer.writeheader()
         writer.writerows(rows)
     return Path(path)
+
+
+def make_writable_dir(directory: Path) -> None:
+    """Make ``directory`` (and its parents) and prove a file can be written in it; ``OSError`` if not."""
+    directory.mkdir(parents=True, exist_ok=True)
+    probe = directory / ".write-test"
+    probe.write_text("")
+    probe.unlink()
+
+
+def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrite: bool = True) -> Path:
+    """``path`` checked before any work: not a directory, one of ``suffixes`` (when given), not an
+    existing file unless ``overwrite``, and its directory writable (made if missing)."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{flag} {out}: is a directory; give a file name")
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise ValueError(f"{flag} {out}: the file name must end in {' or '.join(suffixes)}")
+    if out.exists() and not overwrite:
+        raise ValueError(f"{flag} {out}: exists already; remove it or pass --force to overwrite")
+    try:
+        make_writable_dir(out.parent)
+    except OSError as e:
+        raise ValueError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
+    return out

@@ -22,9 +22,11 @@ __all__ = [
     "chunk_row",
     "csv_fields",
     "final_goal_rate",
+    "open_logs",
     "plot_curves",
     "progress_printer",
     "run_title",
+    "trailing_mean",
     "write_progress",
 ]
 
@@ -60,6 +62,18 @@ def csv_fields(fields, row) -> list:
     if fields is None or any(k not in fields for k in row):
         return CSV_FIRST + sorted(k for k in row if k not in CSV_FIRST)
     return fields
+
+
+def trailing_mean(x: np.ndarray, k: int) -> np.ndarray:
+    """Mean of the last ``k`` entries at each position (fewer at the start), NaNs skipped (NaN
+    where the whole window is NaN): the windowed training goal rate of curves and reports."""
+    x = np.asarray(x, float)
+    out = np.full(len(x), np.nan)
+    for i in range(len(x)):
+        w = x[max(0, i - k + 1) : i + 1]
+        if np.any(~np.isnan(w)):
+            out[i] = np.nanmean(w)
+    return out
 
 
 def run_title(config) -> str:
@@ -149,8 +163,31 @@ class TensorBoardLog:
         self.writer.add_text("evaluation", json.dumps(results, indent=2), env_steps)
         self.writer.flush()
 
+    def image(self, path, name: str = "curves") -> None:
+        """The PNG ``path`` (``curves.png``) as image ``name``; nothing if there is no such file."""
+        from PIL import Image
+
+        path = Path(path)
+        if path.is_file():
+            with Image.open(path) as im:
+                self.writer.add_image(name, np.asarray(im.convert("RGB")), dataformats="HWC")
+            self.writer.flush()
+
     def close(self) -> None:
         self.writer.close()
+
+
+def open_logs(run_dir, config=None, start_env_steps: int = 0, *, tensorboard=False, wandb=False, wandb_group=None):
+    """The loggers a run writes besides ``metrics.csv``: a :class:`TensorBoardLog` and / or a
+    ``dcdac_jax.wandb_log.WandbLog`` (each with ``row``, ``evaluation``, ``image``, ``close``)."""
+    logs: list = []
+    if tensorboard:
+        logs.append(TensorBoardLog(run_dir, config, start_env_steps))
+    if wandb:
+        from dcdac_jax.wandb_log import WandbLog
+
+        logs.append(WandbLog(run_dir, config, start_env_steps, group=wandb_group))
+    return logs
 
 
 def write_progress(frac: float, text: str) -> None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
-import os
 import sys
 import zipfile
 import zlib
@@ -29,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import traverse_util
 
+from dcdac_jax.files import atomic_file
 from dcdac_jax.learn.networks import ActorCritic, apply_agents
 from dcdac_jax.soccer.params import parse_scenario
 from dcdac_jax.soccer.registry import SIM_VERSION, env_id
@@ -105,11 +105,8 @@ class Policy:
                     sim_version=SIM_VERSION)  # fmt: skip
         arrays = {f"p:{k}": np.asarray(v) for k, v in flat.items()}
         arrays[_META] = np.frombuffer(json.dumps(meta).encode("utf-8"), np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        with open(tmp, "wb") as f:
+        with atomic_file(path, "wb") as f:
             np.savez(f, **{**arrays})  # pyright: ignore[reportArgumentType]
-        os.replace(tmp, path)
         return path
 
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 from typing import Any
 
+from dcdac_jax.files import make_writable_dir, write_json
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["RUN_FILE", "check_new_run_dir", "continues_run", "make_writable_dir", "read_run", "write_run"]
+__all__ = ["RUN_FILE", "check_new_run_dir", "continues_run", "read_run", "write_run"]
 
 RUN_FILE = "config.json"
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
@@ -52,22 +52,12 @@ def continues_run(saved: TrainConfig, config: TrainConfig) -> bool:
 
 
 def write_run(run_dir, config: TrainConfig, demos: dict[str, Any] | None) -> None:
-    """Write ``config.json`` atomically (temporary file, then ``os.replace``)."""
+    """Write ``config.json`` atomically (:func:`dcdac_jax.files.write_json`)."""
     path = Path(run_dir) / RUN_FILE
     d = config.to_dict()
     if demos is not None:
         d["demos"] = demos
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(d, indent=2))
-    os.replace(tmp, path)
-
-
-def make_writable_dir(directory: Path) -> None:
-    """Make ``directory`` (and its parents) and prove a file can be written in it; ``OSError`` if not."""
-    directory.mkdir(parents=True, exist_ok=True)
-    probe = directory / ".write-test"
-    probe.write_text("")
-    probe.unlink()
+    write_json(path, d)
 
 
 def check_new_run_dir(out_dir) -> Path:

@@ -30,7 +30,9 @@ from typing import Any
 import numpy as np
 
 from dcdac_jax.files import atomic_file, read_csv, write_csv, write_json, write_text
-from dcdac_jax.learn.config import VALUE_KEYS, TrainConfig, apply_overrides
+from dcdac_jax.learn.config import VALUE_KEYS, TrainConfig
+from dcdac_jax.learn.overrides import apply_overrides
+from dcdac_jax.logs import trailing_mean
 from dcdac_jax.run_dir import continues_run, read_run
 
 __all__ = ["Sweep", "mean_std", "parse_grid", "run_sweep"]
@@ -207,12 +209,21 @@ def mean_std(x) -> str:
 
 
 def run_sweep(
-    sweep: Sweep, *, eval_episodes: int = 2000, log=None, progress: bool = False, vmap: bool = False, only=None
+    sweep: Sweep,
+    *,
+    eval_episodes: int = 2000,
+    log=None,
+    progress: bool = False,
+    vmap: bool = False,
+    only=None,
+    wandb: bool = False,
 ) -> dict:
     """Train, evaluate and report every run of ``sweep``; returns the results dict.
 
     ``only``: variant names to train; the other variants' unfinished runs are left for a later
     call (listed as ``pending`` in the results) and their finished ones reported as usual.
+
+    ``wandb``: every run also logs to Weights & Biases, grouped under the sweep directory's name.
 
     ``vmap``: the runs still to train go through one ``jit(vmap(update_chunk))`` program (one
     group of :func:`dcdac_jax.train.run_group`) instead of one after another; each still has its
@@ -221,7 +232,8 @@ def run_sweep(
     import jax
 
     from dcdac_jax.evaluate import evaluate_demonstrator, evaluate_run
-    from dcdac_jax.train import run_group
+    from dcdac_jax.logs import open_logs
+    from dcdac_jax.train import run_group, steps_per_chunk
 
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not isinstance(eval_episodes, int) or eval_episodes < 1:
@@ -265,12 +277,18 @@ def run_sweep(
             name, seed, _, _, run_dir = runs[group[0]]
             log(f"[{group[0] + 1}/{len(runs)}] training {name} seed {seed} -> {run_dir}")
         t0 = time.perf_counter()
-        run_group([runs[i][3] for i in group], [runs[i][4] for i in group], progress=progress, log=lambda *a: None)
+        run_group([runs[i][3] for i in group], [runs[i][4] for i in group], progress=progress, log=lambda *a: None,
+                  wandb=wandb, wandb_group=out.resolve().name)  # fmt: skip
         wall = time.perf_counter() - t0
         for i in group:
             name, seed, _, _, run_dir = runs[i]
             extra = {"train_wall_s": round(wall, 1)} | ({"vmapped_runs": len(group)} if vmap else {})
-            evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, extra)
+            row = evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, extra)
+            for lg in open_logs(run_dir, wandb=wandb):  # the run's own W&B run, continued
+                lg.evaluation(
+                    {"policy": row, "demonstrator": demonstrator}, runs[i][3].num_chunks * steps_per_chunk(runs[i][3])
+                )
+                lg.close()
     for name, seed, overrides, _, run_dir in runs:
         if str(run_dir) in skipped or str(run_dir) in pending:
             continue
@@ -324,18 +342,6 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
                   "them): " + ", ".join(Path(p).name for p in results["pending"]), ""]  # fmt: skip
     write_text(out / "results.md", "\n".join(lines))
     _plot(out, sweep, rows, d)
-
-
-def trailing_mean(x: np.ndarray, k: int) -> np.ndarray:
-    """Mean of the last ``k`` entries at each position (fewer at the start), NaNs skipped (NaN
-    where the whole window is NaN)."""
-    x = np.asarray(x, float)
-    out = np.full(len(x), np.nan)
-    for i in range(len(x)):
-        w = x[max(0, i - k + 1) : i + 1]
-        if np.any(~np.isnan(w)):
-            out[i] = np.nanmean(w)
-    return out
 
 
 SMOOTH_POINTS = 40

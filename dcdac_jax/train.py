@@ -20,16 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 
 from dcdac_jax.checkpoint import Checkpoints
 from dcdac_jax.files import read_csv, write_csv
 from dcdac_jax.learn.beta import beta_init
-from dcdac_jax.learn.config import VALUE_KEYS, TrainConfig
+from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.learn.demo_buffer import pad_demo_buffers
+from dcdac_jax.learn.groups import check_vmappable, stack
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.trainer import ChunkInputs, first_nonfinite, make_train
-from dcdac_jax.logs import TensorBoardLog, chunk_row, csv_fields, plot_curves, run_title, write_progress
+from dcdac_jax.logs import chunk_row, csv_fields, open_logs, plot_curves, run_title, write_progress
 from dcdac_jax.run_demos import prepare_demos
 from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, write_run
 
@@ -55,28 +55,6 @@ def checkpoint_due(chunks_done: int, total: int, every: int) -> bool:
     return chunks_done % every == 0 or chunks_done == total
 
 
-def check_vmappable(configs) -> None:
-    """``ValueError`` naming the first field, other than the seed and the value fields
-    (:data:`dcdac_jax.learn.config.VALUE_KEYS`), in which two configurations differ."""
-    if not configs:
-        raise ValueError("no configurations to train")
-    ref = configs[0].program_key()
-    steps = {c.env_steps for c in configs}
-    if len(steps) > 1:
-        raise ValueError(f"vmapped runs need one env_steps, got {sorted(steps)}")
-    for cfg in configs[1:]:
-        key = cfg.program_key()
-        for name in sorted(set(ref) | set(key)):
-            if ref.get(name) != key.get(name):
-                if isinstance(ref.get(name), dict) and isinstance(key.get(name), dict):
-                    sub = sorted(k for k in set(ref[name]) | set(key[name]) if ref[name].get(k) != key[name].get(k))
-                    name = f"{name}.{sub[0]}"
-                raise ValueError(
-                    f"{name} differs between vmapped runs: it shapes the compiled program; only "
-                    f"{', '.join(VALUE_KEYS)} may vary under --vmap"
-                )
-
-
 @dataclasses.dataclass
 class _Run:
     """The host side of one run of the group: its directory, files and what the loop knows of it."""
@@ -91,7 +69,7 @@ class _Run:
     fields: Any = None
     saved_at: int = 0
     stopped: str | None = None
-    tb: Any = None
+    logs: list = dataclasses.field(default_factory=list)  # TensorBoard / W&B
 
     @property
     def csv_path(self) -> Path:
@@ -129,6 +107,8 @@ def run_group(
     log=None,
     devices: int | None = None,
     tensorboard: bool = False,
+    wandb: bool = False,
+    wandb_group: str | None = None,
 ):
     """Train every ``configs[i]`` into ``out_dirs[i]`` in lockstep -> (final states, metric rows per run).
 
@@ -138,7 +118,9 @@ def run_group(
     start. The group continues from the newest checkpoint all its runs have.
 
     ``checkpoint_every``: checkpoint after every this many chunks and after the last one; a kill
-    loses the chunks since the last save. ``tensorboard``: also write TensorBoard event files.
+    loses the chunks since the last save. ``tensorboard``: also write TensorBoard event files;
+    ``wandb``: also log to Weights & Biases, one W&B run per run directory (``wandb_group``: their
+    W&B group).
 
     ``devices`` (one run only): shard lanes over this many devices (all of them, across every
     process after ``jax.distributed.initialize``, when None; one device means no mesh). Only
@@ -230,8 +212,9 @@ def run_group(
                 f"--resume {run.out_dir}: the run is at chunk {start}, past the {total} chunks of "
                 f"--env-steps {run.config.env_steps:,}"
             )
-        if tensorboard and lead:
-            run.tb = TensorBoardLog(run.out_dir, run.config, start * steps_per_chunk(run.config))
+        if lead:
+            run.logs = open_logs(run.out_dir, run.config, start * steps_per_chunk(run.config), tensorboard=tensorboard,
+                                 wandb=wandb, wandb_group=wandb_group)  # fmt: skip
         if lead:
             write_run(run.out_dir, run.config, run.record if uses_demo else None)  # start-up succeeded: now a run
 
@@ -241,11 +224,11 @@ def run_group(
         run_state = lambda s, i: s
         run_metrics = lambda m, i: m
     else:
-        state = jax.tree.map(lambda *xs: jnp.stack(xs), *fresh)
+        state = stack(fresh)
         inputs = ChunkInputs(
             env_params=learner.inputs.env_params,
             demo=pad_demo_buffers([r.demos for r in runs]) if uses_demo else None,
-            values=jax.tree.map(lambda *xs: jnp.stack(xs), *[c.values() for c in configs]),
+            values=stack([c.values() for c in configs]),
         )
         in_axes = (0, ChunkInputs(env_params=None, demo=0 if uses_demo else None, values=0))  # pyright: ignore[reportArgumentType]
         update_chunk = jax.jit(jax.vmap(learner.update_chunk, in_axes=in_axes))
@@ -272,8 +255,8 @@ def run_group(
                 run.fields = csv_fields(run.fields, row)
                 if lead:
                     write_csv(run.csv_path, run.rows, run.fields)
-                if run.tb is not None:
-                    run.tb.row(row)
+                for lg in run.logs:
+                    lg.row(row)
                 if bad is not None:
                     run.stopped = _stop_message(run, chunk, row["env_steps"], bad)
                     if n > 1:
@@ -302,8 +285,9 @@ def run_group(
     for run in runs:
         if lead:
             plot_curves(run.csv_path, run.out_dir / "curves.png", run_title(run.config))
-        if run.tb is not None:
-            run.tb.close()
+        for lg in run.logs:
+            lg.image(run.out_dir / "curves.png")
+            lg.close()
     stopped = [r for r in runs if r.stopped is not None]
     if stopped:
         raise TrainingStopped(stopped[0].stopped if n == 1 else "; ".join(f"{r.out_dir}: {r.stopped}" for r in stopped))

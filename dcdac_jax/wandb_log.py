@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import json
 import numbers
-import os
 from pathlib import Path
 from typing import Any
+
+from dcdac_jax.files import write_json
 
 __all__ = ["DEFAULT_PROJECT", "ID_FILE", "WandbLog"]
 
@@ -68,7 +69,7 @@ class WandbLog:
             reinit="create_new",
         )
         self.id: str = self.run.id
-        _write_json(self.run_dir / ID_FILE, {"id": self.id, "project": project, "group": group})
+        write_json(self.run_dir / ID_FILE, {"id": self.id, "project": project, "group": group})
         self.run.define_metric("env_steps")
         self.run.define_metric("*", step_metric="env_steps")
         self.env_steps = int(start_env_steps)
@@ -112,8 +113,3 @@ class WandbLog:
             self._closed = True
             self.run.finish()
 
-
-def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2))
-    os.replace(tmp, path)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.logs import final_goal_rate
+from dcdac_jax.logs import final_goal_rate, trailing_mean
 from dcdac_jax.run_dir import read_run
 
 SHOWN = ("scenario", "env_steps", "share_params", "lr", "lr_schedule", "c_e", "beta", "env_overrides")
@@ -96,8 +96,7 @@ def plot(root: Path, names: list[str], png: Path) -> None:
         a = int(read_run(root / name)[0].make_env().num_agents)
         ret = np.mean([_column(rows, f"episode_return_{i}") for i in range(a)], axis=0)
         for ax, y in zip(axes, (_column(rows, "goal_rate"), ret, _column(rows, "entropy"))):
-            y = np.convolve(np.nan_to_num(y), np.ones(k) / k, mode="valid")
-            ax.plot(steps[k - 1 :], y, label=name, lw=1.2)
+            ax.plot(steps, trailing_mean(y, k), label=name, lw=1.2)
         beta = _column(rows, "beta")
         if (beta <= 0).any():
             for ax in axes:

@@ -12,7 +12,8 @@ import pytest
 
 import dcdac_jax.sweep as sweep_mod
 from dcdac_jax.cli import main
-from dcdac_jax.sweep import parse_grid, plan, trailing_mean
+from dcdac_jax.logs import trailing_mean
+from dcdac_jax.sweep import parse_grid, plan
 
 BASE = ["--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
         "--quiet", "--set", "num_lanes=8", "--set", "num_workers=2", "--set", "rollout_len=4",

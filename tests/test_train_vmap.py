@@ -16,8 +16,10 @@ import pytest
 from dcdac_jax.cli import main
 from dcdac_jax.learn import TrainConfig
 from dcdac_jax.learn.beta import BetaConfig
-from dcdac_jax.learn.config import VALUE_KEYS, apply_overrides
-from dcdac_jax.train import check_vmappable, run_group
+from dcdac_jax.learn.config import VALUE_KEYS
+from dcdac_jax.learn.groups import check_vmappable
+from dcdac_jax.learn.overrides import apply_overrides
+from dcdac_jax.train import run_group
 
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
 SETS = ["num_lanes=8", "num_workers=2", "rollout_len=4", "hidden=[16]", "updates_per_chunk=2", "demo_batch=8",

@@ -240,3 +240,31 @@ def test_without_wandb_the_error_names_the_extra(tmp_path, monkeypatch):
         WandbLog(tmp_path / "run")
     assert str(err.value) == "--wandb needs wandb: pip install 'dcdac-jax[wandb]'"
     assert not (tmp_path / "run").exists()
+
+
+def test_dcdac_train_wandb_logs_the_csv_rows_the_config_and_the_evaluation(offline):
+    # the console command end to end: every metrics.csv row at its env_steps, the run's config,
+    # the final evaluation of the team and the demonstrator, curves.png; one W&B run
+    from dcdac_jax.cli import main
+
+    run_dir = offline / "run"
+    sets = ["num_lanes=8", "num_workers=2", "rollout_len=4", "hidden=[16]", "updates_per_chunk=2"]
+    main(["train", "--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--quiet", "--eval-episodes", "8",
+          "--wandb", "--out", str(run_dir), *(a for s in sets for a in ("--set", s))])  # fmt: skip
+    runs = read_runs(run_dir)
+    assert len({r["id"] for r in runs}) == 1 and runs[0]["id"] == json.loads((run_dir / ID_FILE).read_text())["id"]
+    with (run_dir / "metrics.csv").open() as f:
+        csv_rows = list(__import__("csv").DictReader(f))
+    history = [ours(h) for r in runs for h in r["history"]]
+    train = [h for h in history if "train/goal_rate" in h]
+    assert [h["env_steps"] for h in train] == [int(float(r["env_steps"])) for r in csv_rows] == [64, 128]
+    for h, r in zip(train, csv_rows):
+        for k in ("loss_total", "beta", "episodes"):
+            np.testing.assert_allclose(h[f"train/{k}"], float(r[k]), rtol=1e-6)
+    assert runs[0]["config"]["scenario"] == "1v1" and runs[0]["config"]["algo"] == "impala"
+    ev = json.loads((run_dir / "eval.json").read_text())
+    summary = {k: v for r in runs for k, v in r["summary"].items()}
+    assert summary["eval/policy/goal_rate"] == pytest.approx(ev["goal_rate"])
+    assert summary["eval/demonstrator/goal_rate"] == pytest.approx(ev["demonstrator"]["goal_rate"])
+    images = {k.split(".")[0] for h in history for k in h if k.endswith("._type") and h[k] == "image-file"}
+    assert images == {"curves", "curves_with_demonstrator"}  # the training curves, then with the demonstrator

@@ -32,9 +32,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import pathlib
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Mapping
@@ -43,6 +41,7 @@ from typing import Any
 import numpy as np
 
 import dcdac_jax
+from dcdac_jax.files import atomic_file
 from dcdac_jax.rollout import Transition
 from dcdac_jax.soccer.referee import NUM_OUTCOMES
 
@@ -182,17 +181,8 @@ def save_dataset(path, transitions: Transition, meta: Mapping[str, Any]) -> path
         raise DatasetError(path, META, f"not JSON-serialisable: {e}") from None
     _validate(path, arrays, full)
     meta_bytes = np.frombuffer(json.dumps(full, sort_keys=True).encode("utf-8"), np.uint8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **{**arrays, META: meta_bytes})
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "wb") as f:
+        np.savez_compressed(f, **{**arrays, META: meta_bytes})
     return path
 
 

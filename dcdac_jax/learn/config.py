@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import jax.numpy as jnp
@@ -33,7 +32,6 @@ __all__ = [
     "VALUE_FIELDS",
     "VALUE_KEYS",
     "TrainConfig",
-    "apply_overrides",
 ]
 
 ALGOS = ("dcdac", "impala", "bc", "ippo", "dcdac-ppo")
@@ -390,34 +388,6 @@ class TrainConfig:
                 )
             kw["env_overrides"] = dict(kw["env_overrides"] or {})
         return cls(**kw)
-
-
-def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
-    """``["c_e=0.03", "beta.patience=20", "hidden=[64,64]"]`` -> a new config (``dcdac train --set``).
-
-    Keys are :class:`TrainConfig` fields (``beta.<field>`` for :class:`BetaConfig`,
-    ``env_overrides.<field>`` for ``EnvParams``); values are JSON (a bare word is a string).
-    Unknown fields are refused by :meth:`TrainConfig.from_dict` and :meth:`TrainConfig.validate`.
-    """
-    d = config.to_dict()
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {pair!r}: expected KEY=VALUE, e.g. --set c_e=0.03")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        head, _, sub = key.partition(".")
-        if head not in d:
-            raise ValueError(f"--set {pair!r}: TrainConfig has no field {head!r}; fields: {sorted(d)}")
-        if sub:
-            if not isinstance(d[head], dict):
-                raise ValueError(f"--set {pair!r}: {head!r} has no sub-fields")
-            d[head] = {**d[head], sub: value}
-        else:
-            d[head] = value
-    return TrainConfig.from_dict(d)
 
 
 VALUE_FIELDS = value_fields(TrainConfig)

@@ -32,13 +32,13 @@ carries a mode for its outcome (``END_PLAYMODES``).
 from __future__ import annotations
 
 import math
-import os
 import re
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from dcdac_jax.files import atomic_file
 from dcdac_jax.soccer.params import DEFENSE_UNUMS, OFFENSE_UNUMS, EnvParams
 from dcdac_jax.soccer.referee import CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME
 
@@ -434,14 +434,8 @@ def write_rcg(
     file beside ``path`` replaces it once complete. Returns ``path``."""
     out = Path(path)
     text = "".join(line + "\n" for line in rcg_lines(episodes, team_names, params, start_time))
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_file(out, "w", encoding="ascii", newline="\n") as fh:
+        fh.write(text)
     return out
 
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import dcdac_jax
+import dcdac_jax.files as files
 from dcdac_jax.demo import dataset as dd
 from dcdac_jax.demo.dataset import DatasetError
 from dcdac_jax.rollout import Transition
@@ -254,7 +255,7 @@ def test_save_is_atomic_and_leaves_no_temp_files(saved, tmp_path, monkeypatch):
     def boom(src, dst):
         raise OSError("simulated crash before rename")
 
-    monkeypatch.setattr(dd.os, "replace", boom)
+    monkeypatch.setattr(files.os, "replace", boom)
     with pytest.raises(OSError, match="simulated"):
         dd.save_dataset(path, Transition(**make_arrays(seed=1)), make_meta())
     assert path.read_bytes() == before

@@ -8,7 +8,8 @@ import pytest
 from learnhelpers import tiny
 
 from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
-from dcdac_jax.learn.config import TrainConfig, apply_overrides
+from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.learn.overrides import apply_overrides
 from dcdac_jax.learn.trainer import make_train
 
 BAD = [
