@@ -66,13 +66,12 @@ def write_results(path, rows, **extra) -> dict:
 
 
 def random_batched_policy(env):
-    """Uniform random actions for every lane from one key (a batched policy of ``rollout``)."""
-    import jax
+    """Uniform random actions ``[L, A]`` for every lane from one key
+    (:func:`dcdac_jax.soccer.actions.random_policy` as a batched policy of ``rollout``)."""
+    from dcdac_jax.soccer.actions import random_policy
 
-    def policy(key, env_state, obs):
-        return jax.random.randint(key, obs.shape[:2], 0, env.num_actions), {}
-
-    return policy
+    policy = random_policy(env.num_agents)
+    return lambda key, env_state, obs: (policy(key, env_state, obs), {})
 
 
 def make_runner(env, steps: int, sharding):

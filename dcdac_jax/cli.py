@@ -226,9 +226,7 @@ def cmd_train(args):
 
     if args.eval_episodes and jax.process_index() == 0:
         sys.stderr.write(f"evaluating the trained team and the demonstrator on {args.eval_episodes} episodes each\n")
-        results = final_evaluation(
-            out_dir, args.eval_episodes, seed=config.seed, tensorboard=args.tensorboard, wandb=args.wandb
-        )
+        results = final_evaluation(out_dir, args.eval_episodes, tensorboard=args.tensorboard, wandb=args.wandb)
         print(format_comparison(results))
         print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, checkpoints)")
 

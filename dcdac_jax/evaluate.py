@@ -26,7 +26,7 @@ from dcdac_jax.logs import open_logs, plot_curves, run_title
 from dcdac_jax.rollout import lane_policy, reset_lanes, rollout
 from dcdac_jax.run_dir import read_run
 from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
-from dcdac_jax.soccer.actions import random_policy as uniform_policy
+from dcdac_jax.soccer.actions import random_policy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,11 +61,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 def scripted_policy(env: Env, params):
     """The scripted demonstrator as a one-lane policy."""
     return lambda key, state, obs: scripted_actions(key, state, params, env)
-
-
-def random_policy(env: Env):
-    """Uniformly random high-level actions (:func:`dcdac_jax.soccer.actions.random_policy`)."""
-    return uniform_policy(env.num_agents)
 
 
 def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, params=None):
@@ -156,6 +151,26 @@ def format_result(res: EvalResult) -> str:
     )
 
 
+DEMONSTRATOR_EVAL_SEED = 999
+"""``jax.random.key(DEMONSTRATOR_EVAL_SEED)``: the key of every evaluation of the scripted demonstrator."""
+
+
+def policy_eval_seed(seed: int) -> int:
+    """The evaluation seed of a trained policy from its run's training ``seed``: ``1000 + seed``
+    (apart from the training keys, which start at ``key(seed)``)."""
+    return 1000 + int(seed)
+
+
+def policy_eval_key(seed: int) -> jax.Array:
+    """The key of a trained policy's evaluation: ``jax.random.key(policy_eval_seed(seed))``."""
+    return jax.random.key(policy_eval_seed(seed))
+
+
+def demonstrator_eval_key() -> jax.Array:
+    """The key of every evaluation of the scripted demonstrator (``DEMONSTRATOR_EVAL_SEED``)."""
+    return jax.random.key(DEMONSTRATOR_EVAL_SEED)
+
+
 def trained_lane_policy(source, env: Env, greedy: bool = False):
     """One-lane policy ``(key, state, obs) -> actions`` of a trained policy (a run's newest good
     checkpoint, an exported policy file, or ``"pretrained:<scenario>"``) for ``env``;
@@ -178,18 +193,26 @@ def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = No
     return row
 
 
+def evaluate_scripted(env: Env, episodes: int) -> EvalResult:
+    """The scripted demonstrator on ``episodes`` fresh episodes of ``env``, with
+    :func:`demonstrator_eval_key` (so every report of it on a scenario is the same number)."""
+    return evaluate(env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted")
+
+
 def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
-    """The scripted demonstrator's ``EvalResult.as_row()`` on ``env`` (key 999), computed once and
+    """The scripted demonstrator's ``EvalResult.as_row()`` on ``env`` (:func:`demonstrator_eval_key`), computed once and
     kept in ``path`` (a sweep's or experiment's ``demonstrator.json``)."""
     path = Path(path)
     if not path.exists():
-        res = evaluate(env, scripted_policy(env, env.default_params), episodes, jax.random.key(999), name="scripted")
+        res = evaluate(
+            env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted"
+        )
         write_json(path, res.as_row())
     return json.loads(path.read_text())
 
 
 def final_evaluation(
-    run_dir, episodes: int = 1000, *, seed: int = 0, log=None, tensorboard: bool = False, wandb: bool = False
+    run_dir, episodes: int = 1000, *, log=None, tensorboard: bool = False, wandb: bool = False
 ) -> dict:
     """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
     episodes each; write ``eval.json`` (the policy's row with the demonstrator's under
@@ -198,9 +221,10 @@ def final_evaluation(
     run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
     env = config.make_env()
-    k_pol, k_demo = jax.random.split(jax.random.key(seed))
-    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, k_demo, name="scripted")
-    row = evaluate_run(run_dir, episodes, k_pol, f"trained:{run_dir}", {"demonstrator": demo.as_row()})
+    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted")
+    row = evaluate_run(
+        run_dir, episodes, policy_eval_key(config.seed), f"trained:{run_dir}", {"demonstrator": demo.as_row()}
+    )
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
     rows, _ = read_csv(run_dir / "metrics.csv")
@@ -257,7 +281,7 @@ def policy_from_spec(env, spec: str, greedy: bool = False):
     if spec == "scripted":
         return scripted_policy(env, env.default_params), "scripted"
     if spec == "random":
-        return random_policy(env), "random"
+        return random_policy(env.num_agents), "random"
     if not is_trained_spec(spec):
         raise ValueError(
             f"--policy must be one of: scripted, random, pretrained:<scenario>, a training run directory or an "

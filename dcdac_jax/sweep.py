@@ -229,9 +229,8 @@ def run_sweep(
     group of :func:`dcdac_jax.train.run_group`) instead of one after another; each still has its
     own run directory.
     """
-    import jax
 
-    from dcdac_jax.evaluate import evaluate_demonstrator, evaluate_run
+    from dcdac_jax.evaluate import evaluate_demonstrator, evaluate_run, policy_eval_key
     from dcdac_jax.logs import open_logs
     from dcdac_jax.train import run_group, steps_per_chunk
 
@@ -268,7 +267,7 @@ def run_sweep(
     for i in unevaluated:  # trained (here or by `dcdac train`), not evaluated the sweep's way
         name, seed, _, _, run_dir = runs[i]
         log(f"[{i + 1}/{len(runs)}] {name} seed {seed}: trained, evaluating ({eval_episodes} episodes)")
-        evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, {})
+        evaluate_run(run_dir, eval_episodes, policy_eval_key(seed), name, {})
     groups = [todo] if vmap and todo else [[i] for i in todo]  # one vmapped program, or one run at a time
     for group in groups:
         if vmap:
@@ -283,7 +282,7 @@ def run_sweep(
         for i in group:
             name, seed, _, _, run_dir = runs[i]
             extra = {"train_wall_s": round(wall, 1)} | ({"vmapped_runs": len(group)} if vmap else {})
-            row = evaluate_run(run_dir, eval_episodes, jax.random.key(1000 + seed), name, extra)
+            row = evaluate_run(run_dir, eval_episodes, policy_eval_key(seed), name, extra)
             for lg in open_logs(run_dir, wandb=wandb):  # the run's own W&B run, continued
                 lg.evaluation(
                     {"policy": row, "demonstrator": demonstrator}, runs[i][3].num_chunks * steps_per_chunk(runs[i][3])

@@ -6,7 +6,8 @@
 For each scenario the seed-0 run of the default configuration (``runs/dcdac-ppo-adaptive-s0`` of
 Fig. 5 (2v2), Fig. 7 (2v5) and Fig. 6 (4v5): DCDAC-PPO with the adaptive beta rule) is
 exported with ``Policy.export`` to ``dcdac_jax/pretrained/<scenario>.npz``; the exported file
-(not the run) is evaluated over 2,000 fresh episodes beside the scripted demonstrator, and
+(not the run) is evaluated over 2,000 fresh episodes beside the scripted demonstrator (the keys of
+``dcdac_jax.evaluate``: ``policy_eval_seed(seed)``, ``demonstrator_eval_key()``), and
 ``dcdac_jax/pretrained/index.json`` records how it was made and what it scored.
 ``tests/test_pretrained.py`` re-evaluates each file with the recorded key and episode count and
 checks that it lands inside the recorded 95% interval.
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import jax
 
-from dcdac_jax.evaluate import evaluate, scripted_policy
+from dcdac_jax.evaluate import evaluate, evaluate_scripted, policy_eval_seed
 from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
 from dcdac_jax.run_dir import read_run
 
@@ -31,8 +32,6 @@ SOURCES = {  # scenario -> (figure, its sweep directory, the run of the defaults
     "4v5": ("fig6", Path("experiments/results/figures/fig6"), "dcdac-ppo-adaptive-s0"),
 }
 EVAL_EPISODES = 2000
-EVAL_SEED = 7
-"""``jax.random.key(EVAL_SEED)``: the evaluation key of every pretrained team (and its test)."""
 
 
 def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
@@ -45,9 +44,10 @@ def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     path = load_policy(run).export(PRETRAINED_DIR / f"{scenario}.npz")
     policy = load_policy(f"{PRETRAINED_PREFIX}{scenario}")
     env = config.make_env()
-    key = jax.random.key(EVAL_SEED)
+    eval_seed = policy_eval_seed(config.seed)
+    key = jax.random.key(eval_seed)
     team = evaluate(env, policy.lane_policy(), episodes, key, name=f"{PRETRAINED_PREFIX}{scenario}").as_row()
-    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, key, name="scripted").as_row()
+    demo = evaluate_scripted(env, episodes).as_row()
     return dict(
         file=path.name,
         source=str(run),
@@ -55,7 +55,7 @@ def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
         env_steps=int(float(last["env_steps"])),
         share_params=config.share_params,
         hidden=list(config.hidden),
-        eval_seed=EVAL_SEED,
+        eval_seed=eval_seed,
         eval=team,
         demonstrator=demo,
     )

@@ -33,29 +33,35 @@ per scenario and parameter set, and shared by all instances in the process.
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.adapters import missing_extra
 
 try:
     import gymnasium
-    from gymnasium import spaces
     from gymnasium.vector import AutoresetMode, VectorEnv
     from gymnasium.vector.utils import batch_space
 except ModuleNotFoundError as err:
     raise missing_extra(__name__, "gymnasium", err) from err
 
-from dcdac_jax.rollout import reset_lanes
-from dcdac_jax.soccer.env import Env
+from dcdac_jax.adapters.host import (  # noqa: F401  (RENDER_FPS, seed_key: re-exported)
+    RENDER_FPS,
+    STEP_INFO_KEYS,
+    check_actions,
+    gymnasium_space,
+    lane_programs,
+    on_device,
+    seed_key,
+    stream_key,
+    to_host,
+    vector_programs,
+)
 from dcdac_jax.soccer.params import SCENARIOS
+from dcdac_jax.soccer.raster import render_rgb
 from dcdac_jax.soccer.registry import env_id, make
-from dcdac_jax.soccer.spaces import Box as SimBox
-from dcdac_jax.soccer.spaces import Discrete as SimDiscrete
 
 __all__ = [
     "HFOSingleAgentEnv",
@@ -65,197 +71,6 @@ __all__ = [
     "register_gymnasium",
     "render_rgb",
 ]
-
-RENDER_FPS = 10  # one rcssserver cycle is 100 ms
-STEP_INFO_KEYS = ("outcome", "episode_length", "kick_fault")
-
-
-# ------------------------------------------------------------------------------------ helpers
-
-
-def seed_key(seed) -> jax.Array:
-    """A typed PRNG key from a non-negative integer seed: ``jax.random.key(seed)`` below 2**32,
-    higher 32-bit words folded in above (JAX alone would keep only the low word)."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-    seed = int(seed)
-    key = jax.random.key(seed & 0xFFFFFFFF)
-    seed >>= 32
-    while seed:
-        key = jax.random.fold_in(key, seed & 0xFFFFFFFF)
-        seed >>= 32
-    return key
-
-
-def stream_key(current, seed, np_random, device):
-    """The key stream after ``reset(seed=...)``: a new stream from ``seed``, the current one
-    without a seed, or one drawn from the env's ``np_random`` before the first reset."""
-    if seed is not None:
-        return on_device(seed_key(seed), device)
-    if current is None:
-        return on_device(seed_key(int(np_random.integers(2**32))), device)
-    return current
-
-
-def gymnasium_space(space, lead: tuple[int, ...] = ()) -> spaces.Space:
-    """The Gymnasium space of a simulator space (``soccer.spaces``): ``Box`` -> float32 ``Box`` of
-    shape ``lead + shape``, ``Discrete(n)`` -> ``Discrete(n)`` (``MultiDiscrete`` of shape ``lead``)."""
-    if isinstance(space, SimBox):
-        return spaces.Box(space.low, space.high, (*lead, *space.shape), np.float32)
-    if isinstance(space, SimDiscrete):
-        return spaces.MultiDiscrete(np.full(lead, space.n)) if lead else spaces.Discrete(space.n)
-    raise TypeError(f"no Gymnasium space for {space!r}")
-
-
-def on_device(x, device):
-    """``x`` placed on ``device`` (``None``: left where JAX puts it)."""
-    return x if device is None else jax.device_put(x, device)
-
-
-def to_host(tree):
-    """Writable numpy copies of a pytree of device arrays (one transfer per leaf)."""
-    return jax.tree.map(np.array, tree)
-
-
-def check_actions(actions, shape: tuple[int, ...], num_actions: int) -> np.ndarray:
-    """Host actions as int32 ``shape`` (size-1 axes may be missing or extra: a scalar for ``(1,)``);
-    ``ValueError`` unless integers in ``[0, num_actions)``."""
-    a = np.asarray(actions)
-    if a.shape != shape and [d for d in a.shape if d != 1] == [d for d in shape if d != 1]:
-        a = a.reshape(shape)
-    if a.shape != shape:
-        raise ValueError(f"actions must have shape {shape}, got {np.shape(actions)}")
-    if not np.issubdtype(a.dtype, np.integer):
-        raise ValueError(f"actions must be integers in [0, {num_actions - 1}], got dtype {a.dtype}")
-    if a.size and (a.min() < 0 or a.max() >= num_actions):
-        raise ValueError(f"actions must be in [0, {num_actions - 1}], got {a.tolist()}")
-    return a.astype(np.int32)
-
-
-def _cached(build):
-    """``build(env, *static)`` memoised on its arguments when they hash (an ``Env`` with array
-    parameters does not, and is built afresh)."""
-    memo = functools.lru_cache(maxsize=64)(build)
-
-    @functools.wraps(build)
-    def get(*args):
-        try:
-            hash(args)
-        except TypeError:
-            return build(*args)
-        return memo(*args)
-
-    return get
-
-
-@_cached
-def lane_programs(env: Env):
-    """Jitted one-lane programs over ``env.default_params`` (no auto-reset):
-
-    ``reset(key) -> (key, state, obs [A, D])`` and
-    ``step(key, state, actions int32 [A]) -> (key, state, (obs [A, D], reward [A], terminated [],
-    truncated [], info))`` with ``info`` the ``outcome``, ``episode_length``, ``kick_fault`` [A]
-    of :meth:`Env.step_env`. Each call splits ``key`` into the key it returns and the one it uses.
-    """
-    params = env.default_params
-
-    def reset(key):
-        key, k = jax.random.split(key)
-        obs, state = env.reset(k, params)
-        return key, state, obs
-
-    def step(key, state, actions):
-        key, k = jax.random.split(key)
-        obs, state, reward, terminated, truncated, info = env.step_env(k, state, actions, params)
-        return key, state, (obs, reward, terminated, truncated, {n: info[n] for n in STEP_INFO_KEYS})
-
-    return jax.jit(reset), jax.jit(step)
-
-
-@_cached
-def vector_programs(env: Env, num_envs: int):
-    """Jitted programs over ``num_envs`` auto-resetting lanes (``vmap(Env.step)``):
-
-    ``reset(key) -> (key, state [N], obs [N, A, D])`` (lane keys ``split(k, N)``),
-    ``reset_masked(key, state, obs, mask bool [N])`` (fresh episodes where ``mask``) and
-    ``step(key, state, actions int32 [N, A]) -> (key, state, (obs, reward [N] (sum over
-    attackers), terminated [N], truncated [N], info))``, ``info`` holding ``outcome``,
-    ``episode_length``, ``kick_fault`` [N, A], ``final_obs`` [N, A, D], ``attacker_rewards`` [N, A].
-    """
-    params = env.default_params
-    vstep = jax.vmap(env.step, in_axes=(0, 0, 0, None))
-
-    def reset(key):
-        key, k = jax.random.split(key)
-        obs, state = reset_lanes(env, k, num_envs, params)
-        return key, state, obs
-
-    def reset_masked(key, state, obs, mask):
-        key, fresh_state, fresh_obs = reset(key)
-        pick = lambda f, s: jnp.where(mask.reshape(mask.shape + (1,) * (f.ndim - 1)), f, s)
-        return key, jax.tree.map(pick, fresh_state, state), pick(fresh_obs, obs)
-
-    def step(key, state, actions):
-        key, k = jax.random.split(key)
-        obs, state, reward, terminated, truncated, info = vstep(jax.random.split(k, num_envs), state, actions, params)
-        host_info = {n: info[n] for n in STEP_INFO_KEYS}
-        host_info.update(final_obs=info["final_obs"], attacker_rewards=reward)
-        return key, state, (obs, reward.sum(axis=-1), terminated, truncated, host_info)
-
-    return jax.jit(reset), jax.jit(reset_masked), jax.jit(step)
-
-
-# ---------------------------------------------------------------------------------- rendering
-
-_PITCH_RGB = (232, 243, 227)
-_LINE_RGB = (122, 143, 116)
-_GOAL_RGB = (170, 170, 170)
-_ATTACKER_RGB = (31, 119, 180)
-_GOALIE_RGB = (255, 140, 0)
-_DEFENDER_RGB = (214, 39, 40)
-_GOAL_DEPTH = 2.44  # rcssserver goal depth, metres
-
-
-def render_rgb(env: Env, state, scale: float = 6.0) -> np.ndarray:
-    """One lane's ``state`` as a picture: uint8 ``[H, W, 3]``, ``scale`` pixels per metre.
-
-    The half pitch (x in [0, 52.5], y in [-34, 34], 2 m margin) with the penalty box and the goal
-    on the right; rows grow with y as rcssserver's y grows downward (rcssmonitor's view).
-    Attackers blue, the goalkeeper orange, other defenders red (1 m discs with a dark dot 1 m
-    along the body direction), the ball black.
-    """
-    s = jax.device_get(state)
-    p = env.default_params
-    length, width = float(p.pitch_half_length), float(p.pitch_half_width)
-    x0, x1, y0, y1 = -2.0, length + _GOAL_DEPTH + 2.0, -width - 2.0, width + 2.0
-    h, w = round((y1 - y0) * scale), round((x1 - x0) * scale)
-    xs = (x0 + (np.arange(w) + 0.5) / scale)[None, :]
-    ys = (y0 + (np.arange(h) + 0.5) / scale)[:, None]
-    img = np.full((h, w, 3), 255, np.uint8)
-    t = 1.0 / scale  # half line thickness: lines about 2 px wide
-
-    def box(xa, xb, ya, yb):
-        return (xs >= xa) & (xs <= xb) & (ys >= ya) & (ys <= yb)
-
-    def outline(xa, xb, ya, yb):
-        return box(xa - t, xb + t, ya - t, yb + t) & ~box(xa + t, xb - t, ya + t, yb - t)
-
-    def disc(centre, radius):
-        return (xs - float(centre[0])) ** 2 + (ys - float(centre[1])) ** 2 <= radius**2
-
-    goal, bx, bw = float(p.goal_half_width), float(p.penalty_area_x), float(p.penalty_area_half_width)
-    img[box(0.0, length, -width, width)] = _PITCH_RGB
-    img[outline(0.0, length, -width, width)] = _LINE_RGB
-    img[outline(bx, length, -bw, bw)] = _LINE_RGB
-    img[box(length, length + _GOAL_DEPTH, -goal, goal)] = _GOAL_RGB
-    img[outline(length, length + _GOAL_DEPTH, -goal, goal)] = (68, 68, 68)
-    a = env.scenario.num_offense
-    for i, (pos, body) in enumerate(zip(np.asarray(s.player_pos), np.asarray(s.player_body))):
-        rgb = _ATTACKER_RGB if i < a else _GOALIE_RGB if i == a else _DEFENDER_RGB
-        img[disc(pos, 1.0)] = rgb
-        img[disc(pos + np.array([np.cos(body), np.sin(body)]), 0.35)] = (20, 20, 20)
-    img[disc(np.asarray(s.ball_pos), 0.7)] = (0, 0, 0)
-    return img
 
 
 def _check_render_mode(render_mode, modes) -> None:

@@ -30,19 +30,19 @@ from dcdac_jax.adapters import missing_extra
 try:
     from pettingzoo import ParallelEnv
 
-    from dcdac_jax.adapters.gymnasium import (
+    from dcdac_jax.adapters.host import (
         RENDER_FPS,
         check_actions,
         gymnasium_space,
         lane_programs,
         on_device,
-        render_rgb,
         seed_key,
         to_host,
     )
 except ModuleNotFoundError as err:  # pettingzoo, or the gymnasium that its extra installs too
     raise missing_extra(__name__, "pettingzoo", err) from err
 
+from dcdac_jax.soccer.raster import render_rgb
 from dcdac_jax.soccer.registry import env_id, make
 
 __all__ = ["HFOParallelEnv", "parallel_env"]

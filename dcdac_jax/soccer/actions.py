@@ -164,12 +164,16 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     return Command(pick(kinds).astype(jnp.int32), pick(powers), pick(dirs)), kick_fault
 
 
-def random_policy(num_agents: int):
-    """Uniformly random high-level actions: ``policy(key, state, obs) -> int32 [num_agents]``
-    (the policy signature of :mod:`dcdac_jax.evaluate` and :mod:`dcdac_jax.soccer.render`)."""
+def random_policy(num_agents: int | None = None):
+    """Uniformly random high-level actions: ``policy(key, state, obs) -> int32 obs.shape[:-1]``,
+    so one lane's ``obs [A, D]`` gets ``[A]`` actions (the policy signature of
+    :mod:`dcdac_jax.evaluate` and :mod:`dcdac_jax.soccer.render`) and ``L`` lanes' ``[L, A, D]``
+    get ``[L, A]`` from the one key. ``num_agents``, when given, must be ``obs.shape[-2]``."""
 
     def policy(key, state, obs):
-        del state, obs
-        return jax.random.randint(key, (num_agents,), 0, NUM_ACTIONS, dtype=jnp.int32)
+        del state
+        if num_agents is not None and obs.shape[-2] != num_agents:
+            raise ValueError(f"random_policy({num_agents}): observations {obs.shape} are not [..., {num_agents}, D]")
+        return jax.random.randint(key, obs.shape[:-1], 0, NUM_ACTIONS, dtype=jnp.int32)
 
     return jax.jit(policy)

@@ -31,18 +31,26 @@ carries a mode for its outcome (``END_PLAYMODES``).
 
 from __future__ import annotations
 
-import math
 import re
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from dcdac_jax.files import atomic_file
 from dcdac_jax.soccer.params import DEFENSE_UNUMS, OFFENSE_UNUMS, EnvParams
+from dcdac_jax.soccer.rcg_header import (  # noqa: F401  (format_number, degrees: part of this module's API)
+    LOG_VERSION,
+    VIEW_ANGLE,
+    degrees,
+    format_number,
+    param_line,
+    player_params,
+    player_type,
+    server_params,
+)
 from dcdac_jax.soccer.referee import CAPTURED_BY_DEFENSE, GOAL, IN_PLAY, OUT_OF_BOUNDS, OUT_OF_TIME
 
-LOG_VERSION = 5
 HEADER = "ULG5"
 MAX_PLAYER = 11
 """Player slots per team in every show line (rcssserver's ``MAX_PLAYER``)."""
@@ -72,172 +80,6 @@ END_PLAYMODES = {
 ball left the half field (``end_playmode``). IN_PLAY: the rollout stopped before an outcome."""
 
 _TEAM_NAME = re.compile(r"[-_a-zA-Z0-9]{1,31}")  # rcssserver's characters; the monitors read at most 31
-_VIEW_ANGLE = 90.0  # rcssserver visible_angle (degrees), a player's default view width
-
-
-# ----------------------------------------------------------------------------------- numbers
-
-
-def format_number(value, quantum: float | None = None) -> str:
-    """``value`` as rcssserver prints it: optionally ``rint(value / quantum) * quantum``, then
-    6 significant digits (C++'s default ``ostream`` format, ``%g``); never ``-0``."""
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"rcg: cannot write the non-finite number {v!r}")
-    if quantum is not None:
-        v = float(np.rint(v / quantum)) * quantum
-    return f"{v + 0.0:.6g}"
-
-
-def degrees(angle_rad) -> float:
-    """Radians -> degrees in (-180, 180] (rcssserver normalises directions to one turn)."""
-    a = float(angle_rad)
-    return math.degrees(math.atan2(math.sin(a), math.cos(a)))
-
-
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "1" if v else "0"  # C++ streams print bools as 0/1
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, str):
-        return f'"{v}"'
-    return format_number(v)
-
-
-# ----------------------------------------------------------------------------------- parameters
-
-
-def server_params(params: EnvParams | None = None) -> list[tuple[str, object]]:
-    """``(name, value)`` of the ``server_param`` line: ``params`` (default ``EnvParams()``) where
-    the simulator has the parameter, rcssserver's defaults otherwise."""
-    p = EnvParams() if params is None else params
-    f = float
-    return [
-        ("goal_width", 2.0 * f(p.goal_half_width)),
-        ("inertia_moment", f(p.inertia_moment)),
-        ("player_size", f(p.player_size)),
-        ("player_decay", f(p.player_decay)),
-        ("player_rand", f(p.player_rand)),
-        ("player_weight", 60.0),
-        ("player_speed_max", f(p.player_speed_max)),
-        ("player_accel_max", f(p.player_accel_max)),
-        ("stamina_max", f(p.stamina_max)),
-        ("stamina_inc_max", f(p.stamina_inc_max)),
-        ("recover_init", 1.0),
-        ("recover_dec_thr", f(p.recover_dec_thr)),
-        ("recover_min", f(p.recover_min)),
-        ("recover_dec", f(p.recover_dec)),
-        ("effort_init", 1.0),
-        ("effort_dec_thr", f(p.effort_dec_thr)),
-        ("effort_min", f(p.effort_min)),
-        ("effort_dec", f(p.effort_dec)),
-        ("effort_inc_thr", f(p.effort_inc_thr)),
-        ("effort_inc", f(p.effort_inc)),
-        ("kick_rand", f(p.kick_rand)),
-        ("team_actuator_noise", False),
-        ("prand_factor_l", 1.0),
-        ("prand_factor_r", 1.0),
-        ("kick_rand_factor_l", 1.0),
-        ("kick_rand_factor_r", 1.0),
-        ("ball_size", f(p.ball_size)),
-        ("ball_decay", f(p.ball_decay)),
-        ("ball_rand", f(p.ball_rand)),
-        ("ball_weight", 0.2),
-        ("ball_speed_max", f(p.ball_speed_max)),
-        ("ball_accel_max", f(p.ball_accel_max)),
-        ("dash_power_rate", f(p.dash_power_rate)),
-        ("kick_power_rate", f(p.kick_power_rate)),
-        ("kickable_margin", f(p.kickable_margin)),
-        ("control_radius", 2.0),
-        ("catch_probability", 1.0),
-        ("catchable_area_l", 1.2),
-        ("catchable_area_w", 1.0),
-        ("goalie_max_moves", 2),
-        ("maxpower", f(p.max_power)),
-        ("minpower", -f(p.max_power)),
-        ("maxmoment", 180.0),
-        ("minmoment", -180.0),
-        ("maxneckmoment", 180.0),
-        ("minneckmoment", -180.0),
-        ("maxneckang", 90.0),
-        ("minneckang", -90.0),
-        ("visible_angle", _VIEW_ANGLE),
-        ("visible_distance", 3.0),
-        ("ckick_margin", 1.0),
-        ("half_time", 300),
-        ("drop_ball_time", 100),
-        ("simulator_step", 100),
-        ("send_step", 150),
-        ("recv_step", 10),
-        ("sense_body_step", 100),
-        ("catch_ban_cycle", 5),
-        ("game_logging", True),
-        ("game_log_version", LOG_VERSION),
-        ("tackle_dist", 2.0),
-        ("tackle_back_dist", 0.0),
-        ("tackle_width", 1.25),
-        ("tackle_exponent", 6.0),
-        ("tackle_cycles", 10),
-        ("tackle_power_rate", 0.027),
-        ("ball_stuck_area", 3.0),
-        ("max_tackle_power", 100.0),
-        ("max_back_tackle_power", 0.0),
-        ("player_speed_max_min", 0.75),
-        ("extra_stamina", f(p.extra_stamina)),
-        ("stamina_capacity", f(p.stamina_capacity)),
-        ("max_dash_angle", 180.0),
-        ("min_dash_angle", -180.0),
-        ("dash_angle_step", f(p.dash_angle_step)),
-        ("side_dash_rate", f(p.side_dash_rate)),
-        ("back_dash_rate", f(p.back_dash_rate)),
-        ("max_dash_power", f(p.max_power)),
-        ("min_dash_power", -f(p.max_power)),
-        ("foul_detect_probability", 0.5),
-        ("foul_exponent", 10.0),
-        ("foul_cycles", 5),
-        ("golden_goal", False),
-        ("red_card_probability", 0.0),
-    ]
-
-
-def player_params() -> list[tuple[str, object]]:
-    """``(name, value)`` of the ``player_param`` line: one player type (every player is type 0)."""
-    return [
-        ("player_types", 1),
-        ("subs_max", 3),
-        ("pt_max", 1),
-        ("allow_mult_default_type", True),
-        ("random_seed", -1),
-    ]
-
-
-def player_type(params: EnvParams | None = None) -> list[tuple[str, object]]:
-    """``(name, value)`` of the ``player_type`` line of type 0, the simulator's player."""
-    p = EnvParams() if params is None else params
-    f = float
-    return [
-        ("id", 0),
-        ("player_speed_max", f(p.player_speed_max)),
-        ("stamina_inc_max", f(p.stamina_inc_max)),
-        ("player_decay", f(p.player_decay)),
-        ("inertia_moment", f(p.inertia_moment)),
-        ("dash_power_rate", f(p.dash_power_rate)),
-        ("player_size", f(p.player_size)),
-        ("kickable_margin", f(p.kickable_margin)),
-        ("kick_rand", f(p.kick_rand)),
-        ("extra_stamina", f(p.extra_stamina)),
-        ("effort_max", 1.0),
-        ("effort_min", f(p.effort_min)),
-        ("kick_power_rate", f(p.kick_power_rate)),
-        ("foul_detect_probability", 0.5),
-        ("catchable_area_l_stretch", 1.0),
-    ]
-
-
-def param_line(kind: str, items: Iterable[tuple[str, object]]) -> str:
-    """``(KIND (name value)(name value)...)``, rcssserver's parameter line (strings quoted)."""
-    return f"({kind} " + "".join(f"({name} {_value(v)})" for name, v in items) + ")"
 
 
 # ----------------------------------------------------------------------------------- show lines
@@ -258,7 +100,7 @@ def _stamina(stamina, effort, recovery, capacity) -> str:
 
 
 _COUNTS = "(c 0 0 0 0 0 0 0 0 0 0 0)"
-_VIEW = f"(v h {format_number(_VIEW_ANGLE, DIR_PREC)})"
+_VIEW = f"(v h {format_number(VIEW_ANGLE, DIR_PREC)})"
 
 
 def _state_text(state: int) -> str:

@@ -1,11 +1,9 @@
 """Episode pictures for the half-field-offense simulator: trajectory PNGs and animated GIFs.
 
-A visualisation tool, not a hot path: ``rollout_episode`` runs one lane with a jitted
-single-lane ``Env.step_env`` (no auto-reset) in a Python loop over cycles (at most
-``MAX_RENDER_STEPS``), ``plot_episode``
-draws the whole episode on the half pitch (trajectories fade in from faint at the start to
-strong at the end, like Fig. 4 of the paper) and ``animate_episode`` plays it cycle by cycle
-with short trails.
+A visualisation tool, not a hot path: :func:`dcdac_jax.soccer.episode.rollout_episode` records
+one lane's episode (re-exported here), ``plot_episode`` draws the whole episode on the half pitch
+(trajectories fade in from faint at the start to strong at the end, like Fig. 4 of the paper)
+and ``animate_episode`` plays it cycle by cycle with short trails.
 
 Coordinates are rcssserver's global frame in metres: the offense attacks +x (the goal line is
 x = 52.5), and **y grows downward** (rcssserver convention). The pictures therefore draw the y
@@ -19,12 +17,8 @@ the ball in black. Matplotlib runs with the non-interactive Agg backend (no disp
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Callable
 
-import jax
-import jax.numpy as jnp
 import matplotlib
 
 matplotlib.use("Agg")  # no display; must precede pyplot
@@ -36,20 +30,14 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Arc, Rectangle  # noqa: E402
 
-from dcdac_jax.soccer.actions import (  # noqa: E402
-    GO_TO_BALL,
-    SHOOT,
-    random_policy,  # noqa: E402,F401  (re-exported: render.random_policy)
+from dcdac_jax.soccer.actions import random_policy  # noqa: E402,F401  (re-exported)
+from dcdac_jax.soccer.episode import (  # noqa: E402,F401  (re-exported: recording, then drawing)
+    MAX_RENDER_STEPS,
+    Episode,
+    go_to_ball_and_shoot_policy,
+    rollout_episode,
 )
 from dcdac_jax.soccer.params import EnvParams  # noqa: E402
-from dcdac_jax.soccer.referee import OUTCOME_NAMES  # noqa: E402
-
-MAX_RENDER_STEPS = 500
-"""Hard cap on the cycles ``rollout_episode`` runs (HFO's default trial length)."""
-
-Policy = Callable[[jax.Array, object, jax.Array], jax.Array]
-"""``policy(key, state, obs) -> int32 [num_agents]`` high-level actions for one lane (``obs``
-``[num_agents, obs_dim]``); the same signature as :mod:`dcdac_jax.evaluate`'s policies."""
 
 # pitch geometry not in EnvParams (rcssserver field constants)
 _GOAL_DEPTH = 2.44
@@ -59,156 +47,6 @@ _CENTRE_CIRCLE_R = 9.15
 _PENALTY_SPOT_DIST = 11.0
 _PITCH_COLOUR = "#e8f3e3"
 _LINE_COLOUR = "#7a8f74"
-
-
-# ----------------------------------------------------------------------------------- rollout
-
-
-@dataclasses.dataclass(frozen=True)
-class Episode:
-    """One recorded episode (numpy arrays; T = ``length`` cycles, P players, A attackers).
-
-    ``ball`` [T+1, 2], ``players`` [T+1, P, 2] and ``body`` [T+1, P] (radians) hold the state
-    before each of the T steps plus the final (terminal, pre-auto-reset) state at index T.
-    ``actions`` [T, A] int32 and ``rewards`` [T, A] float32 are those of each step.
-    Players are ordered attackers (``num_offense``), then the goalkeeper, then the other
-    defenders (``num_defense`` counts the goalkeeper). ``outcome`` is the referee's code
-    (``OUTCOME_NAMES``; 0 IN_PLAY when the rollout hit ``max_steps`` before the episode ended).
-
-    Optional per-cycle state for replay files (:mod:`dcdac_jax.soccer.rcg`), None when not
-    recorded (older callers): ``ball_vel`` [T+1, 2] and ``player_vel`` [T+1, P, 2] in m/cycle,
-    ``stamina``, ``effort``, ``recovery`` and ``capacity`` [T+1, P] (rcssserver's stamina model
-    units), ``collided_ball`` and ``collided_player`` [T+1, P] bool (collisions of the cycle that
-    led to the frame).
-    """
-
-    scenario: str
-    ball: np.ndarray
-    players: np.ndarray
-    body: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    outcome: int
-    length: int
-    num_offense: int
-    num_defense: int
-    ball_vel: np.ndarray | None = None
-    player_vel: np.ndarray | None = None
-    stamina: np.ndarray | None = None
-    effort: np.ndarray | None = None
-    recovery: np.ndarray | None = None
-    capacity: np.ndarray | None = None
-    collided_ball: np.ndarray | None = None
-    collided_player: np.ndarray | None = None
-
-    @property
-    def outcome_name(self) -> str:
-        return OUTCOME_NAMES[self.outcome]
-
-    @property
-    def num_players(self) -> int:
-        return self.num_offense + self.num_defense
-
-
-def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = None) -> Policy:
-    """Scripted attackers: GO_TO_BALL (10) unless the ball is kickable, then SHOOT (11).
-
-    Kickable means attacker-to-ball distance <= ``kickable_area`` (default
-    ``EnvParams().kickable_area`` = 1.085 m). ``policy(key, state, obs) -> int32 [num_agents]``.
-    """
-    reach = float(EnvParams().kickable_area if kickable_area is None else kickable_area)
-
-    def policy(key, state, obs):
-        del key, obs
-        dist = jnp.linalg.norm(state.player_pos[:num_agents] - state.ball_pos[None, :], axis=-1)
-        return jnp.where(dist <= reach, SHOOT, GO_TO_BALL).astype(jnp.int32)
-
-    return jax.jit(policy)
-
-
-def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None, max_steps: int | None = None) -> Episode:
-    """Run one episode of ``env`` (a ``make_env`` result) from a fresh reset.
-
-    Args:
-      env: the scenario's ``Env``.
-      policy: ``policy(key, state, obs) -> int32 [env.num_agents]`` (Python callable or jitted),
-        called on the state and observations before each step, e.g. ``random_policy(env.num_agents)``.
-      key: PRNG key for the reset, the policy and the environment noise.
-      params: ``EnvParams`` (default ``env.default_params``).
-      max_steps: stop after this many cycles even if the episode has not ended (default and cap:
-        ``min(params.max_trial_time, MAX_RENDER_STEPS)``).
-
-    Returns an ``Episode`` with T = number of steps run: ``ball`` [T+1, 2], ``players``
-    [T+1, P, 2], ``body`` [T+1, P], ``actions`` [T, A], ``rewards`` [T, A], and per frame the
-    velocities, stamina model and collision flags the replay files need. Stops at the first
-    done (terminated | truncated); the last frame is the terminal state (``Env.step_env`` does
-    not reset). Each cycle steps with the first half of ``split(k_step)``, as ``Env.step`` does,
-    so the episode is the one the auto-resetting lanes of training and evaluation would play.
-    """
-    params = env.default_params if params is None else params
-    cap = min(int(params.max_trial_time), MAX_RENDER_STEPS)
-    max_steps = cap if max_steps is None else max(1, min(int(max_steps), MAX_RENDER_STEPS))
-    a = env.num_agents
-    step = jax.jit(lambda k, s, act, p: env.step_env(jax.random.split(k)[0], s, act, p))
-
-    # Episode field <- EnvState field, recorded once per frame (host copies)
-    fields = {
-        "ball": "ball_pos",
-        "players": "player_pos",
-        "body": "player_body",
-        "ball_vel": "ball_vel",
-        "player_vel": "player_vel",
-        "stamina": "stamina",
-        "effort": "effort",
-        "recovery": "recovery",
-        "capacity": "capacity",
-        "collided_ball": "collided_ball",
-        "collided_player": "collided_player",
-    }
-    frames = {name: [] for name in fields}
-
-    def record(state):
-        for name, value in jax.device_get({name: getattr(state, f) for name, f in fields.items()}).items():
-            frames[name].append(np.asarray(value))
-
-    key, k_reset = jax.random.split(key)
-    obs, state = env.reset(k_reset, params)
-    actions_l, rewards_l = [], []
-    outcome = 0
-    for _ in range(max_steps):
-        key, k_pol, k_step = jax.random.split(key, 3)
-        actions = jnp.asarray(policy(k_pol, state, obs), jnp.int32).reshape(a)
-        record(state)
-        obs, state, reward, term, trunc, info = step(k_step, state, actions, params)
-        actions_l.append(np.asarray(actions))
-        rewards_l.append(np.asarray(reward))
-        if bool(term) or bool(trunc):
-            outcome = int(info["outcome"])
-            break
-    record(state)
-    stacked = {
-        name: np.stack(v).astype(bool if name.startswith("collided") else np.float32) for name, v in frames.items()
-    }
-    return Episode(
-        scenario=env.name,
-        ball=stacked["ball"],
-        players=stacked["players"],
-        body=stacked["body"],
-        actions=np.stack(actions_l).astype(np.int32),
-        rewards=np.stack(rewards_l).astype(np.float32),
-        outcome=outcome,
-        length=len(actions_l),
-        num_offense=env.scenario.num_offense,
-        num_defense=env.scenario.num_defense,
-        ball_vel=stacked["ball_vel"],
-        player_vel=stacked["player_vel"],
-        stamina=stacked["stamina"],
-        effort=stacked["effort"],
-        recovery=stacked["recovery"],
-        capacity=stacked["capacity"],
-        collided_ball=stacked["collided_ball"],
-        collided_player=stacked["collided_player"],
-    )
 
 
 # ----------------------------------------------------------------------------------- drawing

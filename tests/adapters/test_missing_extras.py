@@ -23,7 +23,7 @@ def test_import_without_the_library_names_the_extra(monkeypatch, adapter, librar
     # `import library` (and of any of its submodules, once they are out of the cache) now raises
     # ModuleNotFoundError; the adapters are imported afresh
     submodules = [name for name in sys.modules if name.startswith(f"{library}.")]
-    for name in [*submodules, adapter, "dcdac_jax.adapters.gymnasium"]:
+    for name in [*submodules, adapter, "dcdac_jax.adapters.gymnasium", "dcdac_jax.adapters.host"]:
         monkeypatch.delitem(sys.modules, name, raising=False)
     monkeypatch.setitem(sys.modules, library, None)
     with pytest.raises(ModuleNotFoundError) as err:

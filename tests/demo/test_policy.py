@@ -6,9 +6,9 @@ import jax.numpy as jnp
 import pytest
 
 from dcdac_jax.demo import scripted_actions
-from dcdac_jax.evaluate import evaluate, random_policy, scripted_policy
+from dcdac_jax.evaluate import evaluate, scripted_policy
 from dcdac_jax.soccer import make_env
-from dcdac_jax.soccer.actions import AUTOPASS, SHOOT
+from dcdac_jax.soccer.actions import AUTOPASS, SHOOT, random_policy
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +60,6 @@ def test_goal_rate_calibrated_and_beats_random(env2v2):
     assert 0.36 <= res.goal_rate <= 0.68, res
     assert hi >= 0.44 and lo <= 0.60, res  # the interval overlaps the paper's band
     assert res.kick_fault_rate <= 0.01, res  # stated bound: < 1% of agent-steps
-    rnd = evaluate(env, random_policy(env), 200, jax.random.key(8), lanes=128)
+    rnd = evaluate(env, random_policy(env.num_agents), 200, jax.random.key(8), lanes=128)
     assert rnd.goal_rate < 0.05, rnd
     assert res.goal_rate > rnd.goal_rate + 0.3

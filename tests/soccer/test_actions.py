@@ -86,3 +86,18 @@ def test_dribble_action_kicks_ball_ahead():
     _, s2, _, _, _, _ = act(s, 0)
     assert float(s2.ball_vel[0]) > 0.5 and abs(float(s2.ball_vel[1])) < 1e-5
     assert float(s2.ball_pos[0]) > float(s2.player_pos[0, 0]) + 0.385
+
+
+def test_random_policy_one_lane_and_many_lanes():
+    from dcdac_jax.soccer.actions import NUM_ACTIONS, random_policy
+
+    policy = random_policy(2)
+    one = policy(jax.random.key(0), None, jnp.zeros((2, 85)))
+    many = policy(jax.random.key(0), None, jnp.zeros((4096, 2, 85)))
+    assert one.shape == (2,) and many.shape == (4096, 2)
+    assert one.dtype == many.dtype == jnp.int32
+    counts = np.bincount(np.asarray(many).ravel(), minlength=NUM_ACTIONS)
+    expected = 8192 / NUM_ACTIONS
+    assert np.all(np.abs(counts - expected) < 0.25 * expected)  # uniform: each action within 25% of 1/12
+    with pytest.raises(ValueError, match=r"not \[\.\.\., 2, D\]"):
+        policy(jax.random.key(0), None, jnp.zeros((3, 85)))
