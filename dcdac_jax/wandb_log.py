@@ -112,4 +112,3 @@ class WandbLog:
         if not self._closed:
             self._closed = True
             self.run.finish()
-
