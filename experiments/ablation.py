@@ -1,4 +1,4 @@
-"""The issue-18 ablation runs: one table and one figure from their run directories.
+"""The departure runs (where the defaults leave the paper): one table and one figure from their run directories.
 
     python experiments/ablation.py [DIR]      # default experiments/results/departures
 
@@ -122,7 +122,7 @@ def main(argv=None):
     if not runs:
         sys.exit(f"{root}: no run directories")
     rows = [summarise(r) for r in runs]
-    lines = ["# Issue-18 ablation runs (seed 0 each; 2,000 evaluation episodes)", "",
+    lines = ["# Departure runs (seed 0 each; 2,000 evaluation episodes)", "",
              "Made by `dcdac train --seed 0 --set ...` (settings below), summarised by "
              "`python experiments/ablation.py`.", "", *table(rows), ""]  # fmt: skip
     (root / "summary.md").write_text("\n".join(lines))

@@ -3,7 +3,7 @@
     python experiments/switch_off.py [--out experiments/results/figures/switch-off]
 
 For DCDAC-PPO's runs with the adaptive rule (the defaults, Figs. 5-7's ``dcdac-ppo-adaptive``)
-and the variants measured against them (the former defaults' one learning rate ``lr_off=null``,
+and the variants measured against them (one learning rate throughout, ``lr_off=null``,
 a smaller ``lr_off``, ``c_e_off=0`` and the smooth schedule, both with one learning rate; same seeds and datasets),
 aligns every run at the update where beta reached 0 and draws, per scenario, the training goal
 rate and the policy entropy (0.5M-step windows) against env steps since then.

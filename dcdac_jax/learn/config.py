@@ -107,8 +107,7 @@ class TrainConfig:
         demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
         demo_batch: demonstration rows per update.
         demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``),
-            ``"normalised_positive"`` (the same divided by its batch mean; measured, not kept:
-            docs/training.md) or
+            ``"normalised_positive"`` (the same divided by its batch mean; docs/training.md) or
             ``"return_minus_value"`` (paper, eq. 4 as written).
         share_params: one network shared by all attackers (default) instead of one learner per
             attacker (the paper's, ``share_params=false``).

@@ -72,7 +72,8 @@ class EnvParams(struct.PyTreeNode):
     effort_inc_thr: float = 0.6
     effort_inc: float = 0.01
     # --- goalie: the HFO referee captures at kickable_area (1.085); agent2d's catch would reach
-    # 1.3 - 0.05 = 1.25 inside the box. 1.085 (HFO rule only) is the calibrated default (issue 3).
+    # 1.3 - 0.05 = 1.25 inside the box. 1.085 (HFO rule only) is the calibrated default
+    # (docs/simulator.md, Demonstrator calibration).
     catch_dist: float = 1.085
     # --- HFO referee (HFO:bin/HFO, dqn-hfo uses --frames-per-trial 500) ---
     max_untouched_time: int = 100
