@@ -12,6 +12,7 @@ from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.soccer import make_env
 
 
+@pytest.mark.slow
 def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
     out = tmp_path / "d.npz"
     main(["demo", "--scenario", "1v1", "--episodes", "40", "--lanes", "16", "--out", str(out)])

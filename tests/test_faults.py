@@ -159,6 +159,7 @@ def test_corrupt_newest_checkpoint_resumes_from_the_older_one(finished_run, tmp_
     assert len(rows) == 1 + 3
 
 
+@pytest.mark.slow
 def test_resume_uses_the_recorded_dataset_and_refuses_another(tmp_path, demos_1v1):
     path, tr, meta = demos_1v1
     out = tmp_path / "dc"

@@ -179,6 +179,7 @@ def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
         plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"x": ["lr=fast"]})
 
 
+@pytest.mark.slow
 def test_only_trains_the_named_variants_and_lists_the_rest_pending(swept, tmp_path):
     out = tmp_path / "partial"
     shutil.copytree(swept, out)

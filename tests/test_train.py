@@ -76,6 +76,7 @@ def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupt
     assert rows(out / "metrics.csv") == rows(full_run / "metrics.csv")
 
 
+@pytest.mark.slow
 def test_checkpoint_every_saves_fewer_and_resumes_from_the_last_one(full_run, tmp_path):
     out = tmp_path / "sparse"
     run_training(CFG, out, progress=False, checkpoint_every=2, log=lambda *a: None)

@@ -7,6 +7,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from learnhelpers import tiny
 
 from dcdac_jax.learn import ppo
@@ -76,6 +77,7 @@ def _demo_batches(steps, batch=6, seed=9):
     return obs, action, ret
 
 
+@pytest.mark.slow
 def test_dcdac_ppo_beta_one_is_one_demonstration_step_per_minibatch():
     # beta = 1: eq. (7) leaves only l_D, so the 4 minibatch steps (2 epochs x 2) must be 4 plain
     # optimiser steps on eq. (4), the s-th on its own demonstration batch demo[s], in order

@@ -113,7 +113,17 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-@pytest.mark.parametrize("name", ["dcdac_lag3", "impala_sync", "bc", "ippo", "dcdac_ppo", "dcdac_sample_shared"])
+SLOW = pytest.mark.slow  # one chunk of every learner is under -m slow; the default suite keeps DCDAC's two
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "dcdac_lag3",
+        "dcdac_ppo",
+        *(pytest.param(n, marks=SLOW) for n in ["impala_sync", "bc", "ippo", "dcdac_sample_shared"]),
+    ],
+)
 def test_chunk_runs(runs, name):
     r = runs(name)
     cfg = r.config
@@ -140,6 +150,7 @@ def test_chunk_runs(runs, name):
         assert jax.tree.leaves(s2.params)[0].shape[0] == 1  # shared parameters
 
 
+@pytest.mark.slow
 def test_dcdac_ppo_with_a_single_minibatch_step(demo_buf):
     # 1 epoch x 1 minibatch: one demonstration batch per update, still laid out per learner step
     r = Run(tiny(algo="dcdac-ppo", ppo_epochs=1, ppo_minibatches=1), demo_buf)
@@ -148,6 +159,7 @@ def test_dcdac_ppo_with_a_single_minibatch_step(demo_buf):
     assert r.config.demo_draws == 1 and float(m["loss_demo"]) != 0.0
 
 
+@pytest.mark.slow
 def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
     # c_e_off / lr_off replace c_e / lr exactly when the controller's beta is 0: a run with beta 0
     # throughout and (c_e 0.003, c_e_off 0.05, lr 2e-3, lr_off 5e-4) trains as one with c_e 0.05,
@@ -312,6 +324,7 @@ def _learn_1v0(algo, chunks, demo=None, seed=0):
     return np.array(rates), m
 
 
+@pytest.mark.slow
 def test_impala_learns_1v0():
     """1 attacker, no defense: the random policy (almost) never scores; IMPALA with 2 workers and
     policy lag 2 scores in most episodes after 60-230k env-steps (seeds 0-3)."""

@@ -210,7 +210,7 @@ VSTEP = jax.jit(jax.vmap(Env.step, in_axes=(None, 0, 0, 0, None)), static_argnum
 VRESET = jax.jit(jax.vmap(Env.reset, in_axes=(None, 0, None)), static_argnums=0)
 
 
-@pytest.mark.parametrize("lanes", [1, 4096])
+@pytest.mark.parametrize("lanes", [1, pytest.param(4096, marks=pytest.mark.slow)])
 def test_vmapped_step_agrees_with_single_lane(lanes):
     key = jax.random.PRNGKey(11)
     k_reset, k_act, k_step = jax.random.split(key, 3)
