@@ -33,7 +33,9 @@ def network_flops_per_env_step(cfg, obs_dim: int, num_agents: int) -> float:
 
     sizes = [obs_dim, *cfg.hidden]
     fwd = sum(2 * a * b for a, b in zip(sizes[:-1], sizes[1:])) + 2 * sizes[-1] * (12 + 1)
-    if cfg.algo in PPO_ALGOS:
+    if cfg.algo == "dcdac-appo":  # the V-trace forward on the T+1 observations, then the passes
+        learn = 3 * cfg.ppo_epochs + (cfg.rollout_len + 1) / cfg.rollout_len
+    elif cfg.algo in PPO_ALGOS:
         learn = 3 * cfg.ppo_epochs + 1 / cfg.rollout_len
     else:
         learn = 3 * (cfg.rollout_len + 1) / cfg.rollout_len

@@ -26,6 +26,7 @@ __all__ = [
     "ALGOS",
     "BETA_ALGOS",
     "DEMO_ALGOS",
+    "ON_POLICY_ALGOS",
     "PPO_ALGOS",
     "DEMO_MODES",
     "LR_SCHEDULES",
@@ -34,12 +35,16 @@ __all__ = [
     "TrainConfig",
 ]
 
-ALGOS = ("dcdac", "impala", "bc", "ippo", "dcdac-ppo")
-DEMO_ALGOS = ("dcdac", "bc", "dcdac-ppo")
+ALGOS = ("dcdac", "impala", "bc", "ippo", "dcdac-ppo", "dcdac-appo")
+DEMO_ALGOS = ("dcdac", "bc", "dcdac-ppo", "dcdac-appo")
 """The algorithms that train on a demonstration buffer."""
-PPO_ALGOS = ("ippo", "dcdac-ppo")
-"""The algorithms whose RL term is PPO's clipped surrogate (on-policy, epochs of minibatches)."""
-BETA_ALGOS = ("dcdac", "dcdac-ppo")
+PPO_ALGOS = ("ippo", "dcdac-ppo", "dcdac-appo")
+"""The algorithms whose RL term is a clipped surrogate over ``ppo_epochs`` passes of
+``ppo_minibatches`` minibatches (IPPO and DCDAC-PPO on-policy with GAE, DCDAC-APPO on lagged
+workers with V-trace)."""
+ON_POLICY_ALGOS = ("bc", "ippo", "dcdac-ppo")
+"""The algorithms whose workers all act on the current parameters (no policy lag)."""
+BETA_ALGOS = ("dcdac", "dcdac-ppo", "dcdac-appo")
 """The algorithms whose demonstration weight is the run's beta controller (``TrainConfig.beta``)."""
 DEMO_MODES = ("weight", "sample")
 LR_SCHEDULES = ("constant", "linear")
@@ -80,7 +85,9 @@ class TrainConfig:
         scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
         algo: ``"dcdac-ppo"`` (default: DCDAC's fused loss, eq. 7, with IPPO's clipped
             surrogate and GAE in place of the V-trace terms; not in the paper), ``"dcdac"`` (the
-            paper's V-trace learner), ``"impala"``, ``"bc"`` or ``"ippo"``.
+            paper's V-trace learner, one gradient step per batch), ``"dcdac-appo"`` (the V-trace
+            learner with lagged workers and PPO-style passes: :mod:`dcdac_jax.learn.ppo`),
+            ``"impala"``, ``"bc"`` or ``"ippo"``.
         env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
         seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
         num_lanes: parallel environment lanes ``L``.
@@ -112,8 +119,11 @@ class TrainConfig:
         share_params: one network shared by all attackers (default) instead of one learner per
             attacker (the paper's, ``share_params=false``).
         updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
-        ppo_epochs, ppo_minibatches, ppo_clip, gae_lambda: IPPO and DCDAC-PPO only (minibatches
-            split lanes; DCDAC-PPO draws a fresh ``demo_batch`` for every minibatch step).
+        ppo_epochs, ppo_minibatches, ppo_clip: the passes of :data:`PPO_ALGOS` (minibatches split
+            lanes; DCDAC-PPO and DCDAC-APPO draw a fresh ``demo_batch`` for every minibatch step).
+        gae_lambda: IPPO and DCDAC-PPO's GAE.
+        lag_correction: DCDAC-APPO's V-trace importance ratios ``pi_old / mu`` against the
+            lagged behaviour (default); ``False`` sets them to 1 (the ablation without correction).
         env_overrides: ``EnvParams`` field overrides passed to ``make_env`` (default
             :data:`TEAM_GOAL_REWARD`, the team goal reward; HFO's own reward is ``{}``).
     """
@@ -147,6 +157,7 @@ class TrainConfig:
     ppo_minibatches: int = 4
     ppo_clip: float = value_field(0.2)
     gae_lambda: float = value_field(0.95)
+    lag_correction: bool = True
     env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=lambda: dict(TEAM_GOAL_REWARD))
 
     def __post_init__(self):
@@ -198,13 +209,13 @@ class TrainConfig:
     @property
     def demo_draws(self) -> int:
         """Demonstration batches of ``demo_batch`` rows drawn per update: one per learner step
-        (``ppo_epochs * ppo_minibatches`` for DCDAC-PPO, else 1)."""
-        return self.ppo_epochs * self.ppo_minibatches if self.algo == "dcdac-ppo" else 1
+        (``ppo_epochs * ppo_minibatches`` for DCDAC-PPO and DCDAC-APPO, else 1)."""
+        return self.ppo_epochs * self.ppo_minibatches if self.algo in ("dcdac-ppo", "dcdac-appo") else 1
 
     @property
     def worker_lags(self) -> tuple[int, ...]:
-        """``lag_w = w % policy_lag`` per worker (all 0 for bc / ippo / dcdac-ppo, which act on-policy)."""
-        if self.algo in ("bc",) + PPO_ALGOS:
+        """``lag_w = w % policy_lag`` per worker (all 0 for :data:`ON_POLICY_ALGOS`)."""
+        if self.algo in ON_POLICY_ALGOS:
             return (0,) * self.num_workers
         return tuple(w % self.policy_lag for w in range(self.num_workers))
 
@@ -307,8 +318,9 @@ class TrainConfig:
             bad("demo_mode", f"unknown demo mode {self.demo_mode!r}; expected one of {DEMO_MODES}")
         if self.demo_advantage not in DEMO_ADVANTAGES:
             bad("demo_advantage", f"unknown demo advantage {self.demo_advantage!r}; expected one of {DEMO_ADVANTAGES}")
-        if not isinstance(self.share_params, bool):
-            bad("share_params", f"must be a bool, got {self.share_params!r}")
+        for name in ("share_params", "lag_correction"):
+            if not isinstance(getattr(self, name), bool):
+                bad(name, f"must be a bool, got {getattr(self, name)!r}")
         if not isinstance(self.env_overrides, dict) or not all(isinstance(k, str) for k in self.env_overrides):
             bad("env_overrides", f"must be a dict of EnvParams field names, got {self.env_overrides!r}")
         try:

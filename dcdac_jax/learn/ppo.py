@@ -1,10 +1,19 @@
-"""The IPPO baseline, and DCDAC-PPO: PPO's update on the trainer's rollout, with or without
-DCDAC's demonstration term.
+"""The IPPO baseline, DCDAC-PPO and DCDAC-APPO: a clipped surrogate over several passes of the
+trainer's rollout, with or without DCDAC's demonstration term.
 
-The behaviour is the current parameters (no policy lag). Advantages by GAE(``gae_lambda``) with
-truncated steps bootstrapped (:mod:`.truncation`), then ``ppo_epochs`` passes over
-``ppo_minibatches`` minibatches of lanes, each normalising its advantages, with the clipped
-surrogate, the value loss and the entropy bonus (IPPO).
+IPPO and DCDAC-PPO: the behaviour is the current parameters (no policy lag); advantages by
+GAE(``gae_lambda``), value targets ``advantage + V``.
+
+DCDAC-APPO (the construction of IMPACT, Luo et al. 2020, and of APPO): the workers act on lagged
+parameter snapshots ``mu`` (``policy_lag``), as DCDAC's do. At the start of the step the current
+parameters give ``pi_old`` and ``V`` on the whole batch, and V-trace (eq. 1) against the recorded
+behaviour, ``log rho = log pi_old - log mu``, gives the value targets ``v_s`` and the
+policy-gradient advantages ``clip(rho, rho_bar) (r + gamma v_{s+1} - V)``; the passes then
+clip ``pi / pi_old``. ``lag_correction=False`` sets ``rho`` to 1 (no correction of the lag).
+
+Then, for all three, truncated steps bootstrapped (:mod:`.truncation`), ``ppo_epochs`` passes
+over ``ppo_minibatches`` minibatches of lanes, each normalising its advantages, with the clipped
+surrogate, the value loss and the entropy bonus.
 
 DCDAC-PPO (``algo="dcdac-ppo"``, not in the paper): every minibatch step also takes its own
 demonstration batch and fuses the two as eq. (7) does, ``beta l_D + (1 - beta)(l_clip + c_v l_v
@@ -23,10 +32,23 @@ from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
 from dcdac_jax.learn.optim import apply_gradients
 from dcdac_jax.learn.state import LearnBatch
 from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
+from dcdac_jax.vtrace import vtrace
 
 sg = jax.lax.stop_gradient
 
 __all__ = ["make_step"]
+
+
+def vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts):
+    """DCDAC-APPO's ``(advantages, value targets, log pi_old)``, ``[T, L, A]`` each: V-trace
+    (eq. 1) of ``params`` (``pi_old``, ``V``) on ``traj.obs`` and ``last_obs`` against the
+    behaviour log-probabilities ``traj.logp``, stop-gradient."""
+    obs_all = jnp.concatenate([traj.obs, last_obs[None]], axis=0)
+    logits_all, values_all = apply_agents(net, params, obs_all)
+    logp_old, _ = log_prob_entropy(logits_all[:-1], traj.action)
+    log_rhos = logp_old - traj.logp if cfg.lag_correction else jnp.zeros_like(logp_old)
+    vt = vtrace(log_rhos, discounts, rewards, values_all[:-1], values_all[-1], cfg.rho_bar, cfg.c_bar, cfg.rho_bar)
+    return sg(vt.pg_advantages), sg(vt.vs), sg(logp_old)
 
 
 def make_step(cfg, net, optimizer):
@@ -41,12 +63,16 @@ def make_step(cfg, net, optimizer):
 
     def step(params, opt_state, batch: LearnBatch, key):
         traj, last_obs, demo, beta_weight = batch.traj, batch.last_obs, batch.demo, batch.beta_weight
-        _, v_last = apply_agents(net, params, last_obs)
         rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
-        adv, ret = L.gae(rewards, traj.value, v_last, discounts, cfg.gae_lambda)
+        if cfg.algo == "dcdac-appo":
+            adv, ret, logp_old = vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts)
+        else:
+            _, v_last = apply_agents(net, params, last_obs)
+            adv, ret = L.gae(rewards, traj.value, v_last, discounts, cfg.gae_lambda)
+            logp_old = traj.logp
         M = cfg.ppo_minibatches
         Lm = cfg.num_lanes // M
-        data = (traj.obs, traj.action, traj.logp, adv, ret)
+        data = (traj.obs, traj.action, logp_old, adv, ret)
 
         def mb_step(carry, xs):
             params, opt_state = carry

@@ -67,6 +67,7 @@ LEARNERS: dict[str, Callable] = {
     "bc": bc.make_step,
     "ippo": ppo.make_step,
     "dcdac-ppo": ppo.make_step,
+    "dcdac-appo": ppo.make_step,
 }
 """``algo -> make_step(cfg, net, optimizer)``, whose ``step(params, opt_state, batch: LearnBatch,
 key) -> (params, opt_state, metrics)`` is one learner step."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -119,3 +120,75 @@ def test_dcdac_ppo_beta_zero_is_ippo():
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(float(aux_d["loss_pg"]), float(aux_i["loss_pg"]), rtol=1e-5, atol=1e-7)
     assert float(aux_d["loss_demo"]) > 0 and "loss_demo" not in aux_i  # computed, weighted 0
+
+
+def _naive_vtrace(log_rhos, discounts, rewards, values, bootstrap, rho_bar=1.0, c_bar=1.0):
+    """Eq. (1) as written, float64 double loop over one sequence: ``(v_s, pg advantages)``."""
+    n = len(rewards)
+    v_next = np.append(values[1:], bootstrap)
+    rho = np.minimum(rho_bar, np.exp(log_rhos))
+    c = np.minimum(c_bar, np.exp(log_rhos))
+    delta = rho * (rewards + discounts * v_next - values)
+    vs = np.empty(n)
+    for s in range(n):
+        acc, weight = 0.0, 1.0
+        for t in range(s, n):
+            acc += weight * delta[t]
+            weight *= discounts[t] * c[t]
+        vs[s] = values[s] + acc
+    vs_next = np.append(vs[1:], bootstrap)
+    return vs, rho * (rewards + discounts * vs_next - values)
+
+
+def _lagged_setup(scale=0.5):
+    """The PPO setup with a behaviour of other parameters (a lagged snapshot): ``(..., mu_params)``."""
+    cfg, net, params, traj, last = _setup()
+    noise = jax.random.split(jax.random.key(11), len(jax.tree.leaves(params)))
+    leaves = [p + scale * jax.random.normal(k, p.shape) for p, k in zip(jax.tree.leaves(params), noise, strict=True)]
+    mu_params = jax.tree.unflatten(jax.tree.structure(params), leaves)
+    logp_mu, _ = log_prob_entropy(apply_agents(net, mu_params, traj.obs)[0], traj.action)
+    cfg = dataclasses.replace(cfg, algo="dcdac-appo", rho_bar=1.0, c_bar=0.9)
+    return cfg, net, params, traj.replace(logp=logp_mu), last
+
+
+@pytest.mark.parametrize("correction", [True, False])
+def test_appo_targets_are_float64_vtrace_against_the_lagged_behaviour(correction):
+    cfg, net, params, traj, last = _lagged_setup()
+    cfg = dataclasses.replace(cfg, lag_correction=correction)
+    discounts = 0.99 * (1.0 - traj.terminated[..., None].astype(jnp.float32)) * jnp.ones((T, L, A))
+    adv, vs, logp_old = ppo.vtrace_targets(cfg, net, params, traj, last, traj.reward, discounts)
+    chex.assert_shape([adv, vs, logp_old], (T, L, A))
+    logits, values = apply_agents(net, params, traj.obs)
+    np.testing.assert_allclose(logp_old, log_prob_entropy(logits, traj.action)[0], rtol=1e-6)
+    _, v_last = apply_agents(net, params, last)
+    log_rhos = np.asarray(logp_old, np.float64) - np.asarray(traj.logp, np.float64)
+    assert np.abs(log_rhos).mean() > 0.1  # the behaviour is really another policy
+    for lane in range(L):
+        for a in range(A):
+            ref_vs, ref_adv = _naive_vtrace(
+                log_rhos[:, lane, a] if correction else np.zeros(T),
+                np.asarray(discounts[:, lane, a], np.float64),
+                np.asarray(traj.reward[:, lane, a], np.float64),
+                np.asarray(values[:, lane, a], np.float64),
+                float(v_last[lane, a]),
+                cfg.rho_bar,
+                cfg.c_bar,
+            )
+            np.testing.assert_allclose(vs[:, lane, a], ref_vs, rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(adv[:, lane, a], ref_adv, rtol=1e-5, atol=1e-5)
+
+
+def test_appo_clips_against_the_start_of_the_step_not_the_behaviour():
+    # the behaviour is far from the current parameters (log rho ~ 1), yet the passes' ratio
+    # pi / pi_old starts at 1 and drifts only by the small steps, as in IPPO
+    cfg, net, params, traj, last = _lagged_setup()
+    opt = make_optimizer(1e-3, 40.0)
+    demo = _demo_batches(cfg.demo_draws)
+    new, _, aux = jax.jit(
+        lambda p, o, k: ppo.make_step(cfg, net, opt)(p, o, LearnBatch(traj, last, demo, jnp.float32(0.1)), k)
+    )(params, opt.init(params), jax.random.key(0))
+    assert cfg.demo_draws == cfg.ppo_epochs * cfg.ppo_minibatches == 4
+    assert 0.0 < float(aux["mean_abs_log_rho"]) < 0.05 and float(aux["max_abs_log_rho"]) < 0.2
+    assert float(aux["loss_demo"]) > 0 and float(aux["beta_weight"]) == pytest.approx(0.1)
+    moved = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(params)))
+    assert 0 < moved <= 4 * 1e-3 * 3.2

@@ -64,6 +64,9 @@ def runs(demo_buf):
                 "bc": tiny(algo="bc"),
                 "ippo": tiny(algo="ippo"),
                 "dcdac_ppo": tiny(algo="dcdac-ppo", beta=BetaConfig(schedule="fixed", beta0=0.25)),
+                "dcdac_appo_lag3": tiny(
+                    algo="dcdac-appo", num_lanes=12, num_workers=3, policy_lag=3, ppo_minibatches=3
+                ),
                 # two switches in one compile: Bernoulli demo sampling, shared net
                 "dcdac_sample_shared": tiny(
                     algo="dcdac", beta=BetaConfig(beta0=0.5), demo_mode="sample", share_params=True
@@ -96,6 +99,7 @@ def _check_metrics(m, cfg, chunks):
         "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
         "ippo": RL_METRICS,
         "dcdac-ppo": RL_METRICS + ("beta_weight", "loss_demo"),
+        "dcdac-appo": RL_METRICS + ("beta_weight", "loss_demo"),
     }[cfg.algo]
     learner_keys = set(RL_METRICS) | {"beta_weight", "loss_demo"}
     assert set(expected) == learner_keys & set(m), sorted(m)  # no placeholder for what it does not have
@@ -121,6 +125,7 @@ SLOW = pytest.mark.slow  # one chunk of every learner is under -m slow; the defa
     [
         "dcdac_lag3",
         "dcdac_ppo",
+        "dcdac_appo_lag3",
         *(pytest.param(n, marks=SLOW) for n in ["impala_sync", "bc", "ippo", "dcdac_sample_shared"]),
     ],
 )
@@ -139,6 +144,9 @@ def test_chunk_runs(runs, name):
         assert float(m2["beta"]) == 0.0 and float(m2["beta_weight"]) == 0.0
     if name == "dcdac_lag3":
         assert abs(float(m1["beta"]) - 0.1) < 1e-6  # plateau: patience 30 not reached in 2 chunks
+    if name == "dcdac_appo_lag3":
+        assert r.config.worker_lags == (0, 1, 2)  # the workers act on lagged snapshots
+        assert float(m2["loss_demo"]) != 0.0
     if name == "dcdac_ppo":
         assert float(m2["beta"]) == float(m2["beta_weight"]) == 0.25  # the run's controller, not IPPO's 0
         assert float(m2["loss_demo"]) != 0.0
