@@ -16,6 +16,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from dcdac_jax.learn.algos import ALGOS, BETA_ALGOS, DEMO_ALGOS, DEMO_MODES, LR_SCHEDULES, ON_POLICY_ALGOS, PPO_ALGOS
 from dcdac_jax.learn.beta import BetaConfig, value_fields
 from dcdac_jax.learn.losses import DEMO_ADVANTAGES
 from dcdac_jax.soccer import make_env, parse_scenario
@@ -35,19 +36,6 @@ __all__ = [
     "TrainConfig",
 ]
 
-ALGOS = ("dcdac", "impala", "bc", "ippo", "dcdac-ppo", "dcdac-appo")
-DEMO_ALGOS = ("dcdac", "bc", "dcdac-ppo", "dcdac-appo")
-"""The algorithms that train on a demonstration buffer."""
-PPO_ALGOS = ("ippo", "dcdac-ppo", "dcdac-appo")
-"""The algorithms whose RL term is a clipped surrogate over ``ppo_epochs`` passes of
-``ppo_minibatches`` minibatches (IPPO and DCDAC-PPO on-policy with GAE, DCDAC-APPO on lagged
-workers with V-trace)."""
-ON_POLICY_ALGOS = ("bc", "ippo", "dcdac-ppo")
-"""The algorithms whose workers all act on the current parameters (no policy lag)."""
-BETA_ALGOS = ("dcdac", "dcdac-ppo", "dcdac-appo")
-"""The algorithms whose demonstration weight is the run's beta controller (``TrainConfig.beta``)."""
-DEMO_MODES = ("weight", "sample")
-LR_SCHEDULES = ("constant", "linear")
 SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None}
 """Fields added after the first run directories were written, with the value those runs had:
 :meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
