@@ -117,7 +117,7 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-SLOW = pytest.mark.slow  # one chunk of every learner is under -m slow; the default suite keeps DCDAC's two
+SLOW = pytest.mark.slow  # the shared-network Bernoulli-sampling chunk compiles a program of its own
 
 
 @pytest.mark.parametrize(
@@ -126,7 +126,10 @@ SLOW = pytest.mark.slow  # one chunk of every learner is under -m slow; the defa
         "dcdac_lag3",
         "dcdac_ppo",
         "dcdac_appo_lag3",
-        *(pytest.param(n, marks=SLOW) for n in ["impala_sync", "bc", "ippo", "dcdac_sample_shared"]),
+        "impala_sync",  # these three compile for the lr_off test anyway
+        "bc",
+        "ippo",
+        pytest.param("dcdac_sample_shared", marks=SLOW),
     ],
 )
 def test_chunk_runs(runs, name):
