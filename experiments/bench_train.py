@@ -9,6 +9,7 @@ into one device per core before JAX starts). JSON to ``--out``.
 
     python experiments/bench_train.py                               # 2v2 and 4v5, 1 and 2 host devices
     python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
+    python experiments/bench_train.py --devices 1 --algo dcdac-appo dcdac-ppo dcdac   # side by side
 """
 
 from __future__ import annotations
@@ -138,7 +139,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--devices", nargs="+", type=int, default=[1, 2])
-    ap.add_argument("--algo", default="dcdac")
+    ap.add_argument("--algo", nargs="+", default=["dcdac"], help="learners, timed one after another in this run")
     ap.add_argument("--chunks", type=int, default=3)
     add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
@@ -149,28 +150,28 @@ def main(argv=None):
         print("RESULT" + json.dumps(worker(w[0], w[1], int(w[2]), args.chunks, w[3])))
         return
     rows = []
-    for scenario in args.scenarios:
-        for n, step in [(n, step) for n in args.devices for step in args.step]:
-            env = with_host_devices(dict(os.environ), n)
-            r = subprocess.run(
-                [sys.executable, __file__, "--worker", scenario, args.algo, str(n), step, "--chunks", str(args.chunks)],
-                capture_output=True,
-                text=True,
-                env=env,
-            )
-            if r.returncode != 0:
-                print(r.stderr[-2000:], file=sys.stderr)
-                continue
-            row = json.loads(r.stdout.split("RESULT", 1)[1])
-            rows.append(row)
-            print(
-                f"{scenario} {args.algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
-                f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
-                f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
-                f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
-                f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})",
-                flush=True,
-            )
+    cases = [(s, a, n, step) for s in args.scenarios for a in args.algo for n in args.devices for step in args.step]
+    for scenario, algo, n, step in cases:
+        env = with_host_devices(dict(os.environ), n)
+        r = subprocess.run(
+            [sys.executable, __file__, "--worker", scenario, algo, str(n), step, "--chunks", str(args.chunks)],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
+        if r.returncode != 0:
+            print(r.stderr[-2000:], file=sys.stderr)
+            continue
+        row = json.loads(r.stdout.split("RESULT", 1)[1])
+        rows.append(row)
+        print(
+            f"{scenario} {algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
+            f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
+            f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
+            f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
+            f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})",
+            flush=True,
+        )
     write_results(args.out, rows)
 
 
