@@ -200,14 +200,11 @@ def evaluate_scripted(env: Env, episodes: int) -> EvalResult:
 
 
 def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
-    """The scripted demonstrator's ``EvalResult.as_row()`` on ``env`` (:func:`demonstrator_eval_key`), computed once and
-    kept in ``path`` (a sweep's or experiment's ``demonstrator.json``)."""
+    """:func:`evaluate_scripted`'s ``EvalResult.as_row()`` on ``env``, computed once and kept in
+    ``path`` (a sweep's or experiment's ``demonstrator.json``)."""
     path = Path(path)
     if not path.exists():
-        res = evaluate(
-            env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted"
-        )
-        write_json(path, res.as_row())
+        write_json(path, evaluate_scripted(env, episodes).as_row())
     return json.loads(path.read_text())
 
 
@@ -221,7 +218,7 @@ def final_evaluation(
     run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
     env = config.make_env()
-    demo = evaluate(env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted")
+    demo = evaluate_scripted(env, episodes)
     row = evaluate_run(
         run_dir, episodes, policy_eval_key(config.seed), f"trained:{run_dir}", {"demonstrator": demo.as_row()}
     )

@@ -198,7 +198,7 @@ class TrainConfig:
     def demo_draws(self) -> int:
         """Demonstration batches of ``demo_batch`` rows drawn per update: one per learner step
         (``ppo_epochs * ppo_minibatches`` for DCDAC-PPO and DCDAC-APPO, else 1)."""
-        return self.ppo_epochs * self.ppo_minibatches if self.algo in ("dcdac-ppo", "dcdac-appo") else 1
+        return self.ppo_epochs * self.ppo_minibatches if self.algo in PPO_ALGOS and self.uses_demo else 1
 
     @property
     def worker_lags(self) -> tuple[int, ...]:

@@ -201,6 +201,8 @@ def parse_scenario(name: str) -> Scenario:
 
 
 DEG = math.pi / 180.0
+GOAL_DEPTH = 2.44
+"""Depth of the goal behind the goal line, metres (rcssserver's ``GOAL_DEPTH``; pictures only)."""
 
 
 def unit(angle):

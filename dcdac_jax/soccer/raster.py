@@ -10,6 +10,7 @@ import jax
 import numpy as np
 
 from dcdac_jax.soccer.env import Env
+from dcdac_jax.soccer.params import GOAL_DEPTH
 
 __all__ = ["render_rgb"]
 
@@ -19,7 +20,6 @@ _GOAL_RGB = (170, 170, 170)
 _ATTACKER_RGB = (31, 119, 180)
 _GOALIE_RGB = (255, 140, 0)
 _DEFENDER_RGB = (214, 39, 40)
-_GOAL_DEPTH = 2.44  # rcssserver goal depth, metres
 
 
 def render_rgb(env: Env, state, scale: float = 6.0) -> np.ndarray:
@@ -33,7 +33,7 @@ def render_rgb(env: Env, state, scale: float = 6.0) -> np.ndarray:
     s = jax.device_get(state)
     p = env.default_params
     length, width = float(p.pitch_half_length), float(p.pitch_half_width)
-    x0, x1, y0, y1 = -2.0, length + _GOAL_DEPTH + 2.0, -width - 2.0, width + 2.0
+    x0, x1, y0, y1 = -2.0, length + GOAL_DEPTH + 2.0, -width - 2.0, width + 2.0
     h, w = round((y1 - y0) * scale), round((x1 - x0) * scale)
     xs = (x0 + (np.arange(w) + 0.5) / scale)[None, :]
     ys = (y0 + (np.arange(h) + 0.5) / scale)[:, None]
@@ -53,8 +53,8 @@ def render_rgb(env: Env, state, scale: float = 6.0) -> np.ndarray:
     img[box(0.0, length, -width, width)] = _PITCH_RGB
     img[outline(0.0, length, -width, width)] = _LINE_RGB
     img[outline(bx, length, -bw, bw)] = _LINE_RGB
-    img[box(length, length + _GOAL_DEPTH, -goal, goal)] = _GOAL_RGB
-    img[outline(length, length + _GOAL_DEPTH, -goal, goal)] = (68, 68, 68)
+    img[box(length, length + GOAL_DEPTH, -goal, goal)] = _GOAL_RGB
+    img[outline(length, length + GOAL_DEPTH, -goal, goal)] = (68, 68, 68)
     a = env.scenario.num_offense
     for i, (pos, body) in enumerate(zip(np.asarray(s.player_pos), np.asarray(s.player_body))):
         rgb = _ATTACKER_RGB if i < a else _GOALIE_RGB if i == a else _DEFENDER_RGB

@@ -37,10 +37,9 @@ from dcdac_jax.soccer.episode import (  # noqa: E402,F401  (re-exported: recordi
     go_to_ball_and_shoot_policy,
     rollout_episode,
 )
-from dcdac_jax.soccer.params import EnvParams  # noqa: E402
+from dcdac_jax.soccer.params import GOAL_DEPTH, EnvParams  # noqa: E402
 
 # pitch geometry not in EnvParams (rcssserver field constants)
-_GOAL_DEPTH = 2.44
 _GOAL_AREA_LENGTH = 5.5
 _GOAL_AREA_HALF_WIDTH = 9.16
 _CENTRE_CIRCLE_R = 9.15
@@ -89,7 +88,7 @@ def draw_pitch(ax, params: EnvParams | None = None):
             zorder=1,
         )
     )
-    ax.add_patch(Rectangle((L, -g), _GOAL_DEPTH, 2 * g, facecolor="#d9d9d9", edgecolor="#444444", lw=1.8, zorder=1))
+    ax.add_patch(Rectangle((L, -g), GOAL_DEPTH, 2 * g, facecolor="#d9d9d9", edgecolor="#444444", lw=1.8, zorder=1))
     # centre circle: the half on this side of the halfway line (x = 0)
     ax.add_patch(Arc((0, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=-90, theta2=90, **kw))  # pyright: ignore[reportArgumentType]
     ax.plot([0], [0], marker="o", ms=2.5, color=_LINE_COLOUR, zorder=1)
@@ -97,7 +96,7 @@ def draw_pitch(ax, params: EnvParams | None = None):
     ax.plot([spot], [0], marker="o", ms=2.5, color=_LINE_COLOUR, zorder=1)
     half = math.degrees(math.acos((spot - bx) / _CENTRE_CIRCLE_R))  # penalty arc outside the box
     ax.add_patch(Arc((spot, 0), 2 * _CENTRE_CIRCLE_R, 2 * _CENTRE_CIRCLE_R, theta1=180 - half, theta2=180 + half, **kw))  # pyright: ignore[reportArgumentType]
-    ax.set_xlim(-2.0, L + _GOAL_DEPTH + 2.0)
+    ax.set_xlim(-2.0, L + GOAL_DEPTH + 2.0)
     ax.set_ylim(W + 2.0, -W - 2.0)  # inverted: rcssserver y grows downward
     ax.set_aspect("equal")
     ax.set_xlabel("x [m] (attacking toward +x)")
