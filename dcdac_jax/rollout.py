@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from dcdac_jax.soccer.eager import compiled_when_eager
 from dcdac_jax.soccer.env import Env
 
 __all__ = ["Transition", "check_lane_memory", "lane_policy", "reset_lanes", "rollout"]
@@ -96,6 +97,7 @@ def check_lane_memory(env: Env, lanes: int, steps: int, what: str = "--lanes", f
         )
 
 
+@compiled_when_eager(static_argnums=(0, 2))
 def reset_lanes(env: Env, key, lanes: int, params=None):
     """``lanes`` fresh episodes -> ``(obs [L, A, D], env_state [L])`` (keys ``split(key, lanes)``)."""
     params = env.default_params if params is None else params

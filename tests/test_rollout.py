@@ -27,7 +27,7 @@ def test_rollout_equals_a_python_loop_of_env_step():
     chex.assert_shape((tr.terminated, tr.truncated, tr.outcome, tr.episode_length), (STEPS, LANES))
     assert tr.logp is None and tr.value is None  # a policy without extras stores none
 
-    pol = jax.vmap(random_policy(ENV.num_agents))
+    pol = jax.jit(jax.vmap(random_policy(ENV.num_agents)))
     step = jax.jit(jax.vmap(ENV.step))  # all lanes at once, one Python iteration per cycle
     obs, st = obs0, st0
     for t, k in enumerate(jax.random.split(jax.random.key(1), STEPS)):  # the documented key schedule

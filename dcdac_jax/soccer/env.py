@@ -21,6 +21,7 @@ from jax.core import Tracer
 from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands, kick_options, kickable_mask
 from dcdac_jax.soccer.defense import defense_commands
+from dcdac_jax.soccer.eager import compiled_when_eager
 from dcdac_jax.soccer.lanes import capacity_tiers, where_map
 from dcdac_jax.soccer.observe import observe
 from dcdac_jax.soccer.params import (
@@ -124,6 +125,15 @@ def _clip_host_actions(actions):
     return actions
 
 
+def _clip_action_argument(args, kwargs):
+    """``compiled_when_eager``'s host step for ``(self, key(s), state(s), actions, ...)`` methods."""
+    if "actions" in kwargs:
+        return args, {**kwargs, "actions": _clip_host_actions(kwargs["actions"])}
+    if len(args) > 3:
+        args = (*args[:3], _clip_host_actions(args[3]), *args[4:])
+    return args, kwargs
+
+
 @dataclasses.dataclass(frozen=True)
 class Env:
     """A half-field-offense scenario. Static: sizes; dynamic: ``EnvParams`` passed to each call."""
@@ -170,6 +180,7 @@ class Env:
         if agent is not None and agent not in self.agents:
             raise ValueError(f"{self.name}: unknown agent {agent!r}; agents are {list(self.agents)}")
 
+    @compiled_when_eager()
     def reset(self, key, params: EnvParams | None = None):
         """-> (obs [A, obs_dim] float32, state)."""
         params = self.default_params if params is None else params
@@ -196,6 +207,7 @@ class Env:
             )
         return actions
 
+    @compiled_when_eager(host_prepare=_clip_action_argument)
     def step_env(self, key, state: EnvState, actions, params: EnvParams | None = None):
         """One rcssserver cycle without auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
 
@@ -232,6 +244,7 @@ class Env:
         }
         return obs, nxt, reward, terminated, truncated, info
 
+    @compiled_when_eager(host_prepare=_clip_action_argument)
     def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
         """:meth:`step_env` plus auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
 
@@ -254,6 +267,7 @@ class Env:
         fresh = reset_state(key, params, self.scenario, body=body, episode=episode + 1)
         return fresh, observe(fresh, params, self.scenario)
 
+    @compiled_when_eager(host_prepare=_clip_action_argument)
     def step_lanes(self, keys, states, actions, params: EnvParams | None = None):
         """:meth:`step` of ``L`` lanes at once: ``vmap(step, in_axes=(0, 0, 0, None))``.
 

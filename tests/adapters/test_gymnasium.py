@@ -132,6 +132,7 @@ def test_vector_same_step_autoreset(venv):
     deterministic mode the step does not depend on its key), and its next step is cycle 1."""
     sim = venv.hfo
     ref_step = jax.jit(jax.vmap(lambda k, s, a: sim.step_env(k, s, a)))
+    ref_obs_of = jax.jit(jax.vmap(lambda s: observe(s, sim.default_params, sim.scenario)))
     obs, info = venv.reset(seed=0)
     assert info == {} and obs in venv.observation_space
     venv.action_space.seed(0)
@@ -159,9 +160,7 @@ def test_vector_same_step_autoreset(venv):
         np.testing.assert_array_equal(info["episode_length"][fresh_lanes], 1)  # lanes reset by the last step
         state = venv.sim_state
         np.testing.assert_array_equal(np.asarray(state.time)[done], 0)
-        np.testing.assert_allclose(
-            obs[done], jax.vmap(lambda s: observe(s, sim.default_params, sim.scenario))(state)[done], atol=1e-6
-        )
+        np.testing.assert_allclose(obs[done], np.asarray(ref_obs_of(state))[done], atol=1e-6)
         for i in np.flatnonzero(done):
             assert info["final_obs"][i] in venv.single_observation_space
             assert not np.array_equal(info["final_obs"][i], obs[i])

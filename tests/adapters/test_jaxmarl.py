@@ -84,7 +84,7 @@ def test_step_env_is_the_simulators_step_and_auto_reset_is_jaxmarls():
 def test_log_wrapper_jitted_and_vmapped():
     env = LogWrapper(HFOJaxMARL("1v0", max_trial_time=5))
     lanes = 4
-    obs, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(0), lanes))
+    obs, state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.key(0), lanes))
     step = jax.jit(jax.vmap(env.step))
     idle = {"agent_0": jnp.full((lanes,), 11, jnp.int32)}  # SHOOT without the ball: no command
     for t in range(5):

@@ -25,7 +25,7 @@ def scripted_batch(env2v2):
 def test_actions_valid_and_batched(env2v2, scripted_batch):
     env = env2v2
     keys = jax.random.split(jax.random.key(0), 64)
-    _, states = jax.vmap(env.reset, in_axes=(0, None))(keys, env.default_params)
+    _, states = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, env.default_params)
     acts = scripted_batch(states)
     chex.assert_shape(acts, (64, env.num_agents))
     assert acts.dtype == jnp.int32
@@ -37,7 +37,7 @@ def test_kick_actions_only_with_the_ball(env2v2, scripted_batch):
     env = env2v2
     p = env.default_params
     keys = jax.random.split(jax.random.key(1), 64)
-    _, s = jax.vmap(env.reset, in_axes=(0, None))(keys, p)
+    _, s = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, p)
     # put the ball at attacker 0's feet in every lane, 12 m from goal: it must shoot or pass
     s = s.replace(ball_pos=s.player_pos[:, 0] + jnp.array([0.5, 0.0]))
     s = s.replace(

@@ -16,7 +16,7 @@ A, D, B = 2, 6, 32
 
 def test_bc_steps_reduce_the_cross_entropy_and_report_it():
     net = ActorCritic(hidden=(16,), num_actions=12)
-    params = jax.vmap(lambda k: net.init(k, jnp.zeros((1, D))))(jax.random.split(jax.random.key(0), A))
+    params = jax.jit(jax.vmap(lambda k: net.init(k, jnp.zeros((1, D)))))(jax.random.split(jax.random.key(0), A))
     k1, k2 = jax.random.split(jax.random.key(1))
     demo = (
         jax.random.uniform(k1, (B, A, D), minval=-1, maxval=1),

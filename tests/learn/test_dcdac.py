@@ -59,7 +59,7 @@ def lagged():
     cfg = tiny(algo="impala", gamma=GAMMA, rho_bar=1.0, c_bar=1.0)
     net = ActorCritic(hidden=(8,), num_actions=12)
     k = jax.random.split(jax.random.key(7), 8)
-    params = jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D))))(jax.random.split(k[0], A))
+    params = jax.jit(jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D)))))(jax.random.split(k[0], A))
     obs = jax.random.uniform(k[1], (T, L, A, D), minval=-1, maxval=1)
     last = jax.random.uniform(k[2], (L, A, D), minval=-1, maxval=1)
     action = jax.random.randint(k[3], (T, L, A), 0, 12)

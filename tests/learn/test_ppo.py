@@ -25,7 +25,7 @@ def _setup():
     cfg = tiny(algo="ippo", num_lanes=L, num_workers=2, ppo_epochs=2, ppo_minibatches=2)
     net = ActorCritic(hidden=(16,), num_actions=12)
     k = jax.random.split(jax.random.key(4), 6)
-    params = jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D))))(jax.random.split(k[0], A))
+    params = jax.jit(jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D)))))(jax.random.split(k[0], A))
     obs = jax.random.uniform(k[1], (T, L, A, D), minval=-1, maxval=1)
     last = jax.random.uniform(k[2], (L, A, D), minval=-1, maxval=1)
     action = jax.random.randint(k[3], (T, L, A), 0, 12)

@@ -19,7 +19,7 @@ def _setup():
     cfg = tiny(algo="impala")
     net = ActorCritic(hidden=(16,), num_actions=12)
     k = jax.random.split(jax.random.PRNGKey(5), 4)
-    params = jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D))))(jax.random.split(k[0], A))
+    params = jax.jit(jax.vmap(lambda kk: net.init(kk, jnp.zeros((1, D)))))(jax.random.split(k[0], A))
     obs = jax.random.normal(k[1], (T, L, A, D))
     final = jax.random.normal(k[2], (T, L, A, D))
     last = jax.random.normal(k[3], (L, A, D))

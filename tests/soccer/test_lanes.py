@@ -100,11 +100,12 @@ def test_step_lanes_equals_vmapped_step_with_random_actions():
 
 
 def test_step_lanes_when_every_lane_ends_and_every_lane_can_kick():
-    # 1v1 with a 4-cycle clock: all lanes truncate together (more than any gather size: the
-    # full branch); chasing the ball then shooting puts many lanes in the kick search at once
-    env = make_env("1v1", max_trial_time=4, offense_offset_scale=0.0)  # attackers start on the ball
+    # a 4-cycle clock: all lanes truncate together (more than any gather size: the full branch);
+    # chasing the ball then shooting puts many lanes in the kick search at once (2v2, as above:
+    # the environment parameters are arguments of the compared programs, so both tests share them)
+    env = make_env("2v2", max_trial_time=4, offense_offset_scale=0.0)  # attackers start on the ball
     lanes = 128
-    actions = lambda t, k: jnp.full((lanes, 1), GO_TO_BALL if t % 3 else SHOOT, jnp.int32)
+    actions = lambda t, k: jnp.full((lanes, 2), GO_TO_BALL if t % 3 else SHOOT, jnp.int32)
     ends, kick_lanes = _compare_lanes(env, lanes, 13, actions)
     assert ends >= 3 * lanes and kick_lanes > lanes // 4  # one cycle had more than the kick-search gather holds
 

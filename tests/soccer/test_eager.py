@@ -1,0 +1,72 @@
+"""``compiled_when_eager`` (dcdac_jax/soccer/eager.py): an eager call is one compiled program; a
+traced call is traced as it is."""
+
+from __future__ import annotations
+
+import jax
+import jax.monitoring
+import jax.numpy as jnp
+import numpy as np
+
+from dcdac_jax.rollout import reset_lanes
+from dcdac_jax.soccer import make_env
+from dcdac_jax.soccer.eager import compiled_when_eager
+
+COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
+
+
+class CountCompiles:
+    def __init__(self):
+        self.n = 0
+        jax.monitoring.register_event_duration_secs_listener(self._seen)
+
+    def _seen(self, event, duration, **kw):
+        if event == COMPILE_EVENT:
+            self.n += 1
+
+
+def test_an_eager_env_step_is_one_program_and_equals_the_jitted_one():
+    # an odd clock, so no other test has compiled this exact program in this process
+    env = make_env("1v1", max_trial_time=37)
+    key = jax.random.key(0)
+    _, s = env.reset(key)
+    counter = CountCompiles()
+    before = counter.n
+    out = env.step(jax.random.key(1), s, np.array([3]))
+    # one program (plus at most a key split or a conversion), not one per primitive
+    assert counter.n - before <= 3
+    ref = jax.jit(lambda k, st, a: env.step(k, st, a))(jax.random.key(1), s, jnp.array([3], jnp.int32))
+    for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(ref), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    before = counter.n
+    env.step(jax.random.key(2), s, np.array([5]))  # the same shapes: nothing new to compile
+    assert counter.n == before
+
+
+def test_eager_reset_lanes_is_the_jitted_one():
+    env = make_env("2v2")
+    got = reset_lanes(env, jax.random.key(3), 5)
+    ref = jax.jit(lambda k: reset_lanes(env, k, 5))(jax.random.key(3))
+    for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(ref), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    st = got[1]
+    assert st.player_pos.shape == (5, env.num_players, 2) and len(set(np.asarray(st.ball_pos[:, 0]))) == 5
+
+
+def test_traced_calls_are_traced_as_written_and_unhashable_statics_run_eagerly():
+    calls = []
+
+    @compiled_when_eager(static_argnums=(0,))
+    def scale(factor, x):
+        calls.append(type(x).__name__)
+        return x * factor
+
+    assert float(scale(2.0, jnp.float32(3.0))) == 6.0  # eager: traced once by jit
+    assert float(scale(2.0, jnp.float32(4.0))) == 8.0  # the same program: not traced again
+    assert len(calls) == 1
+    jaxpr = jax.make_jaxpr(lambda x: scale(2.0, x))(jnp.float32(1.0))
+    assert [e.primitive.name for e in jaxpr.jaxpr.eqns] == ["mul"]  # inlined, no nested jit
+    n = len(calls)
+    out = scale(np.array([1.0, 2.0]), jnp.float32(2.0))  # an array cannot be a static: runs as is
+    np.testing.assert_allclose(out, [2.0, 4.0])
+    assert calls[n:] == ["ArrayImpl"]  # called eagerly with the concrete array, not traced
