@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import math
 from pathlib import Path
 
 import pytest
@@ -30,15 +29,3 @@ def test_recorded_hfo_statistics_are_read():
 def test_missing_statistics_name_the_line():
     with pytest.raises(ValueError, match="'GOAL'"):
         yardstick.parse_stats(RECORDED.replace("Goals", "Goalz"))
-
-
-def test_wilson_interval_by_hand():
-    # 4 of 5, z = 1.96: centre (0.8 + 0.38416) / 1.76832, half-width 1.96 sqrt(0.032 + 0.0384160) / 1.76832
-    lo, hi = yardstick.wilson(4, 5)
-    centre, half = (
-        (0.8 + 1.96**2 / 10) / (1 + 1.96**2 / 5),
-        1.96 * math.sqrt(0.16 / 5 + 1.96**2 / 100) / (1 + 1.96**2 / 5),
-    )
-    assert lo == pytest.approx(centre - half) and hi == pytest.approx(centre + half)
-    assert lo == pytest.approx(0.376, abs=1e-3) and hi == pytest.approx(0.964, abs=1e-3)
-    assert all(math.isnan(x) for x in yardstick.wilson(0, 0))

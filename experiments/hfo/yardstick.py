@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from dcdac_jax.bench import cpu_model
+from dcdac_jax.evaluate import wilson_interval
 
 STATS = {
     "trials": r"Trials\s*:\s*(\d+)",
@@ -32,16 +33,6 @@ STATS = {
     "OUT_OF_TIME": r"Out of Time\s*:\s*(\d+)",
     "total_frames": r"TotalFrames = (\d+)",
 }
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (c - h, c + h)
 
 
 def parse_stats(text: str) -> dict:
@@ -66,7 +57,7 @@ def run_scenario(hfo: Path, python: str, offense: int, defense: int, trials: int
     wall = time.perf_counter() - t0
     stats = parse_stats(proc.stdout + proc.stderr)
     n = stats["trials"]
-    lo, hi = wilson(stats["GOAL"], n)
+    lo, hi = wilson_interval(stats["GOAL"], n)
     return {
         "scenario": f"{offense}v{defense}",
         "offense": "agent2d (HFO --offense-npcs)",

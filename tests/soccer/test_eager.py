@@ -16,13 +16,21 @@ COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 
 
 class CountCompiles:
+    """XLA compiles while in the ``with`` block (the listener is removed on exit)."""
+
     def __init__(self):
         self.n = 0
-        jax.monitoring.register_event_duration_secs_listener(self._seen)
 
     def _seen(self, event, duration, **kw):
         if event == COMPILE_EVENT:
             self.n += 1
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self._seen)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._seen)
 
 
 def test_an_eager_env_step_is_one_program_and_equals_the_jitted_one():
@@ -30,17 +38,15 @@ def test_an_eager_env_step_is_one_program_and_equals_the_jitted_one():
     env = make_env("1v1", max_trial_time=37)
     key = jax.random.key(0)
     _, s = env.reset(key)
-    counter = CountCompiles()
-    before = counter.n
-    out = env.step(jax.random.key(1), s, np.array([3]))
-    # one program (plus at most a key split or a conversion), not one per primitive
-    assert counter.n - before <= 3
+    with CountCompiles() as first:
+        out = env.step(jax.random.key(1), s, np.array([3]))
+    assert first.n <= 3  # one program (plus at most a key split or a conversion), not one per primitive
     ref = jax.jit(lambda k, st, a: env.step(k, st, a))(jax.random.key(1), s, jnp.array([3], jnp.int32))
     for a, b in zip(jax.tree.leaves(out), jax.tree.leaves(ref), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    before = counter.n
-    env.step(jax.random.key(2), s, np.array([5]))  # the same shapes: nothing new to compile
-    assert counter.n == before
+    with CountCompiles() as again:
+        env.step(jax.random.key(2), s, np.array([5]))  # the same shapes: nothing new to compile
+    assert again.n == 0
 
 
 def test_eager_reset_lanes_is_the_jitted_one():
