@@ -27,6 +27,7 @@ __all__ = [
     "progress_printer",
     "run_title",
     "trailing_mean",
+    "window_chunks",
     "write_progress",
 ]
 
@@ -74,6 +75,15 @@ def trailing_mean(x: np.ndarray, k: int) -> np.ndarray:
         if np.any(~np.isnan(w)):
             out[i] = np.nanmean(w)
     return out
+
+
+def window_chunks(env_steps, width: float) -> int:
+    """How many chunks of a run span ``width`` env steps (at least 1): the ``k`` of
+    :func:`trailing_mean` for a window given in env steps (``env_steps`` [chunks], the
+    ``metrics.csv`` column; chunks are of equal size)."""
+    steps = np.asarray(env_steps, float)
+    per_chunk = steps[0] if len(steps) < 2 else float(np.median(np.diff(steps)))
+    return max(1, int(round(width / per_chunk)))
 
 
 def run_title(config) -> str:

@@ -12,15 +12,15 @@ the training goal rate and entropy just before and 1.5M steps after it) and ``DI
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from dcdac_jax.files import read_csv
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.logs import final_goal_rate, trailing_mean
+from dcdac_jax.logs import final_goal_rate, trailing_mean, window_chunks
 from dcdac_jax.run_dir import read_run
 
 SHOWN = ("scenario", "env_steps", "share_params", "lr", "lr_schedule", "c_e", "beta", "env_overrides")
@@ -43,17 +43,19 @@ def _column(rows, key) -> np.ndarray:
 
 def summarise(run: Path) -> dict:
     cfg, _ = read_run(run)
-    with (run / "metrics.csv").open() as f:
-        rows = list(csv.DictReader(f))
+    rows, _ = read_csv(run / "metrics.csv")
     steps, goal, beta, ent = (_column(rows, k) for k in ("env_steps", "goal_rate", "beta", "entropy"))
     off = np.flatnonzero(beta <= 0.0)
     out = dict(name=run.name, scenario=cfg.scenario, settings=_settings(cfg), steps=steps[-1], off=None,
                last=final_goal_rate(rows))  # fmt: skip
     if off.size:
         i = off[0]
+        j = np.searchsorted(steps, steps[i] + 1.5e6, side="right") - 1  # the last chunk 1.5M steps on
         before = (steps > steps[i] - 1.5e6) & (steps <= steps[i])
         after = (steps > steps[i]) & (steps <= steps[i] + 1.5e6)
-        out.update(off=steps[i], g_before=np.nanmean(goal[before]), g_after=np.nanmean(goal[after]),
+        k = window_chunks(steps, 1.5e6)  # a run that ends sooner: the chunks after the switch only
+        g_after = trailing_mean(goal, min(k, j - i))[j] if j > i else np.nan
+        out.update(off=steps[i], g_before=trailing_mean(goal, k)[i], g_after=g_after,
                    h_before=np.mean(ent[before]), h_after=np.max(ent[after]))  # fmt: skip
     ev = run / "eval.json"
     out["eval"] = json.loads(ev.read_text()) if ev.exists() else None
@@ -90,8 +92,7 @@ def plot(root: Path, names: list[str], png: Path) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     k = 8  # trailing mean over 8 chunks (0.33M steps)
     for name in names:
-        with (root / name / "metrics.csv").open() as f:
-            rows = list(csv.DictReader(f))
+        rows, _ = read_csv(root / name / "metrics.csv")
         steps = _column(rows, "env_steps") / 1e6
         a = int(read_run(root / name)[0].make_env().num_agents)
         ret = np.mean([_column(rows, f"episode_return_{i}") for i in range(a)], axis=0)

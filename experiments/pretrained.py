@@ -16,13 +16,13 @@ checks that it lands inside the recorded 95% interval.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
 import jax
 
 from dcdac_jax.evaluate import evaluate, evaluate_scripted, policy_eval_seed
+from dcdac_jax.files import read_csv
 from dcdac_jax.policies import PRETRAINED_DIR, PRETRAINED_PREFIX, load_policy
 from dcdac_jax.run_dir import read_run
 
@@ -39,8 +39,7 @@ def export_one(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     fig, sweep_dir, name = SOURCES[scenario]
     run = sweep_dir / "runs" / name
     config, _ = read_run(run)
-    with (run / "metrics.csv").open() as f:
-        last = list(csv.DictReader(f))[-1]
+    last = read_csv(run / "metrics.csv")[0][-1]
     path = load_policy(run).export(PRETRAINED_DIR / f"{scenario}.npz")
     policy = load_policy(f"{PRETRAINED_PREFIX}{scenario}")
     env = config.make_env()

@@ -15,11 +15,13 @@ evaluated goal rate). Reads ``metrics.csv`` and ``eval.json`` of committed run d
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
+
+from dcdac_jax.files import read_csv
+from dcdac_jax.logs import trailing_mean, window_chunks
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENARIOS = {"2v2": "fig5", "2v5": "fig7", "4v5": "fig6"}
@@ -38,9 +40,8 @@ def load(run: Path) -> dict | None:
     finished or never switched."""
     if not (run / "eval.json").exists():
         return None
-    with (run / "metrics.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    col = {k: np.array([float(r[k]) for r in rows]) for k in ("env_steps", "beta", "goals", "episodes", "entropy")}
+    rows, _ = read_csv(run / "metrics.csv")
+    col = {k: np.array([float(r[k]) for r in rows]) for k in ("env_steps", "beta", "goal_rate", "entropy")}
     if not (col["beta"] == 0).any():
         return None
     ev = json.loads((run / "eval.json").read_text())
@@ -48,20 +49,19 @@ def load(run: Path) -> dict | None:
     return dict(col, off=off, eval=ev)
 
 
-def rate(r: dict, lo: float, hi: float) -> float:
-    """Training goal rate (goals / episodes) of the chunks ending in ``(lo, hi]`` env steps."""
-    w = (r["env_steps"] > lo) & (r["env_steps"] <= hi)
-    return float(r["goals"][w].sum() / max(r["episodes"][w].sum(), 1.0))
+def windowed(r: dict, key: str, width: float, ends) -> np.ndarray:
+    """The trailing mean of column ``key`` over ``width`` env steps (``logs.trailing_mean``), read
+    at the last chunk ending at or before each of ``ends`` (env steps)."""
+    series = trailing_mean(r[key], window_chunks(r["env_steps"], width))
+    idx = np.searchsorted(r["env_steps"], np.asarray(ends, float), side="right") - 1
+    return series[np.clip(idx, 0, len(series) - 1)]
 
 
-def windows(r: dict, key: str | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(steps since the switch, value)`` per 0.5M-step window: goal rate (``key=None``) or a column's mean."""
-    starts = np.arange(r["off"] - 2e6, r["env_steps"][-1] - WINDOW + 1, WINDOW)
-    vals = []
-    for a in starts:
-        w = (r["env_steps"] > a) & (r["env_steps"] <= a + WINDOW)
-        vals.append(rate(r, a, a + WINDOW) if key is None else float(r[key][w].mean()))
-    return (starts + WINDOW / 2 - r["off"]) / 1e6, np.array(vals)
+def windows(r: dict, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(steps since the switch (M), value)`` per 0.5M-step window of column ``key``, from 2M
+    steps before the switch to the end of the run."""
+    ends = np.arange(r["off"] - 2e6 + WINDOW, r["env_steps"][-1] + 1, WINDOW)
+    return (ends - WINDOW / 2 - r["off"]) / 1e6, windowed(r, key, WINDOW, ends)
 
 
 def main(argv=None) -> None:
@@ -82,12 +82,12 @@ def main(argv=None) -> None:
                 r = load(RESULTS / pattern.format(fig=fig_name, s=s, seed=seed))
                 if r is None:
                     continue
-                curves = [windows(r, key) for key in (None, "entropy")]  # goal rate, entropy
+                curves = [windows(r, key) for key in ("goal_rate", "entropy")]  # goal rate, entropy
                 x, y = curves[0]
                 after = y[x > 0]  # the windows that start at or after the switch (centres > 0)
                 off, ev = r["off"], r["eval"]
-                cells = [s, label, seed, f"{off / 1e6:.2f}M", f"{rate(r, off - 1e6, off):.3f}",
-                         f"{rate(r, off, off + 1e6):.3f}", f"{after.min():.3f}",
+                before, after_1m = windowed(r, "goal_rate", 1e6, [off, off + 1e6])
+                cells = [s, label, seed, f"{off / 1e6:.2f}M", f"{before:.3f}", f"{after_1m:.3f}", f"{after.min():.3f}",
                          f"{ev['goal_rate']:.3f} ({ev['episodes']} episodes)"]  # fmt: skip
                 lines.append("| " + " | ".join(map(str, cells)) + " |")
                 for col, (x, y) in enumerate(curves):
@@ -103,9 +103,8 @@ def main(argv=None) -> None:
     fig.savefig(args.out / "switch_off.png", dpi=110)
     (args.out / "switch_off.md").write_text(
         "# The adaptive rule's switch on DCDAC-PPO\n\nWritten by `python experiments/switch_off.py`. "
-        "Training goal rates over the chunks of each span; evaluated over the sweep's episodes.\n\n"
-        + "\n".join(lines)
-        + "\n"
+        "Training goal rates: the mean of the chunks' rates over each span (`logs.trailing_mean`); "
+        "evaluated over the sweep's episodes.\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
     print(f"wrote {args.out / 'switch_off.png'}, {args.out / 'switch_off.md'}")

@@ -12,7 +12,7 @@ import pytest
 
 import dcdac_jax.sweep as sweep_mod
 from dcdac_jax.cli import main
-from dcdac_jax.logs import trailing_mean
+from dcdac_jax.logs import trailing_mean, window_chunks
 from dcdac_jax.sweep import parse_grid, plan
 
 BASE = ["--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
@@ -159,6 +159,16 @@ def test_trailing_mean_hand_cases():
     np.testing.assert_allclose(trailing_mean(np.array([4.0, 2.0, 0.0]), 5), [4.0, 3.0, 2.0])
     s = trailing_mean(np.array([np.nan, 1.0, np.nan, 3.0]), 2)
     assert np.isnan(s[0]) and s[1] == 1.0 and s[2] == 1.0 and s[3] == 3.0
+
+
+def test_window_chunks_counts_chunks_in_a_step_window():
+    steps = 40960 * np.arange(1, 200)
+    assert window_chunks(steps, 0.5e6) == 12  # 500,000 / 40,960 = 12.2
+    assert window_chunks(steps, 1000) == 1  # never fewer than one chunk
+    assert window_chunks(np.array([81920.0]), 163840) == 2  # one row: its own env steps per chunk
+    # a 1M-step window read at the last chunk: the mean over the last 24 chunks' rates
+    rates = np.linspace(0.0, 1.0, len(steps))
+    assert trailing_mean(rates, window_chunks(steps, 1e6))[-1] == np.mean(rates[-24:])
 
 
 def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
