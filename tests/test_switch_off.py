@@ -20,10 +20,10 @@ STEP = 100_000  # env steps per chunk of the hand-made run
 def make_run(path: Path, betas, goals, episodes, evaluated=True):
     path.mkdir(parents=True)
     with (path / "metrics.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["env_steps", "beta", "goals", "episodes", "entropy"])
+        w = csv.DictWriter(f, fieldnames=["env_steps", "beta", "goal_rate", "entropy"])
         w.writeheader()
         for i, (b, g, e) in enumerate(zip(betas, goals, episodes, strict=True)):
-            w.writerow(dict(env_steps=(i + 1) * STEP, beta=b, goals=g, episodes=e, entropy=0.1 + 0.01 * i))
+            w.writerow(dict(env_steps=(i + 1) * STEP, beta=b, goal_rate=g / e, entropy=0.1 + 0.01 * i))
     if evaluated:
         (path / "eval.json").write_text(json.dumps(dict(goal_rate=0.5, episodes=2000)))
     return path
@@ -37,9 +37,11 @@ def test_rates_around_the_switch_by_hand(tmp_path):
     r = switch_off.load(make_run(tmp_path / "run", betas, goals, [10] * n))
     assert r["off"] == 20 * STEP
     # the 1M steps before: chunks ending at 1.1M .. 2.0M: nine of 3/10 and the switch chunk 1/10
-    assert switch_off.rate(r, r["off"] - 1e6, r["off"]) == pytest.approx((9 * 3 + 1) / 100)
-    assert switch_off.rate(r, r["off"], r["off"] + 1e6) == pytest.approx(0.1)
-    x, y = switch_off.windows(r, None)
+    before, after = switch_off.windowed(r, "goal_rate", 1e6, [r["off"], r["off"] + 1e6])
+    assert before == pytest.approx((9 * 0.3 + 0.1) / 10) and after == pytest.approx(0.1)
+    # a window read between chunk ends takes the last chunk ended: 2.05M -> the chunk ending at 2.0M
+    assert switch_off.windowed(r, "goal_rate", 1e6, [r["off"] + 5e4])[0] == pytest.approx(before)
+    x, y = switch_off.windows(r, "goal_rate")
     assert np.allclose(np.diff(x), 0.5) and x[0] == pytest.approx(-1.75)  # centres, in M steps since the switch
     assert y[0] == pytest.approx(0.3) and y[-1] == pytest.approx(0.1)
     _, ent = switch_off.windows(r, "entropy")
