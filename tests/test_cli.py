@@ -129,6 +129,7 @@ def test_compilation_cache_setting():
     assert use_compilation_cache(off) is None and "JAX_COMPILATION_CACHE_DIR" not in off
 
 
+@pytest.mark.slow
 def test_cli_fills_the_compilation_cache(tmp_path):
     """The console command's compiled programs land in the cache (the variables are set before
     anything imports JAX; when the parser imported it first, nothing was written)."""

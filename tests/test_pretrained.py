@@ -26,7 +26,8 @@ def test_every_default_scenario_has_a_team_and_an_index_entry():
         assert e["ci95_low"] > d["goal_rate"], name
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n != "2v2" else n for n in SCENARIOS])
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_pretrained_team_scores_inside_its_published_interval(name):
     entry = pretrained_index()[name]
     policy = load_policy(f"pretrained:{name}")

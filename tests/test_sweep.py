@@ -33,6 +33,7 @@ def swept(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_sweep_writes_every_run_and_the_results(swept):
     rows = read_rows(swept)
     assert [(r["variant"], r["seed"]) for r in rows] == [("lr0.001", "0"), ("lr0.001", "1"), ("lr0.003", "0"),
@@ -52,6 +53,7 @@ def test_sweep_writes_every_run_and_the_results(swept):
     assert a != (swept / "runs" / "lr0.001-s1" / "metrics.csv").read_text()
 
 
+@pytest.mark.slow
 def test_killed_sweep_continues_and_keeps_finished_runs(swept, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(swept, out)
@@ -71,6 +73,7 @@ def test_killed_sweep_continues_and_keeps_finished_runs(swept, tmp_path):
                                                                             a["env_steps"])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_run_trained_elsewhere_is_evaluated_the_sweeps_way_not_retrained(swept, tmp_path):
     """A run directory that ``dcdac train`` finished (its own evaluation: other episodes, the
     demonstrator beside) is evaluated again as the sweep evaluates, with the sweep's key."""
@@ -89,6 +92,7 @@ def test_a_run_trained_elsewhere_is_evaluated_the_sweeps_way_not_retrained(swept
     assert {(r["variant"], r["seed"]): r["goal_rate"] for r in read_rows(out)} == before  # the same key and episodes
 
 
+@pytest.mark.slow
 def test_a_run_with_another_config_is_named_and_left_alone(swept, tmp_path):
     out = tmp_path / "other"
     shutil.copytree(swept, out)
@@ -103,6 +107,7 @@ def test_a_run_with_another_config_is_named_and_left_alone(swept, tmp_path):
     assert "Left alone" in (out / "results.md").read_text()
 
 
+@pytest.mark.slow
 def test_a_sweep_written_before_a_config_field_was_added_is_the_same_sweep(swept, tmp_path):
     """A ``sweep.json`` (and run ``config.json``) that lacks a field added since (``c_e_off``) is
     the same sweep, not "another sweep": nothing is retrained; a different value still is another."""

@@ -63,10 +63,11 @@ def assert_same_metrics(a_rows, b_rows, rtol=1e-5, atol=1e-6):
             assert (np.isnan(x) and np.isnan(y)) or np.isclose(x, y, rtol=rtol, atol=atol), (t, k, x, y)
 
 
+@pytest.mark.slow
 def test_vmapped_training_reproduces_the_sequential_runs(tmp_path, small_demos):
-    # the default suite's check (the whole `dcdac sweep --vmap` against `dcdac sweep`, with
-    # evaluation, kill and resume, is under -m slow): two runs that differ in a value (beta0) and
-    # the seed, one after another and as one vmapped program, give the same metrics
+    # two runs that differ in a value (beta0) and the seed, one after another and as one vmapped
+    # program, give the same metrics (the whole `dcdac sweep --vmap` against `dcdac sweep`, with
+    # evaluation, kill and resume, below)
     from dcdac_jax.train import run_training
 
     base = apply_overrides(TrainConfig(scenario="1v1", algo="dcdac", env_steps=128), SETS).validate()

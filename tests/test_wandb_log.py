@@ -242,6 +242,7 @@ def test_without_wandb_the_error_names_the_extra(tmp_path, monkeypatch):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow
 def test_dcdac_train_wandb_logs_the_csv_rows_the_config_and_the_evaluation(offline):
     # the console command end to end: every metrics.csv row at its env_steps, the run's config,
     # the final evaluation of the team and the demonstrator, curves.png; one W&B run

@@ -52,13 +52,13 @@ def test_is_a_multi_agent_env_with_dict_api():
 def test_actions_of_shape_scalar_or_one_are_the_same_step():
     env = HFOJaxMARL("HFO-2v2-v0")
     obs, state = env.reset(jax.random.key(0))
-    step = jax.jit(env.step_env)
+    step = env.step_env  # eager: the dictionaries become one [A] array on the host, one compiled step
     scalar = step(jax.random.key(1), state, {"agent_0": jnp.int32(3), "agent_1": jnp.int32(10)})
     column = step(jax.random.key(1), state, {"agent_0": jnp.array([3]), "agent_1": jnp.array([10])})
     python = step(jax.random.key(1), state, {"agent_0": 3, "agent_1": 10})
     for other in (column, python):
         jax.tree.map(np.testing.assert_array_equal, scalar, other)
-    ref = jax.jit(env.hfo.step_env)(jax.random.key(1), state, jnp.array([3, 10], jnp.int32))
+    ref = env.hfo.step_env(jax.random.key(1), state, jnp.array([3, 10], jnp.int32), env.params)
     np.testing.assert_array_equal(column[2]["agent_1"], ref[2][1])
     with pytest.raises(ValueError, match=r"agent_0 must have shape \(\) or \(1,\).*got \(2,\)"):
         env.step_env(jax.random.key(1), state, {"agent_0": jnp.array([3, 4]), "agent_1": 10})

@@ -48,6 +48,7 @@ def test_kick_actions_only_with_the_ball(env2v2, scripted_batch):
     assert bool(jnp.all((acts[:, 0] == SHOOT) | (acts[:, 0] == AUTOPASS)))
 
 
+@pytest.mark.slow
 def test_goal_rate_calibrated_and_beats_random(env2v2):
     """A few hundred episodes: inside a band a broken policy fails; random almost never scores.
 

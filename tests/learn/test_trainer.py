@@ -117,7 +117,7 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-SLOW = pytest.mark.slow  # the shared-network Bernoulli-sampling chunk compiles a program of its own
+SLOW = pytest.mark.slow  # each learner's chunk compiles a program of its own
 
 
 @pytest.mark.parametrize(
@@ -126,9 +126,9 @@ SLOW = pytest.mark.slow  # the shared-network Bernoulli-sampling chunk compiles 
         "dcdac_lag3",
         "dcdac_ppo",
         "dcdac_appo_lag3",
-        "impala_sync",  # these three compile for the lr_off test anyway
-        "bc",
-        "ippo",
+        pytest.param("impala_sync", marks=SLOW),
+        pytest.param("bc", marks=SLOW),
+        pytest.param("ippo", marks=SLOW),
         pytest.param("dcdac_sample_shared", marks=SLOW),
     ],
 )
@@ -353,6 +353,7 @@ def test_dcdac_learns_1v0():
     assert np.nanmean(rates[-5:]) > 0.5, rates
 
 
+@pytest.mark.slow
 def test_beta_gate_reads_the_demonstrators_rate_from_the_buffer(demo_buf):
     # min_delta 1: no window after the first improves, so every later window is stalled; with
     # patience 1 the plateau rule fires at once unless the gate holds it back
