@@ -1,7 +1,8 @@
 """Environment throughput: random attacker actions + scripted defense, ``rollout`` (scan of vmapped steps).
 
 Prints compile time and steady-state env-steps/s (lane-steps per second) for each scenario and
-lane count, and writes them to JSON. Lanes are sharded over all local devices with a
+lane count, beside JaxMARL's MPE simple_spread timed the same way in the same run (the ratio
+follows each row), and writes them to JSON. Lanes are sharded over all local devices with a
 ``jax.sharding.Mesh`` (data axis over lanes). On CPU, XLA runs one program on one core, so by
 default the CPU is split into one host device per core (``--host-devices``, set before JAX
 starts); docs/benchmarks.md has the figures.
@@ -172,6 +173,70 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step
     )
 
 
+ANCHOR = "MPE_simple_spread_v3"
+"""The yardstick every simulator figure is printed beside: JaxMARL's MPE simple_spread (3
+agents, 3 landmarks, 25-cycle episodes), random actions, the same lanes, scan and devices."""
+
+
+def bench_anchor(lanes: int, steps: int, repeats: int = 3) -> dict:
+    """Env-steps/s of JaxMARL's :data:`ANCHOR` under the same harness as :func:`bench`: random
+    actions, ``steps`` cycles of a ``lax.scan`` of the vmapped ``env.step`` (JaxMARL's own
+    auto-reset), each device of the mesh stepping its own lanes. Needs the ``jaxmarl`` extra."""
+    import jax
+    import jax.numpy as jnp
+    import jaxmarl
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    env = jaxmarl.make(ANCHOR)
+    agents = env.agents
+    n_actions = [int(env.action_space(a).n) for a in agents]  # pyright: ignore[reportAttributeAccessIssue] (Discrete)
+    devices = jax.devices()
+    n_dev = len(devices) if lanes % len(devices) == 0 else 1
+    mesh = Mesh(devices[:n_dev], ("data",))
+    lane, rep = PartitionSpec("data"), PartitionSpec()
+    per_device = lanes // n_dev
+
+    def run(key, state):
+        key = jax.random.fold_in(key, jax.lax.axis_index("data"))
+
+        def body(state, k):
+            k_act, k_step = jax.random.split(k)
+            ka = jax.random.split(k_act, len(agents))
+            actions = {a: jax.random.randint(ka[i], (per_device,), 0, n_actions[i]) for i, a in enumerate(agents)}
+            _, state, _, dones, _ = jax.vmap(env.step)(jax.random.split(k_step, per_device), state, actions)
+            return state, jnp.sum(dones["__all__"])
+
+        state, ends = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state, jax.lax.psum(jnp.sum(ends), "data")
+
+    _, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(0), lanes))
+    state = jax.device_put(state, NamedSharding(mesh, lane))
+    fn = jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(rep, lane), out_specs=(lane, rep)))
+    key = jax.random.key(1)
+    t0 = time.perf_counter()
+    compiled = fn.lower(key, state).compile()
+    compile_s = time.perf_counter() - t0
+    state, ends = compiled(key, state)
+    jax.block_until_ready(state)
+    best = float("inf")
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        state, ends = compiled(jax.random.fold_in(key, i), state)
+        jax.block_until_ready(state)
+        best = min(best, time.perf_counter() - t0)
+    return dict(
+        scenario=ANCHOR,
+        step="jaxmarl",
+        lanes=lanes,
+        steps=steps,
+        devices=n_dev,
+        compile_s=round(compile_s, 3),
+        run_s=round(best, 4),
+        env_steps_per_s=round(lanes * steps / best),
+        episodes_ended=int(ends),
+    )
+
+
 def bench_env_main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
@@ -184,24 +249,45 @@ def bench_env_main(argv=None):
         help="CPU only: split the CPU into this many devices (default: one per core)",
     )
     add_step_argument(ap)
+    ap.add_argument(
+        "--no-anchor",
+        action="store_true",
+        help=f"skip JaxMARL's {ANCHOR}, timed at every lane count in the same run (needs the jaxmarl extra)",
+    )
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_env.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, args.host_devices or os.cpu_count() or 1)
+    if not args.no_anchor:
+        try:
+            import jaxmarl  # noqa: F401
+        except ImportError:
+            raise SystemExit(
+                f"bench_env: the {ANCHOR} yardstick needs JaxMARL: pip install -e '.[jaxmarl]' (or pass --no-anchor)"
+            ) from None
 
-    rows = []
-    for name in args.scenarios:
-        for lanes in args.lanes:
-            steps = args.steps if lanes > 1 else max(args.steps, 1000)
+    def show(row, ratio=""):
+        print(
+            f"{row['scenario']:4s} {row['step']:10s} lanes={row['lanes']:5d} devices={row['devices']}  "
+            f"compile {row['compile_s']:6.2f} s  "
+            f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s{ratio}",
+            flush=True,
+        )
+
+    rows, anchors = [], {}
+    for lanes in args.lanes:
+        steps = args.steps if lanes > 1 else max(args.steps, 1000)
+        if not args.no_anchor:
+            anchors[lanes] = bench_anchor(lanes, steps)
+            rows.append(anchors[lanes])
+            show(anchors[lanes])
+        for name in args.scenarios:
             for step in args.step:
                 row = bench(name, lanes, steps, step=step)
+                if lanes in anchors:
+                    row["vs_anchor"] = round(row["env_steps_per_s"] / anchors[lanes]["env_steps_per_s"], 3)
                 rows.append(row)
-                print(
-                    f"{name:4s} {step:10s} lanes={lanes:5d} devices={row['devices']}  "
-                    f"compile {row['compile_s']:6.2f} s  "
-                    f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s",
-                    flush=True,
-                )
-    return write_results(args.out, rows)
+                show(row, f"  ({row['vs_anchor']:.2f}x {ANCHOR})" if "vs_anchor" in row else "")
+    return write_results(args.out, rows, anchor=None if args.no_anchor else ANCHOR)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from dcdac_jax.soccer import threefry
 from dcdac_jax.soccer.eager import compiled_when_eager
 from dcdac_jax.soccer.env import Env
 
@@ -121,7 +122,7 @@ def rollout(env: Env, policy: BatchedPolicy, env_params, env_state, obs, key, nu
         env_state, obs = carry
         k_act, k_env = jax.random.split(k)
         actions, extras = policy(k_act, env_state, obs)
-        nobs, nstate, reward, term, trunc, info = step(jax.random.split(k_env, lanes), env_state, actions, env_params)
+        nobs, nstate, reward, term, trunc, info = step(threefry.split(k_env, lanes), env_state, actions, env_params)
         tr = Transition(
             obs=obs,
             action=actions,

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dcdac_jax.bench import bench, cpu_model, with_host_devices
+from dcdac_jax.bench import ANCHOR, bench, bench_anchor, cpu_model, with_host_devices
 
 
 def test_with_host_devices_replaces_only_its_flag():
@@ -23,3 +23,10 @@ def test_tiny_bench_counts_steps_and_episodes():
     assert row["compile_s"] > 0 and row["run_s"] > 0
     # 2 x 520 cycles (warm-up and timed run) of 2 lanes with the 500-cycle clock: each lane ends at least one episode
     assert row["episodes_ended"] >= 2
+
+
+def test_anchor_bench_steps_jaxmarl_mpe_through_its_episodes():
+    row = bench_anchor(lanes=4, steps=30, repeats=1)
+    assert row["scenario"] == ANCHOR and row["lanes"] == 4 and row["steps"] == 30 and row["env_steps_per_s"] > 0
+    # 30 cycles of the timed run with MPE's 25-cycle episodes: every lane ends exactly one episode
+    assert row["episodes_ended"] == 4

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
 
-from dcdac_jax.soccer import skills
+from dcdac_jax.soccer import skills, threefry
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands, kick_options, kickable_mask
 from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.eager import compiled_when_eager
@@ -38,10 +38,11 @@ from dcdac_jax.soccer.reward import shaped_reward, shaping_features
 from dcdac_jax.soccer.spaces import Box, Discrete
 from dcdac_jax.soccer.state import EnvState, zeros_like_players
 
-# Gather sizes of ``Env.step_lanes`` as fractions of the lanes: about 1 lane in 80 ends per cycle
-# and, with a random or early policy, fewer than 1 in 100 has the ball; more falls back to all.
+# Gather sizes of ``Env.step_lanes`` as fractions of the lanes: about 1 lane in 80 ends per cycle;
+# with a random or early policy fewer than 1 lane in 100 has the ball (the 1/16 gather), with the
+# demonstrator 12-14% (the 1/4 gather); more falls back to all lanes.
 RESET_FRACTIONS = (1 / 32,)
-KICK_SEARCH_FRACTIONS = (1 / 4,)
+KICK_SEARCH_FRACTIONS = (1 / 16, 1 / 4)
 
 
 def draw_distinct(u, n: int):
@@ -66,7 +67,7 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
     """HFO's ``resetField`` (the HFO trainer's episode reset): ball, attackers at shuffled offsets, defense."""
     a, d, p = sc.num_offense, sc.num_defense, sc.num_players
     n_off = len(START_OFFSETS)
-    u = jax.random.uniform(key, (2 + 2 * a + 2 * max(d - 1, 0) + p + a,))
+    u = threefry.uniform(key, (2 + 2 * a + 2 * max(d - 1, 0) + p + a,))
     ball = jnp.stack(
         [
             params.ball_x_min + (params.ball_x_max - params.ball_x_min) * u[0],
@@ -254,7 +255,7 @@ class Env:
         that did not end an episode; Gymnasium's same-step auto-reset calls it ``final_obs`` too).
         """
         params = self.default_params if params is None else params
-        k_step, k_reset = jax.random.split(key)
+        k_step, k_reset = threefry.split(key)
         obs, nxt, reward, terminated, truncated, info = self.step_env(k_step, state, actions, params)
         done = terminated | truncated
         fresh, fresh_obs = self._fresh(k_reset, nxt.player_body, nxt.episode, params)
@@ -283,7 +284,7 @@ class Env:
         sc = self.scenario
         lanes = keys.shape[0]
         actions = self._check_actions(actions, lanes)
-        split = jax.vmap(jax.random.split)(keys)
+        split = jax.vmap(threefry.split)(keys)
         k_step, k_reset = split[:, 0], split[:, 1]
         icpt_pts, icpt_cyc = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
         kickable = jnp.any(jax.vmap(kickable_mask, in_axes=(0, None, None))(states, params, sc), axis=-1)

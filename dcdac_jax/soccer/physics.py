@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from dcdac_jax.soccer import threefry
 from dcdac_jax.soccer.params import EnvParams, unit
 from dcdac_jax.soccer.state import EnvState
 
@@ -47,8 +48,12 @@ def concat_commands(*cmds: Command) -> Command:
 
 
 def norm_angle(a):
-    """Wrap radians to [-pi, pi)."""
-    return (a + PI) % (2 * PI) - PI
+    """Wrap radians to [-pi, pi) (to float rounding: a result may land on pi itself).
+
+    ``a - 2 pi floor((a + pi) / 2 pi)``: a floor and a multiply, where the float remainder
+    (``%``) costs a division and sign fixes on every element.
+    """
+    return a - (2 * PI) * jnp.floor((a + PI) * (1.0 / (2 * PI)))
 
 
 def angle_of(v):
@@ -208,7 +213,7 @@ def update_stamina(stamina, effort, recovery, capacity, params: EnvParams):
 def simulate(state: EnvState, cmd: Command, key: jax.Array, params: EnvParams) -> EnvState:
     """Apply one command per player and advance the world by one cycle (no referee)."""
     n = state.num_players
-    u = jax.random.uniform(key, (7 * n + 2,))
+    u = threefry.uniform(key, (7 * n + 2,))
     turn_u, kick_r, kick_a, pl_r, pl_a = (u[i * n : (i + 1) * n] for i in range(5))
     ball_r, ball_a = u[5 * n], u[5 * n + 1]
     is_dash, is_turn, is_kick = cmd.kind == DASH, cmd.kind == TURN, cmd.kind == KICK

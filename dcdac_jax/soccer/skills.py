@@ -282,5 +282,5 @@ def offside_line(def_pos, def_valid, params: EnvParams):
     xs = jnp.where(def_valid, def_pos[:, 0], -jnp.inf)
     if xs.shape[0] < 2:
         return jnp.float32(params.pitch_half_length)
-    top2 = jax.lax.top_k(xs, 2)[0]
-    return jnp.where(jnp.isfinite(top2[1]), top2[1], params.pitch_half_length)
+    second = jnp.max(xs.at[jnp.argmax(xs)].set(-jnp.inf))  # two maxima: no sort (lax.top_k sorts)
+    return jnp.where(jnp.isfinite(second), second, params.pitch_half_length)
