@@ -7,6 +7,7 @@ optax, distrax) and PPO updates, all in one ``jax.jit``-ed ``train(key)``. Needs
 extra (``pip install -e ".[jaxmarl]"``).
 
     python examples/jaxmarl_ippo.py --scenario HFO-1v0-v0 --updates 300
+    python examples/jaxmarl_ippo.py --scenario MPE_simple_spread_v3   # any JaxMARL-registered env
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ import distrax
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import jaxmarl
 import numpy as np
 import optax
+from jaxmarl.registration import registered_envs
 from jaxmarl.wrappers.baselines import LogWrapper
 
 from dcdac_jax.adapters.jaxmarl import HFOJaxMARL
@@ -35,9 +38,17 @@ class ActorCritic(nn.Module):
         return nn.Dense(self.num_actions, kernel_init=nn.initializers.orthogonal(0.01))(h), nn.Dense(1)(h)[..., 0]
 
 
+def make_env(scenario, **env_overrides):
+    """Half-field offense through this package's JaxMARL adapter, or any environment JaxMARL
+    registers (e.g. ``MPE_simple_spread_v3``) by its name."""
+    if scenario in registered_envs:
+        return jaxmarl.make(scenario, **env_overrides)
+    return HFOJaxMARL(scenario, **env_overrides)
+
+
 def make_train(scenario="HFO-1v0-v0", num_envs=32, num_steps=32, updates=100, lr=2.5e-4, gamma=0.99, lam=0.95,
                clip=0.2, ent=0.01, epochs=4, minibatches=4, **env_overrides):  # fmt: skip
-    env = LogWrapper(HFOJaxMARL(scenario, **env_overrides))
+    env = LogWrapper(make_env(scenario, **env_overrides))
     agents = env.agents
     num_actions = env.action_space(agents[0]).n
     obs_dim = env.observation_space(agents[0]).shape[0]

@@ -4,8 +4,10 @@ For each scenario and device count, prints env-steps/s of the jitted ``update_ch
 FLOPs per env step (acting forward + learner forward/backward + demonstration batch, analytic
 from the layer sizes), the achieved network GFLOP/s and its fraction of a measured f32 matmul
 peak (a 2048 x 2048 ``jnp.dot``) on the same machine, and XLA's own FLOP estimate of the whole
-compiled chunk. Each device count runs in its own process (``--host-devices`` splits the CPU
-into one device per core before JAX starts). JSON to ``--out``.
+compiled chunk; beside them, in the same run, the IPPO of ``examples/jaxmarl_ippo.py`` (JaxMARL's
+baseline construction) on JaxMARL's MPE simple_spread with the same lanes, rollout length and
+updates per call, and each row's ratio to it. Each device count runs in its own process
+(``--host-devices`` splits the CPU into one device per core before JAX starts). JSON to ``--out``.
 
     python experiments/bench_train.py                               # 2v2 and 4v5, 1 and 2 host devices
     python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
@@ -135,6 +137,51 @@ def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "ste
     )
 
 
+ANCHOR_ENV = "MPE_simple_spread_v3"
+
+
+def anchor_worker(lanes: int, rollout_len: int, updates: int, chunks: int) -> dict:
+    """Env-steps/s of ``examples/jaxmarl_ippo.py``'s IPPO (JaxMARL's baseline construction:
+    LogWrapper, one shared 64x64 actor-critic, 4 epochs x 4 minibatches) on JaxMARL's MPE
+    simple_spread, ``lanes`` environments x ``rollout_len`` steps per update, ``updates``
+    updates per jitted call; the first call (compile) apart."""
+    import importlib.util
+    from pathlib import Path
+
+    import jax
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "jaxmarl_ippo.py"
+    spec = importlib.util.spec_from_file_location("jaxmarl_ippo", path)
+    assert spec is not None and spec.loader is not None
+    example = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = example  # its flax modules are dataclasses, which look their module up
+    spec.loader.exec_module(example)
+    train = jax.jit(example.make_train(ANCHOR_ENV, num_envs=lanes, num_steps=rollout_len, updates=updates))
+    t0 = time.perf_counter()
+    jax.block_until_ready(train(jax.random.key(0)))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i in range(chunks):
+        out = train(jax.random.key(i + 1))
+    jax.block_until_ready(out)
+    run = time.perf_counter() - t0
+    steps = chunks * updates * lanes * rollout_len
+    return dict(
+        scenario=ANCHOR_ENV,
+        algo="ippo (examples/jaxmarl_ippo.py)",
+        step="jaxmarl",
+        devices=1,
+        lanes=lanes,
+        rollout_len=rollout_len,
+        hidden=[64, 64],
+        first_chunk_incl_compile_s=round(first, 2),
+        run_s=round(run, 3),
+        env_steps=steps,
+        env_steps_per_s=round(steps / run),
+        device=str(jax.devices()[0].platform),
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
@@ -143,13 +190,40 @@ def main(argv=None):
     ap.add_argument("--chunks", type=int, default=3)
     add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
+    ap.add_argument(
+        "--no-anchor",
+        action="store_true",
+        help=f"skip the IPPO of examples/jaxmarl_ippo.py on JaxMARL's {ANCHOR_ENV} (one device, same run)",
+    )
     ap.add_argument("--worker", nargs=4, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP"), help=argparse.SUPPRESS)
+    ap.add_argument("--anchor-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         w = args.worker
         print("RESULT" + json.dumps(worker(w[0], w[1], int(w[2]), args.chunks, w[3])))
         return
+    if args.anchor_worker:
+        from dcdac_jax.learn.config import TrainConfig
+
+        d = TrainConfig()  # the same lanes, rollout length and updates per call as the learners
+        print("RESULT" + json.dumps(anchor_worker(d.num_lanes, d.rollout_len, d.updates_per_chunk, args.chunks)))
+        return
     rows = []
+    anchor = None
+    if not args.no_anchor:
+        r = subprocess.run(
+            [sys.executable, __file__, "--anchor-worker", "--chunks", str(args.chunks)],
+            capture_output=True,
+            text=True,
+            env=with_host_devices(dict(os.environ), 1),
+        )
+        if r.returncode != 0:
+            print(r.stderr[-2000:], file=sys.stderr)
+            sys.exit(f"bench_train: the {ANCHOR_ENV} yardstick failed (needs the jaxmarl extra; or pass --no-anchor)")
+        anchor = json.loads(r.stdout.split("RESULT", 1)[1])
+        rows.append(anchor)
+        print(f"{ANCHOR_ENV} ippo (examples/jaxmarl_ippo.py) devices=1: {anchor['env_steps_per_s']:>8,d} env-steps/s "
+              f"(first call incl. compile {anchor['first_chunk_incl_compile_s']:.1f} s)", flush=True)  # fmt: skip
     cases = [(s, a, n, step) for s in args.scenarios for a in args.algo for n in args.devices for step in args.step]
     for scenario, algo, n, step in cases:
         env = with_host_devices(dict(os.environ), n)
@@ -163,16 +237,19 @@ def main(argv=None):
             print(r.stderr[-2000:], file=sys.stderr)
             continue
         row = json.loads(r.stdout.split("RESULT", 1)[1])
+        if anchor is not None:
+            row["vs_anchor"] = round(row["env_steps_per_s"] / anchor["env_steps_per_s"], 3)
         rows.append(row)
         print(
             f"{scenario} {algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
             f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
             f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
             f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "
-            f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})",
+            f"matmul peak ({'whole CPU' if row['device'] == 'cpu' else 'per device'})"
+            + (f"; {row['vs_anchor']:.2f}x the {ANCHOR_ENV} IPPO" if anchor is not None else ""),
             flush=True,
         )
-    write_results(args.out, rows)
+    write_results(args.out, rows, anchor=None if anchor is None else f"{ANCHOR_ENV} ippo (examples/jaxmarl_ippo.py)")
 
 
 if __name__ == "__main__":

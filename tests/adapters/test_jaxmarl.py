@@ -244,3 +244,7 @@ def test_example_training_script_runs():
     assert returns.shape == (3,) and bool(jnp.all(jnp.isfinite(returns)))
     assert float(episodes.sum()) >= 4 * 2  # 3 x 8 cycles of 4 lanes with a 10-cycle clock: 2 endings each
     assert all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(params))
+    # the same script builds any JaxMARL-registered environment by its name (the benchmarks' yardstick)
+    mpe = mod.make_env("MPE_simple_spread_v3")
+    assert not isinstance(mpe, HFOJaxMARL) and len(mpe.agents) == 3
+    assert isinstance(mod.make_env("HFO-2v2-v0"), HFOJaxMARL)
