@@ -14,20 +14,29 @@ from collections.abc import Callable, Sequence
 import jax
 import jax.numpy as jnp
 
-__all__ = ["MIN_GATHER_LANES", "capacity_tiers", "where_map"]
+__all__ = ["MIN_EXTRA_TIER", "MIN_GATHER_LANES", "capacity_tiers", "where_map"]
 
 
 MIN_GATHER_LANES = 128
 """Below this many lanes (per device) gathering costs more than it saves (measured: 64 lanes)."""
 
 
-def capacity_tiers(lanes: int, fractions: Sequence[float], min_lanes: int = MIN_GATHER_LANES) -> tuple[int, ...]:
+MIN_EXTRA_TIER = 64
+"""A gather size below the largest one is kept only from this many lanes on: each size is one
+more branch to compile, which a gather of a few lanes does not repay."""
+
+
+def capacity_tiers(
+    lanes: int, fractions: Sequence[float], min_lanes: int = MIN_GATHER_LANES, min_extra: int = MIN_EXTRA_TIER
+) -> tuple[int, ...]:
     """Gather sizes for :func:`where_map`: ``ceil(f * lanes)`` for each fraction, ascending,
-    below ``lanes / 2`` and deduplicated; empty (no gathering) below ``min_lanes`` lanes."""
+    below ``lanes / 2`` and deduplicated, the smaller ones only from ``min_extra`` lanes on;
+    empty (no gathering) below ``min_lanes`` lanes."""
     if lanes < min_lanes:
         return ()
     sizes = sorted({max(1, math.ceil(f * lanes)) for f in fractions})
-    return tuple(s for s in sizes if s < lanes // 2)
+    sizes = [s for s in sizes if s < lanes // 2]
+    return tuple(s for s in sizes[:-1] if s >= min_extra) + tuple(sizes[-1:])
 
 
 def where_map(fn: Callable, mask: jax.Array, args: tuple, into, tiers: Sequence[int] = ()):

@@ -117,7 +117,7 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-SLOW = pytest.mark.slow  # each learner's chunk compiles a program of its own
+SLOW = pytest.mark.slow  # the shared-network Bernoulli-sampling chunk compiles a program of its own
 
 
 @pytest.mark.parametrize(
@@ -126,9 +126,9 @@ SLOW = pytest.mark.slow  # each learner's chunk compiles a program of its own
         "dcdac_lag3",
         "dcdac_ppo",
         "dcdac_appo_lag3",
-        pytest.param("impala_sync", marks=SLOW),
-        pytest.param("bc", marks=SLOW),
-        pytest.param("ippo", marks=SLOW),
+        "impala_sync",  # these three compile for the lr_off test anyway (the same cached runs)
+        "bc",
+        "ippo",
         pytest.param("dcdac_sample_shared", marks=SLOW),
     ],
 )

@@ -55,7 +55,9 @@ def test_where_map_under_an_outer_vmap():
 
 def test_capacity_tiers():
     assert capacity_tiers(4096, (1 / 32, 1 / 8)) == (128, 512)
-    assert capacity_tiers(100, (1 / 32, 1 / 8), min_lanes=1) == (4, 13)
+    assert capacity_tiers(100, (1 / 32, 1 / 8), min_lanes=1, min_extra=1) == (4, 13)
+    assert capacity_tiers(100, (1 / 32, 1 / 8), min_lanes=1) == (13,)  # a 4-lane gather is not worth a branch
+    assert capacity_tiers(256, (1 / 16, 1 / 4)) == (64,) and capacity_tiers(1024, (1 / 16, 1 / 4)) == (64, 256)
     assert capacity_tiers(4, (1 / 32, 1 / 8), min_lanes=1) == (1,)
     assert capacity_tiers(1, (1 / 32,), min_lanes=1) == ()  # one lane: nothing to gather
     assert capacity_tiers(100, (1 / 32, 1 / 8)) == ()  # fewer lanes than gathering pays for
