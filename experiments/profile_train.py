@@ -10,8 +10,8 @@ compile apart:
 * ``learner step``: the learner step alone on a recorded trajectory (forward, backward,
   V-trace or PPO's epochs, optimiser) with its demonstration batches;
 
-one gradient of the shared network on a minibatch's rows, as one flat product (how the learners
-run it) and vmapped over the agents (the former layout, whose gradient rounds differently); and, as
+one gradient of the shared network on a minibatch's rows, vmapped over the agents as the learners
+run it and as one flat product (a lever; it changes the float rounding of training); and, as
 yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
 of the learner's own first-layer shape, and an elementwise kernel's throughput. From
 these it prints the bound the network alone puts on env-steps/s at the measured throughput of
@@ -72,18 +72,17 @@ def yardsticks(rows: int, obs_dim: int, width: int, repeats: int) -> dict:
 
 def shared_layouts(net, params, obs, actions, repeats: int) -> dict:
     """ms of one gradient of a PPO-style minibatch loss (log-prob, entropy, value) of the shared
-    network on ``obs [..., A, D]``: through ``apply_agents`` (one flat ``[rows, D]`` product per
-    layer, as the learners run it) and with the network vmapped over the agent axis (the former
-    layout: the same forward, a gradient summed in another order)."""
+    network on ``obs [..., A, D]``: through ``apply_agents`` (the network vmapped over the agent
+    axis, as the learners run it) and as one flat ``[rows, D]`` product (a lever, not used: its
+    gradient sums the rows in another order, so it changes every trained run's float rounding)."""
     import jax
     import jax.numpy as jnp
 
     from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
 
-    def vmapped(p, o):
+    def flat(p, o):
         shared = jax.tree.map(lambda x: x[0], p)
-        flat = o.reshape((-1,) + o.shape[-2:])
-        logits, values = jax.vmap(net.apply, in_axes=(None, 1), out_axes=1)(shared, flat)
+        logits, values = net.apply(shared, o.reshape((-1, o.shape[-1])))
         return logits.reshape(o.shape[:-1] + logits.shape[-1:]), values.reshape(o.shape[:-1])
 
     def grad_of(forward):
@@ -96,10 +95,10 @@ def shared_layouts(net, params, obs, actions, repeats: int) -> dict:
 
     return dict(
         rows=int(obs[..., 0].size),
-        vmap_over_agents_ms=round(1e3 * best_time(grad_of(vmapped), params, repeats=repeats), 3),
-        flat_product_ms=round(
+        vmap_over_agents_ms=round(
             1e3 * best_time(grad_of(lambda p, o: apply_agents(net, p, o)), params, repeats=repeats), 3
         ),
+        flat_product_ms=round(1e3 * best_time(grad_of(flat), params, repeats=repeats), 3),
     )
 
 
