@@ -127,9 +127,48 @@ def reference_env(env):
     return VmapStepEnv(env.scenario, env.default_params)
 
 
+def lane_mesh(lanes: int):
+    """``(mesh over the local devices with a "data" axis, device count)``: all devices when they
+    divide ``lanes``, else one."""
+    import jax
+    from jax.sharding import Mesh
+
+    devices = jax.devices()
+    n_dev = len(devices) if lanes % len(devices) == 0 else 1
+    return Mesh(devices[:n_dev], ("data",)), n_dev
+
+
+def time_scan(run, key, carry: tuple, repeats: int, **row) -> dict:
+    """Compile ``run(key, *carry) -> (*carry, episodes ended)`` (jitted), call it once to warm
+    up, then ``repeats`` times (carry threaded, key folded each time) -> ``row`` plus
+    ``compile_s``, the best ``run_s``, ``env_steps_per_s`` (``lanes * steps`` over it) and
+    ``episodes_ended`` of the last call."""
+    import jax
+
+    t0 = time.perf_counter()
+    compiled = run.lower(key, *carry).compile()
+    compile_s = time.perf_counter() - t0
+    *state, ends = compiled(key, *carry)  # warm-up
+    jax.block_until_ready(state)
+    best = float("inf")
+    for i in range(repeats):
+        key = jax.random.fold_in(key, i)
+        t0 = time.perf_counter()
+        *state, ends = compiled(key, *state)
+        jax.block_until_ready(state)
+        best = min(best, time.perf_counter() - t0)
+    return dict(
+        row,
+        compile_s=round(compile_s, 3),
+        run_s=round(best, 4),
+        env_steps_per_s=round(row["lanes"] * row["steps"] / best),
+        episodes_ended=int(ends),
+    )
+
+
 def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step_lanes") -> dict:
     import jax
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from jax.sharding import NamedSharding, PartitionSpec
 
     from dcdac_jax.rollout import reset_lanes
     from dcdac_jax.soccer import make_env
@@ -139,38 +178,13 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step
     env = make_env(name)
     if step == "vmap(step)":
         env = reference_env(env)
-    devices = jax.devices()
-    n_dev = len(devices) if lanes % len(devices) == 0 else 1
-    mesh = Mesh(devices[:n_dev], ("data",))
+    mesh, n_dev = lane_mesh(lanes)
     sharding = NamedSharding(mesh, PartitionSpec("data"))
     obs, state = reset_lanes(env, jax.random.key(0), lanes)
     state, obs = jax.device_put((state, obs), sharding)
-    key = jax.random.key(1)
     run = make_runner(env, steps, sharding)
-    t0 = time.perf_counter()
-    compiled = run.lower(key, state, obs).compile()
-    compile_s = time.perf_counter() - t0
-    state, obs, ends = compiled(key, state, obs)  # warm-up
-    jax.block_until_ready(state)
-    best = float("inf")
-    for i in range(repeats):
-        key = jax.random.fold_in(key, i)
-        t0 = time.perf_counter()
-        state, obs, ends = compiled(key, state, obs)
-        jax.block_until_ready(state)
-        best = min(best, time.perf_counter() - t0)
-    sps = lanes * steps / best
-    return dict(
-        scenario=name,
-        step=step,
-        lanes=lanes,
-        steps=steps,
-        devices=n_dev,
-        compile_s=round(compile_s, 3),
-        run_s=round(best, 4),
-        env_steps_per_s=round(sps),
-        episodes_ended=int(ends),
-    )
+    return time_scan(run, jax.random.key(1), (state, obs), repeats, scenario=name, step=step, lanes=lanes,
+                     steps=steps, devices=n_dev)  # fmt: skip
 
 
 ANCHOR = "MPE_simple_spread_v3"
@@ -185,14 +199,12 @@ def bench_anchor(lanes: int, steps: int, repeats: int = 3) -> dict:
     import jax
     import jax.numpy as jnp
     import jaxmarl
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    from jax.sharding import NamedSharding, PartitionSpec
 
     env = jaxmarl.make(ANCHOR)
     agents = env.agents
     n_actions = [int(env.action_space(a).n) for a in agents]  # pyright: ignore[reportAttributeAccessIssue] (Discrete)
-    devices = jax.devices()
-    n_dev = len(devices) if lanes % len(devices) == 0 else 1
-    mesh = Mesh(devices[:n_dev], ("data",))
+    mesh, n_dev = lane_mesh(lanes)
     lane, rep = PartitionSpec("data"), PartitionSpec()
     per_device = lanes // n_dev
 
@@ -212,29 +224,8 @@ def bench_anchor(lanes: int, steps: int, repeats: int = 3) -> dict:
     _, state = jax.vmap(env.reset)(jax.random.split(jax.random.key(0), lanes))
     state = jax.device_put(state, NamedSharding(mesh, lane))
     fn = jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(rep, lane), out_specs=(lane, rep)))
-    key = jax.random.key(1)
-    t0 = time.perf_counter()
-    compiled = fn.lower(key, state).compile()
-    compile_s = time.perf_counter() - t0
-    state, ends = compiled(key, state)
-    jax.block_until_ready(state)
-    best = float("inf")
-    for i in range(repeats):
-        t0 = time.perf_counter()
-        state, ends = compiled(jax.random.fold_in(key, i), state)
-        jax.block_until_ready(state)
-        best = min(best, time.perf_counter() - t0)
-    return dict(
-        scenario=ANCHOR,
-        step="jaxmarl",
-        lanes=lanes,
-        steps=steps,
-        devices=n_dev,
-        compile_s=round(compile_s, 3),
-        run_s=round(best, 4),
-        env_steps_per_s=round(lanes * steps / best),
-        episodes_ended=int(ends),
-    )
+    return time_scan(fn, jax.random.key(1), (state,), repeats, scenario=ANCHOR, step="jaxmarl", lanes=lanes,
+                     steps=steps, devices=n_dev)  # fmt: skip
 
 
 def bench_env_main(argv=None):
