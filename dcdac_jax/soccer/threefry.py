@@ -47,7 +47,10 @@ def threefry2x32(k0, k1, x0, x1):
 
 def _threefry_words(key):
     """The two uint32 key words of a threefry key ``[]`` (typed or raw ``uint32[2]``), or
-    ``None`` for another implementation."""
+    ``None`` for another implementation or JAX's other counter layout
+    (``jax_threefry_partitionable`` off), which this module does not reproduce."""
+    if not jax.config.jax_threefry_partitionable:  # pyright: ignore[reportAttributeAccessIssue]
+        return None
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         if jax.random.key_impl(key) != "threefry2x32":  # the spec compares equal to its name
             return None

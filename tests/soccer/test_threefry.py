@@ -53,3 +53,14 @@ def test_other_key_implementations_are_jax_randoms():
     np.testing.assert_array_equal(
         jax.random.key_data(threefry.split(key, 3)), jax.random.key_data(jax.random.split(key, 3))
     )
+
+
+def test_the_other_counter_layout_is_jax_randoms():
+    key = jax.random.key(11)
+    jax.config.update("jax_threefry_partitionable", False)
+    try:
+        np.testing.assert_array_equal(threefry.uniform(key, (9,)), jax.random.uniform(key, (9,)))
+        theirs = jax.random.split(key, 3)
+        np.testing.assert_array_equal(jax.random.key_data(threefry.split(key, 3)), jax.random.key_data(theirs))
+    finally:
+        jax.config.update("jax_threefry_partitionable", True)
