@@ -7,13 +7,20 @@ set before JAX starts, so the CLI and multi-process tests' child processes use i
 
 The suite compiles several hundred small programs, each about once: XLA's backend optimisation
 level 0 (the same HLO, LLVM's optimisation passes off) compiles them a quarter faster and runs
-them slower, a good trade for tests. ``DCDAC_TEST_XLA_OPT=1`` compiles as a user's run does.
+them slower, a good trade for tests; so does XLA's older CPU fusion code generator
+(``--xla_cpu_use_fusion_emitters=false``: the same fused computations, emitted loop by loop), which
+halves the compile of a training chunk. ``DCDAC_TEST_XLA_OPT=1`` compiles as a user's run does; so
+do the ``users_codegen`` tests, each in a child process.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 
 def _cache_dir() -> str | None:
@@ -34,7 +41,24 @@ if _dir is not None:
 else:  # off for the CLI called in-process and its children as well (it turns the cache on by default)
     os.environ.setdefault("DCDAC_COMPILATION_CACHE", "0")
 
-if os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in os.environ.get(
-    "XLA_FLAGS", ""
-):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+# the flags as the user set them (the first conftest import; pytest-xdist's workers inherit both)
+USERS_XLA_FLAGS = os.environ.setdefault("DCDAC_USERS_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+if os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in USERS_XLA_FLAGS:
+    os.environ["XLA_FLAGS"] = (
+        USERS_XLA_FLAGS + " --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+    ).strip()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pyfunc_call(pyfuncitem):
+    """A ``users_codegen`` test (two programs that must agree bit for bit, which holds with the
+    code generation of users' runs, not with the tests' faster-compiling one) runs in a child
+    pytest compiled as users' runs are; its failure is this test's."""
+    if pyfuncitem.get_closest_marker("users_codegen") is None or os.environ["XLA_FLAGS"] == USERS_XLA_FLAGS:
+        return None
+    env = {**os.environ, "DCDAC_TEST_XLA_OPT": "1", "XLA_FLAGS": USERS_XLA_FLAGS}
+    cmd = [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", pyfuncitem.nodeid]
+    proc = subprocess.run(cmd, cwd=pyfuncitem.config.rootpath, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.fail(f"{pyfuncitem.nodeid} compiled as users' runs are:\n{proc.stdout[-6000:]}{proc.stderr[-2000:]}")
+    return True

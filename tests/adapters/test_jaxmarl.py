@@ -64,6 +64,7 @@ def test_actions_of_shape_scalar_or_one_are_the_same_step():
         env.step_env(jax.random.key(1), state, {"agent_0": jnp.array([3, 4]), "agent_1": 10})
 
 
+@pytest.mark.users_codegen
 def test_step_env_is_the_simulators_step_and_auto_reset_is_jaxmarls():
     env = HFOJaxMARL("1v1", max_trial_time=3)
     hfo = make_env("1v1", max_trial_time=3)

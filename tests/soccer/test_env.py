@@ -378,6 +378,7 @@ def test_random_rollout_invariants_large():
 
 
 # ----------------------------------------------------------------------------- step_env
+@pytest.mark.users_codegen
 def test_step_is_step_env_plus_reset():
     """Env.step = Env.step_env with the first half of split(key), then the reset of an ended lane;
     step_env alone keeps the terminal state."""

@@ -94,6 +94,7 @@ def _compare_lanes(env, lanes, steps, action_fn, seed=0):
     return ends, kick_lanes
 
 
+@pytest.mark.users_codegen
 def test_step_lanes_equals_vmapped_step_with_random_actions():
     env = make_env("2v2")
     lanes = 128
@@ -101,6 +102,7 @@ def test_step_lanes_equals_vmapped_step_with_random_actions():
     assert ends > 20 and kick_lanes > 0  # resets and kick searches happened, through the gathered branches
 
 
+@pytest.mark.users_codegen
 def test_step_lanes_when_every_lane_ends_and_every_lane_can_kick():
     # a 4-cycle clock: all lanes truncate together (more than any gather size: the full branch);
     # chasing the ball then shooting puts many lanes in the kick search at once (2v2, as above:
