@@ -4,6 +4,8 @@
 - ``dcdac_jax.adapters.pettingzoo``: a PettingZoo ``ParallelEnv`` over one lane (numpy in and out).
 - ``dcdac_jax.adapters.gymnasium``: a Gymnasium ``Env`` for one attacker and a ``VectorEnv`` over
   many lanes (numpy in and out), plus ``register_gymnasium()`` for ``gymnasium.make``.
+- ``dcdac_jax.adapters.hfo``: the real HFO server's low-level features and actions mapped to this
+  simulator's observation and 12 actions (no extra; ``experiments/hfo/`` runs the server).
 
 Nothing is imported here: import the module of the library you installed. Importing one without
 its library raises ``ModuleNotFoundError`` naming the extra to install.

@@ -300,9 +300,12 @@ _COMMANDS: dict = {}
 
 def simulator_command(action: int, world: World, self_unum: int, sc: Scenario, params: EnvParams) -> tuple[int, tuple]:
     """The low-level command this simulator's skills give ``action`` on the decoded world, as HFO's
-    ``DASH(power, direction)``, ``TURN(moment)`` or ``KICK(power, direction)`` (degrees, relative
-    to the body; ``NOOP`` for none): the alternative to :func:`hfo_command`'s agent2d behaviours
-    that makes the real server execute exactly what this simulator's attacker would send."""
+    ``DASH(power, direction)``, ``TURN(angle)`` or ``KICK(power, direction)`` (degrees, relative
+    to the body; ``NOOP`` for none). HFO's TURN takes the angle the body is to turn, from which
+    librcsc's ``doTurn`` computes rcssserver's moment (times ``1 + inertia_moment * speed``);
+    this simulator's TURN is that moment, so it is sent as the angle it turns. The alternative to
+    :func:`hfo_command`'s agent2d behaviours that makes the real server execute exactly what this
+    simulator's attacker would send."""
     if not 0 <= int(action) < NUM_ACTIONS:
         raise ValueError(f"action {action} is not one of the {NUM_ACTIONS} high-level actions")
     if sc not in _COMMANDS:
@@ -321,8 +324,10 @@ def simulator_command(action: int, world: World, self_unum: int, sc: Scenario, p
     deg = 180.0 / math.pi
     if int(kind) == DASH:
         return HFO_ACTIONS["DASH"], (float(power), float(direction) * deg)
-    if int(kind) == TURN:
-        return HFO_ACTIONS["TURN"], (float(power) * deg,)
+    if int(kind) == TURN:  # HFO's TURN is the angle to turn (librcsc's doTurn puts the inertia back in)
+        moment = float(np.clip(power, -math.pi, math.pi))
+        speed = float(np.hypot(*world.self_vel))
+        return HFO_ACTIONS["TURN"], (moment / (1.0 + params.inertia_moment * speed) * deg,)
     if int(kind) == KICK:
         return HFO_ACTIONS["KICK"], (float(power), float(direction) * deg)
     return HFO_ACTIONS["NOOP"], ()

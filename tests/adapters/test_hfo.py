@@ -179,8 +179,10 @@ def test_simulator_commands_are_the_skills_low_level_commands_in_hfo_units():
                 kind = kinds.get(cmd, NONE)
                 assert kind == int(want.kind[i])
                 seen.add(kind)
-                if kind == TURN:
-                    np.testing.assert_allclose(args, [math.degrees(float(want.power[i]))], atol=0.05)
+                if kind == TURN:  # HFO's TURN is the angle turned: this simulator's moment over the inertia
+                    speed = float(jnp.linalg.norm(state.player_vel[i]))
+                    turned = float(jnp.clip(want.power[i], -math.pi, math.pi)) / (1 + params.inertia_moment * speed)
+                    np.testing.assert_allclose(args, [math.degrees(turned)], atol=0.05)
                 elif kind in (DASH, KICK):
                     np.testing.assert_allclose(args, [float(want.power[i]), math.degrees(float(want.direction[i]))],
                                                atol=0.05)  # fmt: skip
