@@ -21,6 +21,7 @@ MOVE and GO_TO_BALL as HFO's actions of those names, and a kick action without t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -232,8 +233,8 @@ def lane_state(world: World, self_unum: int, sc: Scenario, params: EnvParams):
     pos[:, 0] = -20.0
     pos[:, 1] = np.linspace(-30.0, 30.0, a + d)
     vel, body = np.zeros((a + d, 2)), np.zeros(a + d)
-    taken: set[int] = set()
-    (me,) = _slots([self_unum], offense, taken)
+    me = roster_index(self_unum, sc)
+    taken = {me}
     pos[me], vel[me], body[me] = world.self_pos, world.self_vel, world.self_body
     for grp, table, base in ((world.mates, offense, 0), (world.opps, defense, a)):
         ok = grp["valid"]
@@ -281,21 +282,28 @@ def kick_targets(world: World, self_unum: int, sc: Scenario, params: EnvParams) 
     return KickTargets(np.asarray(shot, np.float64), int(OFFENSE_UNUMS[int(receiver)]) if bool(ok) else None)
 
 
-_SEARCHES: dict = {}
-
-
+@functools.cache
 def _kick_search(sc: Scenario):
-    if sc not in _SEARCHES:
+    """jit: ``(state, params) -> (shot target [2], receiver index, a pass found)``."""
 
-        def search(state, params):
-            (target, _, _), (receiver, _, _, _, score) = kick_options(state, params, sc)
-            return target, receiver, jnp.isfinite(score)
+    def search(state, params):
+        (target, _, _), (receiver, _, _, _, score) = kick_options(state, params, sc)
+        return target, receiver, jnp.isfinite(score)
 
-        _SEARCHES[sc] = jax.jit(search)
-    return _SEARCHES[sc]
+    return jax.jit(search)
 
 
-_COMMANDS: dict = {}
+@functools.cache
+def _commands(sc: Scenario):
+    """jit: ``(state, actions [A], params) -> (kind, power, direction)`` [A] of the attackers' skills."""
+
+    def commands(state, actions, params):
+        icpt_pts, icpt_cyc = skills.intercept_all(state, params)
+        ctx = attack_context(state, icpt_cyc, params, sc)
+        cmd, _ = attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params, sc)
+        return cmd.kind, cmd.power, cmd.direction
+
+    return jax.jit(commands)
 
 
 def simulator_command(action: int, world: World, self_unum: int, sc: Scenario, params: EnvParams) -> tuple[int, tuple]:
@@ -306,38 +314,32 @@ def simulator_command(action: int, world: World, self_unum: int, sc: Scenario, p
     this simulator's TURN is that moment, so it is sent as the angle it turns. The alternative to
     :func:`hfo_command`'s agent2d behaviours that makes the real server execute exactly what this
     simulator's attacker would send."""
-    if not 0 <= int(action) < NUM_ACTIONS:
-        raise ValueError(f"action {action} is not one of the {NUM_ACTIONS} high-level actions")
-    if sc not in _COMMANDS:
-
-        def commands(state, actions, params):
-            icpt_pts, icpt_cyc = skills.intercept_all(state, params)
-            ctx = attack_context(state, icpt_cyc, params, sc)
-            cmd, _ = attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params, sc)
-            return cmd.kind, cmd.power, cmd.direction
-
-        _COMMANDS[sc] = jax.jit(commands)
+    k = _action(action)
     state, me = lane_state(world, self_unum, sc, params)
-    kind, power, direction = (
-        np.asarray(x)[me] for x in _COMMANDS[sc](state, np.full(sc.num_offense, action, np.int32), params)
-    )
-    deg = 180.0 / math.pi
+    out = _commands(sc)(state, np.full(sc.num_offense, k, np.int32), params)
+    kind, power, direction = (np.asarray(x)[me] for x in out)
     if int(kind) == DASH:
-        return HFO_ACTIONS["DASH"], (float(power), float(direction) * deg)
+        return HFO_ACTIONS["DASH"], (float(power), math.degrees(direction))
     if int(kind) == TURN:  # HFO's TURN is the angle to turn (librcsc's doTurn puts the inertia back in)
         moment = float(np.clip(power, -math.pi, math.pi))
         speed = float(np.hypot(*world.self_vel))
-        return HFO_ACTIONS["TURN"], (moment / (1.0 + params.inertia_moment * speed) * deg,)
+        return HFO_ACTIONS["TURN"], (math.degrees(moment / (1.0 + params.inertia_moment * speed)),)
     if int(kind) == KICK:
-        return HFO_ACTIONS["KICK"], (float(power), float(direction) * deg)
+        return HFO_ACTIONS["KICK"], (float(power), math.degrees(direction))
     return HFO_ACTIONS["NOOP"], ()
+
+
+def _hfo_area(params: EnvParams) -> tuple[np.ndarray, np.ndarray]:
+    """The corners (lo, hi) of the area HFO's offense normalises positions over (its
+    ``normalizedXPos`` / ``normalizedYPos``: x over [-0.1, 1.1] x 52.5 m, y over +-1.1 x 34 m)."""
+    hl, hw = params.pitch_half_length, params.pitch_half_width
+    return np.array([-0.1 * hl, -1.1 * hw]), np.array([1.1 * hl, 1.1 * hw])
 
 
 def _toward(pos, direction: float, reach: float, params: EnvParams) -> tuple[float, float]:
     """The point ``reach`` metres (fewer at the edge) from ``pos`` in field direction ``direction``,
     inside the area HFO's MOVE_TO / DRIBBLE_TO accept, as HFO's normalised (x, y) in [-1, 1]."""
-    hl, hw = params.pitch_half_length, params.pitch_half_width
-    lo, hi = np.array([-0.1 * hl, -1.1 * hw]), np.array([1.1 * hl, 1.1 * hw])
+    lo, hi = _hfo_area(params)
     p = np.clip(np.asarray(pos, np.float64), lo, hi)
     u = _unit(direction)
     room = [((hi[i] if u[i] > 0 else lo[i]) - p[i]) / u[i] for i in range(2) if abs(u[i]) > 1e-9]
@@ -346,30 +348,32 @@ def _toward(pos, direction: float, reach: float, params: EnvParams) -> tuple[flo
 
 
 def _normalised(point, params: EnvParams) -> tuple[float, float]:
-    """A field point as HFO's normalised (x, y) of MOVE_TO / DRIBBLE_TO / KICK_TO (the offense's
-    ``normalizedXPos`` / ``normalizedYPos``: x over [-0.1, 1.1] x 52.5, y over +-1.1 x 34 m)."""
-    hl, hw = params.pitch_half_length, params.pitch_half_width
-    lo, hi = np.array([-0.1 * hl, -1.1 * hw]), np.array([1.1 * hl, 1.1 * hw])
+    """A field point as HFO's normalised (x, y) of MOVE_TO / DRIBBLE_TO / KICK_TO (:func:`_hfo_area`)."""
+    lo, hi = _hfo_area(params)
     norm = np.clip(2.0 * (np.asarray(point, np.float64) - lo) / (hi - lo) - 1.0, -1.0, 1.0)
     return float(norm[0]), float(norm[1])
+
+
+def _action(action) -> int:
+    k = int(action)
+    if not 0 <= k < NUM_ACTIONS:
+        raise ValueError(f"action {k} is not one of the {NUM_ACTIONS} high-level actions")
+    return k
 
 
 def hfo_command(action: int, world: World, kick: KickTargets | None, params: EnvParams) -> tuple[int, tuple]:
     """HFO's ``(action id, parameters)`` for one of the 12 actions (see the module docstring);
     ``kick``: :func:`kick_targets` of a kickable attacker (unused otherwise)."""
-    k = int(action)
-    if not 0 <= k < NUM_ACTIONS:
-        raise ValueError(f"action {k} is not one of the {NUM_ACTIONS} high-level actions")
+    k = _action(action)
     if k < 8:
         name, reach = ("DRIBBLE_TO", DRIBBLE_REACH) if world.kickable else ("MOVE_TO", MOVE_REACH)
         return HFO_ACTIONS[name], _toward(world.self_pos, k * math.pi / 4, reach, params)
-    if k in (AUTOPASS, SHOOT) and (not world.kickable or kick is None or (k == AUTOPASS and kick.receiver is None)):
-        return HFO_ACTIONS["NOOP"], ()
     if k == AUTOPASS:
-        assert kick is not None and kick.receiver is not None
-        return HFO_ACTIONS["PASS"], (float(kick.receiver),)
+        if world.kickable and kick is not None and kick.receiver is not None:
+            return HFO_ACTIONS["PASS"], (float(kick.receiver),)
+        return HFO_ACTIONS["NOOP"], ()
     if k == SHOOT:
-        assert kick is not None
-        x, y = _normalised(kick.shot, params)
-        return HFO_ACTIONS["KICK_TO"], (x, y, float(params.ball_speed_max))
+        if world.kickable and kick is not None:
+            return HFO_ACTIONS["KICK_TO"], (*_normalised(kick.shot, params), float(params.ball_speed_max))
+        return HFO_ACTIONS["NOOP"], ()
     return HFO_ACTIONS[{MOVE: "MOVE", GO_TO_BALL: "GO_TO_BALL"}[k]], ()

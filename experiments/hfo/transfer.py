@@ -147,17 +147,15 @@ def _wait_for(log: Path, text: str, count: int, server, timeout: float = 120.0) 
 
 def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
     """One HFO run of ``spec``: the server, its agent2d defense, one agent process per attacker."""
-    from yardstick import parse_stats
+    from yardstick import OUTCOMES, parse_stats, server_command
 
     from dcdac_jax.evaluate import wilson_interval
     from dcdac_jax.soccer import parse_scenario
 
     sc = parse_scenario(scenario)
     a, d = sc.num_offense, sc.num_defense
-    cmd = [args.hfo_python, str(args.hfo / "bin" / "HFO"), "--headless", "--no-logging", f"--offense-agents={a}",
-           f"--defense-npcs={d}", f"--trials={args.trials}", "--frames-per-trial=500", "--untouched-time=100",
-           f"--seed={args.seed}", f"--port={args.port}"] + (["--fullstate"] if fullstate else [])  # fmt: skip
-    env = {**os.environ, "PATH": f"{Path(args.hfo_python).parent}:{os.environ.get('PATH', '')}"}
+    cmd, env = server_command(args.hfo, args.hfo_python, f"--offense-agents={a}", d, args.trials, args.seed,
+                              args.port, fullstate)  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="hfo-transfer-"))
     t0 = time.perf_counter()
     log = open(tmp / "server.log", "w")
@@ -181,9 +179,9 @@ def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
     if any(codes):
         logs = "\n".join((tmp / f"agent{i}.log").read_text()[-2000:] for i in range(a))
         raise RuntimeError(f"an agent failed (exit codes {codes}); logs in {tmp}:\n{logs}")
-    trials = [json.loads(line) for line in (tmp / "agent0.jsonl").read_text().splitlines()]
-    others = [[json.loads(x)["outcome"] for x in (tmp / f"agent{i}.jsonl").read_text().splitlines()] for i in range(a)]
-    if any(o != others[0] for o in others):
+    seen = [[json.loads(x) for x in (tmp / f"agent{i}.jsonl").read_text().splitlines()] for i in range(a)]
+    trials = seen[0]
+    if any([t["outcome"] for t in s] != [t["outcome"] for t in trials] for s in seen):
         raise RuntimeError(f"the agents saw different trial outcomes; logs in {tmp}")
     stats = parse_stats((tmp / "server.log").read_text())
     n = len(trials)
@@ -199,10 +197,7 @@ def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
         "episodes": n,
         "goal_rate": goals / n if n else math.nan,
         "ci95": [lo, hi],
-        "outcomes": {
-            k: sum(t["outcome"] == k for t in trials)
-            for k in ("GOAL", "CAPTURED_BY_DEFENSE", "OUT_OF_BOUNDS", "OUT_OF_TIME")
-        },  # fmt: skip
+        "outcomes": {k: sum(t["outcome"] == k for t in trials) for k in OUTCOMES},
         "mean_length": sum(t["cycles"] for t in trials) / n if n else math.nan,
         "hfo_stats": stats,
         "action_counts": [s["action_counts"] for s in summaries],
@@ -232,18 +227,16 @@ def simulated(spec: str, episodes: int, seed: int) -> dict:
 
 
 def markdown(doc: dict) -> str:
+    from yardstick import outcome_cells
+
     lines = ["| policy | scenario | simulator goal rate (95% CI) | actions | HFO fullstate | HFO episodes "
              "| HFO goal rate (95% CI) | captured | out of bounds | out of time | mean length (cycles) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in doc["runs"]:
-        s, o = doc["simulated"].get(r["policy"], {}), r["outcomes"]
+        s = doc["simulated"].get(r["policy"], {})
         sim = f"{s['goal_rate']:.3f} ({s['ci95_low']:.3f}-{s['ci95_high']:.3f})" if s else "-"
-        lines.append(
-            f"| {r['policy']} | {r['scenario']} | {sim} | {r.get('actions', 'hfo')} | "
-            f"{'yes' if r['fullstate'] else 'no'} | {r['episodes']} | "
-            f"{r['goal_rate']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) | {o['CAPTURED_BY_DEFENSE']} | "
-            f"{o['OUT_OF_BOUNDS']} | {o['OUT_OF_TIME']} | {r['mean_length']:.1f} |"
-        )
+        lines.append(f"| {r['policy']} | {r['scenario']} | {sim} | {r.get('actions', 'hfo')} | "
+                     f"{'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

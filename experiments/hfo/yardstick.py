@@ -46,12 +46,32 @@ def parse_stats(text: str) -> dict:
     return out
 
 
-def run_scenario(hfo: Path, python: str, offense: int, defense: int, trials: int, seed: int, port: int,
-                 fullstate: bool) -> dict:  # fmt: skip
-    cmd = [python, str(hfo / "bin" / "HFO"), "--headless", "--no-logging", f"--offense-npcs={offense}",
+OUTCOMES = ("GOAL", "CAPTURED_BY_DEFENSE", "OUT_OF_BOUNDS", "OUT_OF_TIME")
+
+
+def server_command(hfo: Path, python: str, offense: str, defense: int, trials: int, seed: int, port: int,
+                   fullstate: bool) -> tuple[list[str], dict]:  # fmt: skip
+    """``(argv, environment)`` of ``bin/HFO`` headless with this simulator's trial clock (500 cycles,
+    100 untouched) and agent2d's defense; ``offense``: ``--offense-npcs=N`` or ``--offense-agents=N``."""
+    cmd = [python, str(hfo / "bin" / "HFO"), "--headless", "--no-logging", offense,
            f"--defense-npcs={defense}", f"--trials={trials}", "--frames-per-trial=500", "--untouched-time=100",
            f"--seed={seed}", f"--port={port}"] + (["--fullstate"] if fullstate else [])  # fmt: skip
-    env = {**os.environ, "PATH": f"{Path(python).parent}:{os.environ.get('PATH', '')}"}
+    return cmd, {**os.environ, "PATH": f"{Path(python).parent}:{os.environ.get('PATH', '')}"}
+
+
+def outcome_cells(r: dict) -> str:
+    """A run's Markdown cells: episodes, goal rate (95% CI), captured, out of bounds, out of time,
+    mean length."""
+    o = r["outcomes"]
+    return (
+        f"{r['episodes']} | {r['goal_rate']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) | "
+        f"{o['CAPTURED_BY_DEFENSE']} | {o['OUT_OF_BOUNDS']} | {o['OUT_OF_TIME']} | {r['mean_length']:.1f} |"
+    )
+
+
+def run_scenario(hfo: Path, python: str, offense: int, defense: int, trials: int, seed: int, port: int,
+                 fullstate: bool) -> dict:  # fmt: skip
+    cmd, env = server_command(hfo, python, f"--offense-npcs={offense}", defense, trials, seed, port, fullstate)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=hfo, capture_output=True, text=True, env=env, timeout=6 * 3600)
     wall = time.perf_counter() - t0
@@ -66,7 +86,7 @@ def run_scenario(hfo: Path, python: str, offense: int, defense: int, trials: int
         "episodes": n,
         "goal_rate": stats["GOAL"] / n if n else math.nan,
         "ci95": [lo, hi],
-        "outcomes": {k: stats[k] for k in ("GOAL", "CAPTURED_BY_DEFENSE", "OUT_OF_BOUNDS", "OUT_OF_TIME")},
+        "outcomes": {k: stats[k] for k in OUTCOMES},
         "mean_length": stats["total_frames"] / n if n else math.nan,
         "seed": seed,
         "wall_s": round(wall, 1),
@@ -78,12 +98,7 @@ def markdown(rows: list[dict]) -> str:
     lines = ["| scenario | fullstate | episodes | goal rate (95% CI) | captured | out of bounds | out of time | "
              "mean length (cycles) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in rows:
-        o = r["outcomes"]
-        lines.append(
-            f"| {r['scenario']} | {'yes' if r['fullstate'] else 'no'} | {r['episodes']} | {r['goal_rate']:.3f} "
-            f"({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) | {o['CAPTURED_BY_DEFENSE']} | {o['OUT_OF_BOUNDS']} | "
-            f"{o['OUT_OF_TIME']} | {r['mean_length']:.1f} |"
-        )
+        lines.append(f"| {r['scenario']} | {'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")
     return "\n".join(lines) + "\n"
 
 
