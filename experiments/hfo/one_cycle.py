@@ -35,9 +35,8 @@ HFO_KINDS = {bridge.HFO_ACTIONS["DASH"]: DASH, bridge.HFO_ACTIONS["TURN"]: TURN,
 
 def pairs(rec, sc, params):
     """(decoded cycle t, decoded cycle t + 1, t) within one trial (a jump of > 3 m is a new one)."""
-    feats = rec["features"]
-    for t in range(len(feats) - 1):
-        w0, w1 = bridge.decode(feats[t], sc, params), bridge.decode(feats[t + 1], sc, params)
+    worlds = [bridge.decode(f, sc, params) for f in rec["features"]]
+    for t, (w0, w1) in enumerate(zip(worlds[:-1], worlds[1:])):
         if np.linalg.norm(w1.self_pos - w0.self_pos) <= 3.0:
             yield w0, w1, t
 
