@@ -8,7 +8,8 @@ the others mark the attacker nearest their formation point (within ``mark_radius
 their agent2d formation point. Goalkeeper: chase when its intercept point lies inside the
 penalty box (shrunk 1 m) and it is not more than ``goalie_chase_slack`` cycles slower than the
 attackers, or when a shot is heading into the goal; otherwise stand on the line x = 49.8 where
-the line from (59.5, 0) to the ball crosses it (``Bhv_GoalieBasicMove``).
+the line from (59.5, 0) to the ball crosses it (``Bhv_GoalieBasicMove``), stepping there once it
+is more than ``max(0.5, goalie_move_thr_rate x ball distance)`` metres away.
 """
 
 from __future__ import annotations
@@ -87,7 +88,8 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
     chasing = chase.at[0].set(g_chase)
     dist_ball = length(ball - pos)
     thr = jnp.where(chasing, 0.3, jnp.maximum(1.0, 0.1 * dist_ball))
-    thr = thr.at[0].set(jnp.where(g_chase, 0.3, 0.5))
+    g_thr = jnp.maximum(0.5, params.goalie_move_thr_rate * dist_ball[0])
+    thr = thr.at[0].set(jnp.where(g_chase, 0.3, g_thr))
     kind, power, direction = skills.go_to_point(pos, vel, body, effort, target, thr, params.defense_dash_power, params)
     # arrived: face the ball
     fk, fp, fd = skills.face_point(pos, body, ball)

@@ -98,6 +98,9 @@ class EnvParams(struct.PyTreeNode):
     mark_radius: float = 12.0  # a defender marks an attacker this close to its formation point
     goalie_chase_slack: float = 0.0
     goalie_line_x: float = 49.8  # 52.5 - 2.7 (bhv_goalie_basic_move)
+    # the goalie moves to its line point once it is more than max(0.5, rate x ball distance)
+    # away (agent2d's Bhv_GoalieBasicMove: rate 0.08); 0 keeps the 0.5 m threshold
+    goalie_move_thr_rate: float = 0.0
 
     @property
     def kickable_area(self):

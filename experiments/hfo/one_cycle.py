@@ -2,6 +2,7 @@
 
     python experiments/hfo/one_cycle.py tests/fixtures/hfo/2v2_fullstate.npz tests/fixtures/hfo/4v5_fullstate.npz
     python experiments/hfo/one_cycle.py --commands REC.npz   # a recording of --actions simulator
+    python experiments/hfo/one_cycle.py REC.npz --horizon 1 2 5 10 20   # the defense over several cycles
 
 Reads recordings of ``experiments/hfo/transfer.py --record N --record-out REC.npz --fullstate yes``
 (agent 0's HFO features and commands, cycle by cycle). For each pair of consecutive cycles of one
@@ -10,6 +11,11 @@ with HFO's next cycle:
 
 - the defenders: this simulator's defense commands against agent2d's real moves (median error
   per defender and cycle, beside coasting with no command and the distance they moved);
+- ``--horizon K ...``: the defense over ``K`` cycles. From every cycle ``t`` of a trial, this
+  simulator's defenders play ``K`` cycles on their own (their positions, velocities and bodies
+  carried over), while the attackers and the ball are set to HFO's recorded ones every cycle;
+  the median distance from each agent2d defender's real position at ``t + K``, beside defenders
+  left where they stood at ``t`` (the distance agent2d's defenders moved);
 - ``--commands``: the recording's attacker sent this simulator's own DASH / TURN / KICK
   (``--actions simulator``); its next position, velocity and body, and the ball, as this
   simulator predicts them, per command kind.
@@ -18,6 +24,7 @@ with HFO's next cycle:
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
 import jax
@@ -30,6 +37,8 @@ from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.params import DEFENSE_UNUMS
 from dcdac_jax.soccer.physics import DASH, KICK, TURN, Command, concat_commands, simulate
 
+ENV: dict = {}
+"""``EnvParams`` overrides of ``--env`` (a candidate change of the simulator, measured before it is made)."""
 HFO_KINDS = {bridge.HFO_ACTIONS["DASH"]: DASH, bridge.HFO_ACTIONS["TURN"]: TURN, bridge.HFO_ACTIONS["KICK"]: KICK}
 
 
@@ -41,8 +50,10 @@ def pairs(rec, sc, params):
             yield w0, w1, t
 
 
-def defenders(rec) -> str:
-    env = make_env(str(rec["scenario"]), deterministic_mode=True)
+def defender_errors(rec):
+    """``(error, coasting error, distance moved)`` per defender-cycle [n] each: this simulator's
+    defense one cycle on from each decoded cycle against agent2d's real next position."""
+    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
     sc, params = env.scenario, env.default_params
     a, unum = sc.num_offense, int(rec["unum"])
 
@@ -69,13 +80,88 @@ def defenders(rec) -> str:
             err.append(np.linalg.norm(moved[i] - real))
             coast.append(np.linalg.norm(coasted[i] - real))
             dist.append(np.linalg.norm(start[i] - real))
-    return (f"{sc.name}: {len(err)} defender-cycles; this simulator's defense misses agent2d's next position by "
-            f"{np.median(err):.3f} m (median; mean {np.mean(err):.3f}), coasting by {np.median(coast):.3f} m; "
-            f"they moved {np.median(dist):.3f} m")  # fmt: skip
+    return np.array(err), np.array(coast), np.array(dist)
+
+
+def defenders(rec) -> str:
+    err, coast, dist = defender_errors(rec)
+    return (f"{rec['scenario']}: {len(err)} defender-cycles; this simulator's defense misses agent2d's next "
+            f"position by {np.median(err):.3f} m (median; mean {np.mean(err):.3f}), coasting by "
+            f"{np.median(coast):.3f} m; they moved {np.median(dist):.3f} m")  # fmt: skip
+
+
+def trials(rec, sc, params):
+    """The recording's trials: lists of consecutive decoded cycles (a jump of > 3 m starts a new one)."""
+    worlds = [bridge.decode(f, sc, params) for f in rec["features"]]
+    out = [[worlds[0]]]
+    for w0, w1 in zip(worlds[:-1], worlds[1:]):
+        if np.linalg.norm(w1.self_pos - w0.self_pos) > 3.0:
+            out.append([])
+        out[-1].append(w1)
+    return out
+
+
+def drift_errors(rec, horizons):
+    """This simulator's defense played ``K`` cycles against HFO's replayed attackers and ball, for
+    each ``K`` of ``horizons``: ``(error, standing still)``, dicts ``(role, K) -> [n]`` of the
+    distances from agent2d's defenders at ``t + K`` (role ``"goalie"`` or ``"field"``)."""
+    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
+    sc, params = env.scenario, env.default_params
+    a, unum, K = sc.num_offense, int(rec["unum"]), max(horizons)
+    table = list(DEFENSE_UNUMS[: sc.num_defense])
+
+    @jax.jit
+    def replayed(state, truth):
+        """One cycle of this simulator's defense, then HFO's attackers and ball put back."""
+        icpt_pts, icpt_cyc = skills.intercept_all(state, params)
+        defense = concat_commands(Command.noop(a), defense_commands(state, icpt_pts, icpt_cyc, params, sc))
+        nxt = simulate(state, defense, jax.random.key(0), params)
+        keep = lambda ours, real: jnp.concatenate([real[:a], ours[a:]])  # noqa: E731
+        return truth.replace(player_pos=keep(nxt.player_pos, truth.player_pos),
+                             player_vel=keep(nxt.player_vel, truth.player_vel),
+                             player_body=keep(nxt.player_body, truth.player_body),
+                             stamina=keep(nxt.stamina, truth.stamina))  # fmt: skip
+
+    roles = ("goalie", "field") if sc.has_goalie else ("field",)
+    err = {(r, k): [] for r in roles for k in horizons}
+    still = {(r, k): [] for r in roles for k in horizons}
+    for trial in trials(rec, sc, params):
+        states = [bridge.lane_state(w, unum, sc, params)[0] for w in trial]
+        for t in range(len(trial) - 1):
+            state = states[t]
+            start = np.asarray(state.player_pos)[a:]
+            for k in range(1, min(K, len(trial) - 1 - t) + 1):
+                state = replayed(state, states[t + k])
+                if k not in horizons:
+                    continue
+                ours, real = np.asarray(state.player_pos)[a:], trial[t + k].opps
+                for row in np.flatnonzero(real["valid"]):
+                    u = int(real["unum"][row])
+                    if u not in table or start[table.index(u), 0] < 0:
+                        continue
+                    i = table.index(u)
+                    role = "goalie" if sc.has_goalie and i == 0 else "field"
+                    err[role, k].append(np.linalg.norm(ours[i] - real["pos"][row]))
+                    still[role, k].append(np.linalg.norm(start[i] - real["pos"][row]))
+    return {k: np.array(v) for k, v in err.items()}, {k: np.array(v) for k, v in still.items()}
+
+
+def drift(rec, horizons) -> str:
+    err, still = drift_errors(rec, horizons)
+    lines = [f"{rec['scenario']}: the defense over several cycles, HFO's attackers and ball replayed "
+             f"({len(rec['features'])} recorded cycles); medians:"]  # fmt: skip
+    for r in dict.fromkeys(role for role, _ in err):
+        for k in horizons:
+            e, st = err[r, k], still[r, k]
+            if len(e):
+                med, q75, still_med = np.median(e), np.percentile(e, 75), np.median(st)
+                lines.append(f"  {r:6s} {k:3d} cycles: {len(e):6d} starts, this simulator {med:.2f} m "
+                             f"(75th pct {q75:.2f}), standing still {still_med:.2f} m")  # fmt: skip
+    return "\n".join(lines)
 
 
 def commands(rec) -> str:
-    env = make_env(str(rec["scenario"]), deterministic_mode=True)
+    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
     sc, params = env.scenario, env.default_params
     unum, p = int(rec["unum"]), sc.num_players
     advance = jax.jit(lambda state, cmd: simulate(state, cmd, jax.random.key(0), params))
@@ -111,13 +197,27 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="one cycle of HFO recordings against this simulator")
     p.add_argument("recordings", nargs="*", help="fullstate recordings: the defenders' check")
     p.add_argument("--commands", nargs="*", default=[], help="recordings of --actions simulator --fullstate yes")
+    p.add_argument("--horizon", nargs="+", type=int, default=None, metavar="K",
+                   help="the defenders over K cycles instead of one (HFO's attackers and ball replayed)")  # fmt: skip
+    p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="EnvParams overrides (JSON values) of this simulator, e.g. mark_radius=0")  # fmt: skip
     args = p.parse_args(argv)
+    for pair in args.env:
+        k, sep, v = pair.partition("=")
+        if not sep:
+            p.error(f"--env {pair}: expected KEY=VALUE")
+        try:
+            ENV[k] = json.loads(v)
+        except json.JSONDecodeError:
+            p.error(f"--env {pair}: the value is not JSON")
+    if args.horizon and min(args.horizon) < 1:
+        p.error("--horizon: cycles must be >= 1")
     for path in args.recordings + args.commands:
         rec = np.load(path)
         if not bool(rec["fullstate"]):
             p.error(f"{path} was recorded without --fullstate: its features are the agent's estimates")
     for path in args.recordings:
-        print(defenders(np.load(path)))
+        print(drift(np.load(path), sorted(set(args.horizon))) if args.horizon else defenders(np.load(path)))
     for path in args.commands:
         print(commands(np.load(path)))
     return 0

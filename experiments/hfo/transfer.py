@@ -16,7 +16,8 @@ rates in this simulator (``dcdac eval``, 2,000 episodes) go in the same table. W
 fullstate) and a Markdown table beside it.
 
 ``--record N --record-out F.npz`` keeps each agent's first N cycles (HFO's features, the uniform
-number, the action, the HFO command): the fixture the mapping's tests read.
+number, the action, the HFO command): the fixtures the mapping's tests read. Agent 0 writes
+``F.npz``, agent ``i`` ``F-agent<i>.npz``.
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def agent_main(args) -> int:
             cycles = 0
     out.close()
     if args.record and args.record_out:
-        np.savez_compressed(args.record_out, unum=unum, scenario=policy.scenario, fullstate=args.fullstate == "yes",
+        np.savez_compressed(args.record_out, unum=unum, scenario=sc.name, fullstate=args.fullstate == "yes",
                             **{k: np.asarray(v) for k, v in rec.items()})  # fmt: skip
     summary = {"unum": unum, "action_counts": counts.tolist(), "busy_s": round(busy, 2)}
     Path(args.agent_out).with_suffix(".summary.json").write_text(json.dumps(summary))
@@ -167,8 +168,8 @@ def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
                 "--port", str(args.port), "--seed", str(args.seed),
                 "--agent-out", str(tmp / f"agent{i}.jsonl")]  # fmt: skip
         acmd += ["--greedy"] * args.greedy + ["--verbose"] * args.verbose + ["--actions", args.actions]
-        if args.record and i == 0:
-            acmd += ["--record", str(args.record), "--record-out", str(args.record_out)]
+        if args.record:
+            acmd += ["--record", str(args.record), "--record-out", str(record_path(args.record_out, i))]
             acmd += ["--fullstate", "yes" if fullstate else "no"]
         _wait_for(tmp / "server.log", "Waiting for player-controlled agent", i + 1, server)
         agents.append(subprocess.Popen(acmd, env=agent_env, stdout=open(tmp / f"agent{i}.log", "w"),
@@ -238,6 +239,11 @@ def markdown(doc: dict) -> str:
         lines.append(f"| {r['policy']} | {r['scenario']} | {sim} | {r.get('actions', 'hfo')} | "
                      f"{'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")  # fmt: skip
     return "\n".join(lines) + "\n"
+
+
+def record_path(record_out: Path, agent: int) -> Path:
+    """Where agent ``agent`` (0-based launch order) writes its recording of ``--record-out``."""
+    return record_out if agent == 0 else record_out.with_name(f"{record_out.stem}-agent{agent}{record_out.suffix}")
 
 
 def main(argv=None) -> int:

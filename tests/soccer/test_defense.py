@@ -40,3 +40,37 @@ def test_shot_on_goal():
         ((-2.5, 0.0), False),
     ):
         assert bool(shot_on_goal(f(40.0, 0.0), f(*v), P)) == on, v
+
+
+def test_goalie_holds_within_its_ball_distance_threshold():
+    # the goalie 1.2 m from its line point (49.8, 0) with the ball 35 m away, 10 cycles of the
+    # defense alone: agent2d's Bhv_GoalieBasicMove (rate 0.08: it moves once more than
+    # max(0.5, 0.08 x 35) = 2.8 m away) stays put; the 0.5 m default walks back to the point
+    import jax
+
+    from dcdac_jax.soccer import skills
+    from dcdac_jax.soccer.defense import defense_commands
+    from dcdac_jax.soccer.physics import Command, concat_commands, simulate
+
+    env = make_env("2v2", deterministic_mode=True)
+    sc, a = env.scenario, env.scenario.num_offense
+    _, state = env.reset(jax.random.key(0))
+    ball = f(15.0, 0.0)
+    start = goalie_position(ball, P) + f(0.0, 1.2)
+    state = state.replace(ball_pos=ball, ball_vel=f(0.0, 0.0), player_pos=state.player_pos.at[a].set(start),
+                          player_vel=jnp.zeros_like(state.player_vel))  # fmt: skip
+
+    def cycle(state, params):
+        pts, cyc = skills.intercept_all(state, params)
+        cmd = concat_commands(Command.noop(a), defense_commands(state, pts, cyc, params, sc))
+        return simulate(state, cmd, jax.random.key(1), params)
+
+    cycle = jax.jit(cycle)
+    left = {}
+    for rate in (0.0, 0.08):
+        params = env.default_params.replace(goalie_move_thr_rate=rate)
+        s = state
+        for _ in range(10):
+            s = cycle(s, params)
+        left[rate] = float(jnp.linalg.norm(s.player_pos[a] - goalie_position(ball, P)))
+    assert left[0.0] < 0.5 and abs(left[0.08] - 1.2) < 0.05, left
