@@ -262,10 +262,13 @@ def build_parser():
     ap.add_argument("--version", action="version", version=version_string())
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    t = sub.add_parser("train", help="train attackers (dcdac, impala, bc, ippo, dcdac-ppo)")
+    t = sub.add_parser("train", help="train attackers (dcdac-appo, dcdac, dcdac-ppo, impala, bc, ippo)")
     t.add_argument("--scenario", default=None, help="2v2 (default), 4v5, 2v5, 1v0, 1v1")
     t.add_argument(
-        "--algo", default=None, help="dcdac-ppo (default), dcdac (the paper's V-trace update), impala, bc, ippo"
+        "--algo",
+        default=None,
+        help="dcdac-appo (default: V-trace on lagged workers, several clipped passes per batch), dcdac (the same "
+        "with one gradient step per batch), dcdac-ppo (on-policy PPO update), impala, bc, ippo",
     )
     t.add_argument("--env-steps", type=int, default=None, help="total environment steps (default 6,000,000)")
     t.add_argument("--seed", type=int, default=None)
@@ -315,7 +318,7 @@ def build_parser():
 
     w = sub.add_parser("sweep", help="train and evaluate a grid of configurations over seeds (resumable)")
     w.add_argument("--scenario", default="2v2")
-    w.add_argument("--algo", default=None, help="as for train (default dcdac-ppo)")
+    w.add_argument("--algo", default=None, help="as for train (default dcdac-appo)")
     w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")

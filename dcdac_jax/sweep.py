@@ -171,15 +171,24 @@ def plan(
 
 def _same_spec(stored: dict, sweep: Sweep) -> bool:
     """Whether a stored ``sweep.json`` describes ``sweep``: equal apart from how the base
-    configuration is written (a sweep written before a ``TrainConfig`` field was added lacks it)."""
+    configuration is written (a sweep written before a ``TrainConfig`` field was added lacks it)
+    and from named variants that ``sweep`` adds (every stored one kept with its overrides: a
+    figure may grow a method; its runs so far stay its runs)."""
     if not isinstance(stored, dict) or not isinstance(stored.get("base"), dict):
         return False
     try:
         base = TrainConfig.from_dict(stored["base"])
     except (TypeError, ValueError):
         return False
-    rest = {k: v for k, v in sweep.spec().items() if k != "base"}
-    return base == sweep.base and {k: v for k, v in stored.items() if k != "base"} == rest
+    spec = sweep.spec()
+    old, new = stored.get("variants"), spec.get("variants")
+    if isinstance(old, dict) and isinstance(new, dict) and any(new.get(k, object()) != v for k, v in old.items()):
+        return False
+    if isinstance(old, dict) != isinstance(new, dict):
+        return False
+    ignored = ("base", "variants")
+    rest = {k: v for k, v in spec.items() if k not in ignored}
+    return base == sweep.base and {k: v for k, v in stored.items() if k not in ignored} == rest
 
 
 def _trained(run_dir: Path, cfg: TrainConfig) -> bool:

@@ -9,7 +9,7 @@ baseline construction) on JaxMARL's MPE simple_spread with the same lanes, rollo
 updates per call, and each row's ratio to it. Each device count runs in its own process
 (``--host-devices`` splits the CPU into one device per core before JAX starts). JSON to ``--out``.
 
-    python experiments/bench_train.py                               # 2v2 and 4v5, 1 and 2 host devices
+    python experiments/bench_train.py                               # the default learner; 2v2 and 4v5, 1 and 2 host devices
     python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
     python experiments/bench_train.py --devices 1 --algo dcdac-appo dcdac-ppo dcdac   # side by side
 """
@@ -186,7 +186,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--devices", nargs="+", type=int, default=[1, 2])
-    ap.add_argument("--algo", nargs="+", default=["dcdac"], help="learners, timed one after another in this run")
+    ap.add_argument("--algo", nargs="+", default=None,
+                    help="learners, timed one after another in this run (default: the training default)")  # fmt: skip
     ap.add_argument("--chunks", type=int, default=3)
     add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
@@ -208,6 +209,10 @@ def main(argv=None):
         d = TrainConfig()  # the same lanes, rollout length and updates per call as the learners
         print("RESULT" + json.dumps(anchor_worker(d.num_lanes, d.rollout_len, d.updates_per_chunk, args.chunks)))
         return
+    if args.algo is None:
+        from dcdac_jax.learn.config import TrainConfig
+
+        args.algo = [TrainConfig().algo]
     rows = []
     anchor = None
     if not args.no_anchor:

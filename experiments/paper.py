@@ -15,16 +15,17 @@ demonstrations, as ``dcdac train`` does for its seed), ``results.md`` / ``result
 the paper's numbers. Running the command again continues a killed sweep (finished runs are kept);
 runs go seed-major, so a partial sweep already compares every method.
 
-Every method is a set of overrides on the defaults with ``algo=dcdac`` (the paper's V-trace
-learner), beta kept at 0.1 and one learning rate throughout (:data:`BASE`). Fig. 5 / 6 methods:
-``dcdac-ppo-adaptive`` (our defaults, :data:`DEFAULTS`: DCDAC's demonstration term and adaptive
-beta on IPPO's clipped-surrogate update, not in the paper; the plateau rule judged above the
-demonstrator, the learning rate a quarter once beta is 0) and ``dcdac-ppo`` (beta kept at
-0.1); ``dcdac`` (the V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on the
-defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
+Every method is a set of overrides on the defaults with ``algo=dcdac`` (the V-trace learner,
+one gradient step per batch), beta kept at 0.1 and one learning rate throughout (:data:`BASE`).
+Fig. 5 / 6 methods: ``dcdac-appo-adaptive`` (the ``dcdac train`` defaults, :data:`DEFAULTS`:
+V-trace against lagged workers with several clipped passes per batch, the adaptive beta judged
+above the demonstrator, the learning rate a quarter once beta is 0), ``dcdac-ppo-adaptive`` (the
+same on DCDAC-PPO's on-policy update, :data:`PPO_ADAPTIVE`) and ``dcdac-ppo`` (beta kept at
+0.1); ``dcdac`` (the single-pass V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on
+the defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
 ``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and
-``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta on the V-trace learner and has
-``dcdac-ppo-adaptive`` (the defaults) and ``dcdac-ppo`` beside.
+``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta on the single-pass V-trace
+learner and has the three DCDAC-APPO / DCDAC-PPO methods beside.
 """
 
 from __future__ import annotations
@@ -60,8 +61,10 @@ BASE = ["beta.schedule=fixed", "lr_off=null"]
 """The figures' ``--set`` pairs under every method: beta kept at beta0 and one learning rate
 throughout (the methods that adapt beta, or lower the learning rate once it is 0, say so), the
 settings the figures were first run with."""
-DEFAULTS = ["algo=dcdac-ppo", "beta.schedule=plateau", "lr_off=5e-4"]
-"""``dcdac-ppo-adaptive``, the ``dcdac train`` defaults, as ``--set`` pairs on top of :data:`BASE`."""
+DEFAULTS = ["algo=dcdac-appo", "beta.schedule=plateau", "lr_off=5e-4"]
+"""``dcdac-appo-adaptive``, the ``dcdac train`` defaults, as ``--set`` pairs on top of :data:`BASE`."""
+PPO_ADAPTIVE = ["algo=dcdac-ppo", "beta.schedule=plateau", "lr_off=5e-4"]
+"""``dcdac-ppo-adaptive``: the defaults' settings on DCDAC-PPO's on-policy update."""
 
 
 def methods(exp: str) -> dict[str, list[str]]:
@@ -75,7 +78,8 @@ def methods(exp: str) -> dict[str, list[str]]:
             "dcdac-paper": PAPER_SETTINGS,
             "dcdac-adaptive": ["beta.schedule=plateau"],  # the plateau rule, judged above the demonstrator
             "dcdac-ppo": ["algo=dcdac-ppo"],
-            "dcdac-ppo-adaptive": DEFAULTS,
+            "dcdac-ppo-adaptive": PPO_ADAPTIVE,
+            "dcdac-appo-adaptive": DEFAULTS,
         }
     fixed = lambda b: ["beta.schedule=fixed", f"beta.beta0={b}"]  # noqa: E731
     return {
@@ -88,7 +92,8 @@ def methods(exp: str) -> dict[str, list[str]]:
         "smooth": ["beta.schedule=smooth", "beta.beta0=0.1"],
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
         "dcdac-ppo": ["algo=dcdac-ppo"] + fixed(0.1),
-        "dcdac-ppo-adaptive": DEFAULTS,
+        "dcdac-ppo-adaptive": PPO_ADAPTIVE,
+        "dcdac-appo-adaptive": DEFAULTS,
     }
 
 
@@ -114,14 +119,15 @@ def paper_line(exp: str) -> str:
 
 def table2(results_dir: Path = FIGURES) -> list[str]:
     """Table 2 rows from the fig5 / fig6 sweeps' ``results.json`` found under ``results_dir``, and
-    2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-ppo-adaptive``), the same
-    with beta kept at 0.1 (``dcdac-ppo``) and the V-trace learner with beta kept (``-`` where a
-    figure has none)."""
+    2v5 (not in the paper's table) from Fig. 7: the defaults (``dcdac-appo-adaptive``), DCDAC-PPO
+    with the same adaptive beta (``dcdac-ppo-adaptive``) and with beta kept at 0.1
+    (``dcdac-ppo``), and the single-pass V-trace learner with beta kept (``-`` where a figure has
+    none)."""
     lines = [
-        "| scenario | demonstrator (ours) | DCDAC-PPO (ours, defaults: adaptive beta), mean +- std | seeds "
-        "| DCDAC-PPO, beta kept at 0.1 | seeds | DCDAC with V-trace, beta kept at 0.1 | seeds "
-        "| demonstrator (paper) | DCDAC (paper) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| scenario | demonstrator (ours) | DCDAC-APPO (ours, defaults: V-trace, lagged workers, adaptive beta), "
+        "mean +- std | seeds | DCDAC-PPO, adaptive beta | seeds | DCDAC-PPO, beta kept at 0.1 | seeds "
+        "| DCDAC with single-pass V-trace, beta kept at 0.1 | seeds | demonstrator (paper) | DCDAC (paper) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for exp, vtrace in (("fig5", "dcdac"), ("fig7", "beta0.1"), ("fig6", "dcdac")):  # beta0.1: Fig. 7's V-trace
         for suffix in ("", "-quick"):
@@ -130,7 +136,7 @@ def table2(results_dir: Path = FIGURES) -> list[str]:
                 continue
             r = json.loads(path.read_text())
             rates = lambda v: [x["goal_rate"] for x in r["runs"] if x["variant"] == v]  # noqa: E731
-            cols = [rates("dcdac-ppo-adaptive"), rates("dcdac-ppo"), rates(vtrace)]
+            cols = [rates("dcdac-appo-adaptive"), rates("dcdac-ppo-adaptive"), rates("dcdac-ppo"), rates(vtrace)]
             p = PAPER[exp]
             paper_demo, paper_dcdac = (f"{p[k]:.3f}" if k in p else "-" for k in ("demonstrator", "dcdac"))
             cells = " | ".join(f"{mean_std(c) if c else '-'} | {len(c)}" for c in cols)

@@ -1,8 +1,8 @@
 """Where one training update goes, and what this CPU could do at best (issue: training speed).
 
 Times, for the default configuration of a scenario with the learner of ``--algo`` (``dcdac``,
-the V-trace learner, unless told; ``dcdac-ppo`` is the training default) on one host device,
-compile apart:
+the single-pass V-trace learner, unless told; ``dcdac-appo`` is the training default) on one
+host device, compile apart:
 
 * ``update``: one whole ``learner.update`` (rollout + demonstration batch + learner step + lag);
 * ``rollout (acting)``: its rollout alone, the workers acting with their lag snapshots;
@@ -180,7 +180,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--repeats", type=int, default=10)
-    ap.add_argument("--algo", default="dcdac", help="learner to profile (dcdac: V-trace; dcdac-ppo: the defaults)")
+    ap.add_argument("--algo", default="dcdac", help="learner to profile (dcdac: single-pass V-trace; dcdac-appo: the defaults; dcdac-ppo)")
     ap.add_argument("--out", default="experiments/results/benchmarks/profile_train.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, 1)

@@ -28,8 +28,9 @@ def test_methods_carry_their_settings(tmp_path):
     cfgs = {n: c for n, s, _, c in paper.paper_sweep("fig5", tmp_path, 1, 10).runs()}
     kept = ["beta.schedule=fixed", "lr_off=null"]  # beta kept at 0.1, one learning rate
     assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
-    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", None, 30_000, [], kept, 1).base  # DCDAC-PPO, beta kept
-    assert cfgs["dcdac-ppo-adaptive"] == paper.plan("x", "2v2", None, 30_000, [], [], 1).base  # the defaults
+    assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], kept, 1).base  # beta kept
+    assert cfgs["dcdac-ppo-adaptive"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], [], 1).base
+    assert cfgs["dcdac-appo-adaptive"] == paper.plan("x", "2v2", None, 30_000, [], [], 1).base  # the defaults
     assert [cfgs[m].algo for m in ("impala", "bc", "ippo")] == ["impala", "bc", "ippo"]
     p = cfgs["dcdac-paper"]
     assert (p.lr, p.demo_advantage, p.beta.schedule, p.beta.patience) == (6e-4, "return_minus_value", "plateau", 10)
@@ -43,12 +44,16 @@ def test_methods_carry_their_settings(tmp_path):
     assert f7["plateau-sample"].demo_mode == "sample" and f7["smooth"].beta.schedule == "smooth"
     assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
     assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
-    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", None, 30_000, [], kept, 1).base  # DCDAC-PPO, beta kept
-    assert f7["dcdac-ppo-adaptive"] == paper.plan("x", "2v5", None, 30_000, [], [], 1).base  # the defaults
-    adaptive = cfgs["dcdac-ppo-adaptive"]
-    assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == ("dcdac-ppo", "plateau", "demonstrator")
-    assert (adaptive.lr, adaptive.lr_off) == (2e-3, 5e-4)  # a quarter once beta is 0
-    others = [c for figure in (cfgs, f7) for n, c in figure.items() if n != "dcdac-ppo-adaptive"]
+    assert f7["dcdac-ppo"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], kept, 1).base  # beta kept
+    assert f7["dcdac-ppo-adaptive"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], [], 1).base
+    assert f7["dcdac-appo-adaptive"] == paper.plan("x", "2v5", None, 30_000, [], [], 1).base  # the defaults
+    for algo in ("dcdac-appo", "dcdac-ppo"):
+        adaptive = cfgs[f"{algo}-adaptive"]
+        assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == (algo, "plateau", "demonstrator")
+        assert (adaptive.lr, adaptive.lr_off) == (2e-3, 5e-4)  # a quarter once beta is 0
+    assert cfgs["dcdac-appo-adaptive"].worker_lags == (0, 1, 0, 1)  # lagged workers
+    adaptive_names = ("dcdac-ppo-adaptive", "dcdac-appo-adaptive")
+    others = [c for figure in (cfgs, f7) for n, c in figure.items() if n not in adaptive_names]
     assert all(c.lr_off is None for c in others)  # the figures' other methods: one learning rate, as they were run
 
 
@@ -59,13 +64,15 @@ def test_table2_reads_the_sweeps_results(tmp_path):
     runs.append({"variant": "impala", "seed": 0, "goal_rate": 0.9})  # not DCDAC: not in Table 2
     runs += [{"variant": "dcdac-ppo", "seed": s, "goal_rate": g} for s, g in enumerate([0.7, 0.66])]
     runs.append({"variant": "dcdac-ppo-adaptive", "seed": 0, "goal_rate": 0.64})
+    runs += [{"variant": "dcdac-appo-adaptive", "seed": s, "goal_rate": g} for s, g in enumerate([0.74, 0.72])]
     (fig5 / "results.json").write_text(json.dumps({"demonstrator": {"goal_rate": 0.5}, "runs": runs}))
     lines = paper.table2(tmp_path)
     ev = np.array([0.55, 0.61, 0.58])
     pp = np.array([0.7, 0.66])
+    ap = np.array([0.74, 0.72])
     assert lines[2] == (
-        f"| 2v2 | 0.500 | 0.640 | 1 | {pp.mean():.3f} +- {pp.std(ddof=1):.3f} | 2 "
-        f"| {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | 0.520 | 0.630 |"
+        f"| 2v2 | 0.500 | {ap.mean():.3f} +- {ap.std(ddof=1):.3f} | 2 | 0.640 | 1 "
+        f"| {pp.mean():.3f} +- {pp.std(ddof=1):.3f} | 2 | {ev.mean():.3f} +- {ev.std(ddof=1):.3f} | 3 | 0.520 | 0.630 |"
     )
     assert len(lines) == 3  # no fig6 results: no 4v5 row
 

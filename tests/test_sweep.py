@@ -194,6 +194,23 @@ def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
         plan("o", "2v5", "dcdac", 40960, [], [], 1, named={"x": ["lr=fast"]})
 
 
+def test_a_sweep_may_grow_named_variants_but_not_change_or_drop_one():
+    def spec(named):
+        return json.loads(json.dumps(plan("o", "2v5", "dcdac", 40960, [], [], 2, named=named).spec()))
+
+    two = {"fixed": ["beta.schedule=fixed"], "imp": ["algo=impala"]}
+    stored = spec(two)
+    same_spec = sweep_mod._same_spec
+    assert same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 2, named=two))
+    grown = dict(two, ppo=["algo=dcdac-ppo"])  # a method added: the stored runs stay the sweep's
+    assert same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 2, named=grown))
+    changed = dict(two, imp=["algo=bc"])
+    assert not same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 2, named=changed))
+    assert not same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 2, named={"fixed": two["fixed"]}))
+    assert not same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 3, named=grown))  # seeds differ
+    assert not same_spec(stored, plan("o", "2v5", "dcdac", 40960, [], [], 2))  # no named variants
+
+
 @pytest.mark.slow
 def test_only_trains_the_named_variants_and_lists_the_rest_pending(swept, tmp_path):
     out = tmp_path / "partial"

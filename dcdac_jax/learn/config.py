@@ -71,11 +71,12 @@ class TrainConfig:
 
     Attributes:
         scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
-        algo: ``"dcdac-ppo"`` (default: DCDAC's fused loss, eq. 7, with IPPO's clipped
-            surrogate and GAE in place of the V-trace terms; not in the paper), ``"dcdac"`` (the
-            paper's V-trace learner, one gradient step per batch), ``"dcdac-appo"`` (the V-trace
-            learner with lagged workers and PPO-style passes: :mod:`dcdac_jax.learn.ppo`),
-            ``"impala"``, ``"bc"`` or ``"ippo"``.
+        algo: ``"dcdac-appo"`` (default: DCDAC's fused loss, eq. 7, with V-trace against
+            workers acting on lagged snapshots, eqs. 1-3, and ``ppo_epochs x ppo_minibatches``
+            clipped passes per batch: :mod:`dcdac_jax.learn.ppo`), ``"dcdac"`` (the same V-trace
+            learner with one gradient step per batch), ``"dcdac-ppo"`` (the demonstration term
+            on IPPO's on-policy clipped surrogate and GAE; not in the paper), ``"impala"``,
+            ``"bc"`` or ``"ippo"``.
         env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
         seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
         num_lanes: parallel environment lanes ``L``.
@@ -117,7 +118,7 @@ class TrainConfig:
     """
 
     scenario: str = "2v2"
-    algo: str = "dcdac-ppo"
+    algo: str = "dcdac-appo"
     env_steps: int = 6_000_000
     seed: int = 0
     num_lanes: int = 256

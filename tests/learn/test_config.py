@@ -81,7 +81,10 @@ def test_derived_sizes():
     assert cfg.num_chunks == 25
     assert cfg.lanes_per_worker == 64
     assert TrainConfig(algo="dcdac", num_workers=4, policy_lag=2).worker_lags == (0, 1, 0, 1)
-    assert TrainConfig().algo == "dcdac-ppo" and TrainConfig(num_workers=4).worker_lags == (0, 0, 0, 0)
+    d = TrainConfig()  # the paper's system: V-trace against workers acting on lagged snapshots
+    assert (d.algo, d.policy_lag, d.worker_lags) == ("dcdac-appo", 2, (0, 1, 0, 1))
+    assert d.lag_correction and (d.ppo_epochs, d.ppo_minibatches) == (4, 4)
+    assert TrainConfig(algo="dcdac-ppo", num_workers=4).worker_lags == (0, 0, 0, 0)
     b = TrainConfig().beta  # the adaptive rule from 0.1, judged above the demonstrator
     assert (b.schedule, b.beta0, b.patience, b.gate) == ("plateau", 0.1, 30, "demonstrator")
     d = TrainConfig()  # a quarter of the learning rate once beta is 0; the entropy cost kept
