@@ -9,7 +9,7 @@ baseline construction) on JaxMARL's MPE simple_spread with the same lanes, rollo
 updates per call, and each row's ratio to it. Each device count runs in its own process
 (``--host-devices`` splits the CPU into one device per core before JAX starts). JSON to ``--out``.
 
-    python experiments/bench_train.py                               # the default learner; 2v2 and 4v5, 1 and 2 host devices
+    python experiments/bench_train.py                # the default learner; 2v2 and 4v5, 1 and 2 host devices
     python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
     python experiments/bench_train.py --devices 1 --algo dcdac-appo dcdac-ppo dcdac   # side by side
 """

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from dcdac_jax.files import read_csv
+from dcdac_jax.learn.algos import ON_POLICY_ALGOS
 from dcdac_jax.logs import trailing_mean
 from dcdac_jax.run_dir import read_run
 
@@ -68,7 +69,8 @@ def summarise(run: Path) -> dict:
     return dict(
         run=str(run), scenario=cfg.scenario, algo=cfg.algo, seed=cfg.seed, lags=cfg.worker_lags,
         passes=f"{cfg.ppo_epochs} x {cfg.ppo_minibatches}" if passes > 1 else "1",
-        correction="V-trace" if (cfg.lag_correction or cfg.algo != "dcdac-appo") else "none (rho = 1)",
+        correction=("- (on-policy)" if cfg.algo in ON_POLICY_ALGOS
+                    else "V-trace" if (cfg.lag_correction or cfg.algo != "dcdac-appo") else "none (rho = 1)"),
         demonstrator=demo, passed_at=float(steps[passed[0]]) if passed.size else None,
         at_05M=at(0.5e6), at_1M=at(1e6), end=float(goal[-1]), env_steps=float(steps[-1]),
         beta_off=float(steps[off[0]]) if off.size else None,

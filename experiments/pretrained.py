@@ -5,9 +5,10 @@
 
 For each scenario the seed-0 run of ``--method`` (default ``dcdac-appo-adaptive``, the
 ``dcdac train`` defaults; ``runs/<method>-s0`` of Fig. 5 (2v2), Fig. 7 (2v5) and Fig. 6 (4v5),
-whose checkpoints must still be there) is exported with ``Policy.export`` to ``dcdac_jax/pretrained/<scenario>.npz``; the exported file
-(not the run) is evaluated over 2,000 fresh episodes beside the scripted demonstrator (the keys of
-``dcdac_jax.evaluate``: ``policy_eval_seed(seed)``, ``demonstrator_eval_key()``), and
+whose checkpoints must still be there) is exported with ``Policy.export`` to
+``dcdac_jax/pretrained/<scenario>.npz``; the exported file (not the run) is evaluated over 2,000
+fresh episodes beside the scripted demonstrator (the keys of ``dcdac_jax.evaluate``:
+``policy_eval_seed(seed)``, ``demonstrator_eval_key()``), and
 ``dcdac_jax/pretrained/index.json`` records how it was made and what it scored.
 ``tests/test_pretrained.py`` re-evaluates each file with the recorded key and episode count and
 checks that it lands inside the recorded 95% interval.

@@ -180,7 +180,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     ap.add_argument("--repeats", type=int, default=10)
-    ap.add_argument("--algo", default="dcdac", help="learner to profile (dcdac: single-pass V-trace; dcdac-appo: the defaults; dcdac-ppo)")
+    ap.add_argument("--algo", default="dcdac", help="dcdac: single-pass V-trace; dcdac-appo: the defaults; dcdac-ppo")
     ap.add_argument("--out", default="experiments/results/benchmarks/profile_train.json")
     args = ap.parse_args(argv)
     with_host_devices(os.environ, 1)

@@ -40,6 +40,8 @@ def test_rows_are_worked_out_from_the_metrics(tmp_path):
     assert s["beta_off"] == 4 * 250_000 and s["eval"] == (0.75, 0.7, 0.8, 2000)
     single = lag_table.summarise(make_run(tmp_path / "b", TrainConfig(algo="dcdac"), [0.0] * 3, [0.1] * 3))
     assert (single["passes"], single["correction"], single["passed_at"], single["eval"]) == ("1", "V-trace", None, None)
+    ppo = lag_table.summarise(make_run(tmp_path / "c", TrainConfig(algo="dcdac-ppo"), [0.0], [0.1]))
+    assert (ppo["lags"], ppo["correction"], ppo["passes"]) == ((0, 0, 0, 0), "- (on-policy)", "4 x 4")
     lines = lag_table.table([s, single])
     assert lines[2].startswith("| a | 2v2 | dcdac-appo | 0 | 0, 1, 2, 3 | 2 x 4 | none (rho = 1) | 1.50M")
     assert lines[2].endswith("| 1.00M | 0.750 (0.700-0.800) |") and lines[3].endswith("| - | - |")
