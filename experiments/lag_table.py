@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from dcdac_jax.files import read_csv
-from dcdac_jax.learn.algos import ON_POLICY_ALGOS
+from dcdac_jax.learn.algos import ON_POLICY_ALGOS, PPO_ALGOS
 from dcdac_jax.logs import trailing_mean
 from dcdac_jax.run_dir import read_run
 
@@ -65,7 +65,7 @@ def summarise(run: Path) -> dict:
 
     ev_path = run / "eval.json"
     ev = json.loads(ev_path.read_text()) if ev_path.is_file() else None
-    passes = cfg.ppo_epochs * cfg.ppo_minibatches if cfg.algo in ("dcdac-appo", "dcdac-ppo", "ippo") else 1
+    passes = cfg.ppo_epochs * cfg.ppo_minibatches if cfg.algo in PPO_ALGOS else 1
     return dict(
         run=str(run), scenario=cfg.scenario, algo=cfg.algo, seed=cfg.seed, lags=cfg.worker_lags,
         passes=f"{cfg.ppo_epochs} x {cfg.ppo_minibatches}" if passes > 1 else "1",

@@ -28,9 +28,8 @@ def test_the_replay_at_one_cycle_is_the_one_cycle_check():
     assert np.median(err["field", 3]) > np.median(err["field", 1])
 
 
-def test_env_overrides_reach_the_replayed_simulator(monkeypatch):
-    monkeypatch.setattr(one_cycle, "ENV", {"defense_dash_power": 0.0})  # defenders that cannot dash
-    err, still = one_cycle.drift_errors(REC, [3])
+def test_env_overrides_reach_the_replayed_simulator():
+    err, still = one_cycle.drift_errors(REC, [3], {"defense_dash_power": 0.0})  # defenders that cannot dash
     # with no dash they coast: three cycles of decay from their real velocities, nearly standing still
     # next to agent2d's moving defenders
     assert np.median(err["field", 3]) > 0.8 * np.median(still["field", 3])

@@ -37,24 +37,38 @@ from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.params import DEFENSE_UNUMS
 from dcdac_jax.soccer.physics import DASH, KICK, TURN, Command, concat_commands, simulate
 
-ENV: dict = {}
-"""``EnvParams`` overrides of ``--env`` (a candidate change of the simulator, measured before it is made)."""
 HFO_KINDS = {bridge.HFO_ACTIONS["DASH"]: DASH, bridge.HFO_ACTIONS["TURN"]: TURN, bridge.HFO_ACTIONS["KICK"]: KICK}
 
 
-def pairs(rec, sc, params):
-    """(decoded cycle t, decoded cycle t + 1, t) within one trial (a jump of > 3 m is a new one)."""
+def simulator(rec, overrides=None):
+    """``(scenario, params)`` of this simulator for a recording, noise off, with ``EnvParams``
+    ``overrides`` (``--env``: a candidate change, measured before it is made)."""
+    env = make_env(str(rec["scenario"]), deterministic_mode=True, **(overrides or {}))
+    return env.scenario, env.default_params
+
+
+def trials(rec, sc, params):
+    """The recording's trials: lists of ``(t, decoded cycle t)`` in order (a jump of > 3 m starts a new one)."""
     worlds = [bridge.decode(f, sc, params) for f in rec["features"]]
-    for t, (w0, w1) in enumerate(zip(worlds[:-1], worlds[1:])):
-        if np.linalg.norm(w1.self_pos - w0.self_pos) <= 3.0:
+    out = [[(0, worlds[0])]]
+    for t in range(1, len(worlds)):
+        if np.linalg.norm(worlds[t].self_pos - worlds[t - 1].self_pos) > 3.0:
+            out.append([])
+        out[-1].append((t, worlds[t]))
+    return out
+
+
+def pairs(rec, sc, params):
+    """(decoded cycle t, decoded cycle t + 1, t) within one trial (:func:`trials`)."""
+    for trial in trials(rec, sc, params):
+        for (t, w0), (_, w1) in zip(trial[:-1], trial[1:]):
             yield w0, w1, t
 
 
-def defender_errors(rec):
+def defender_errors(rec, overrides=None):
     """``(error, coasting error, distance moved)`` per defender-cycle [n] each: this simulator's
     defense one cycle on from each decoded cycle against agent2d's real next position."""
-    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
-    sc, params = env.scenario, env.default_params
+    sc, params = simulator(rec, overrides)
     a, unum = sc.num_offense, int(rec["unum"])
 
     def advance(state):
@@ -83,30 +97,18 @@ def defender_errors(rec):
     return np.array(err), np.array(coast), np.array(dist)
 
 
-def defenders(rec) -> str:
-    err, coast, dist = defender_errors(rec)
+def defenders(rec, overrides=None) -> str:
+    err, coast, dist = defender_errors(rec, overrides)
     return (f"{rec['scenario']}: {len(err)} defender-cycles; this simulator's defense misses agent2d's next "
             f"position by {np.median(err):.3f} m (median; mean {np.mean(err):.3f}), coasting by "
             f"{np.median(coast):.3f} m; they moved {np.median(dist):.3f} m")  # fmt: skip
 
 
-def trials(rec, sc, params):
-    """The recording's trials: lists of consecutive decoded cycles (a jump of > 3 m starts a new one)."""
-    worlds = [bridge.decode(f, sc, params) for f in rec["features"]]
-    out = [[worlds[0]]]
-    for w0, w1 in zip(worlds[:-1], worlds[1:]):
-        if np.linalg.norm(w1.self_pos - w0.self_pos) > 3.0:
-            out.append([])
-        out[-1].append(w1)
-    return out
-
-
-def drift_errors(rec, horizons):
+def drift_errors(rec, horizons, overrides=None):
     """This simulator's defense played ``K`` cycles against HFO's replayed attackers and ball, for
     each ``K`` of ``horizons``: ``(error, standing still)``, dicts ``(role, K) -> [n]`` of the
     distances from agent2d's defenders at ``t + K`` (role ``"goalie"`` or ``"field"``)."""
-    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
-    sc, params = env.scenario, env.default_params
+    sc, params = simulator(rec, overrides)
     a, unum, K = sc.num_offense, int(rec["unum"]), max(horizons)
     table = list(DEFENSE_UNUMS[: sc.num_defense])
 
@@ -126,15 +128,16 @@ def drift_errors(rec, horizons):
     err = {(r, k): [] for r in roles for k in horizons}
     still = {(r, k): [] for r in roles for k in horizons}
     for trial in trials(rec, sc, params):
-        states = [bridge.lane_state(w, unum, sc, params)[0] for w in trial]
-        for t in range(len(trial) - 1):
+        worlds = [w for _, w in trial]
+        states = [bridge.lane_state(w, unum, sc, params)[0] for w in worlds]
+        for t in range(len(worlds) - 1):
             state = states[t]
             start = np.asarray(state.player_pos)[a:]
-            for k in range(1, min(K, len(trial) - 1 - t) + 1):
+            for k in range(1, min(K, len(worlds) - 1 - t) + 1):
                 state = replayed(state, states[t + k])
                 if k not in horizons:
                     continue
-                ours, real = np.asarray(state.player_pos)[a:], trial[t + k].opps
+                ours, real = np.asarray(state.player_pos)[a:], worlds[t + k].opps
                 for row in np.flatnonzero(real["valid"]):
                     u = int(real["unum"][row])
                     if u not in table or start[table.index(u), 0] < 0:
@@ -146,8 +149,8 @@ def drift_errors(rec, horizons):
     return {k: np.array(v) for k, v in err.items()}, {k: np.array(v) for k, v in still.items()}
 
 
-def drift(rec, horizons) -> str:
-    err, still = drift_errors(rec, horizons)
+def drift(rec, horizons, overrides=None) -> str:
+    err, still = drift_errors(rec, horizons, overrides)
     lines = [f"{rec['scenario']}: the defense over several cycles, HFO's attackers and ball replayed "
              f"({len(rec['features'])} recorded cycles); medians:"]  # fmt: skip
     for r in dict.fromkeys(role for role, _ in err):
@@ -160,9 +163,8 @@ def drift(rec, horizons) -> str:
     return "\n".join(lines)
 
 
-def commands(rec) -> str:
-    env = make_env(str(rec["scenario"]), deterministic_mode=True, **ENV)
-    sc, params = env.scenario, env.default_params
+def commands(rec, overrides=None) -> str:
+    sc, params = simulator(rec, overrides)
     unum, p = int(rec["unum"]), sc.num_players
     advance = jax.jit(lambda state, cmd: simulate(state, cmd, jax.random.key(0), params))
     rows: dict[int, list] = {DASH: [], TURN: [], KICK: []}
@@ -202,12 +204,13 @@ def main(argv=None) -> int:
     p.add_argument("--env", nargs="+", default=[], metavar="KEY=VALUE",
                    help="EnvParams overrides (JSON values) of this simulator, e.g. mark_radius=0")  # fmt: skip
     args = p.parse_args(argv)
+    overrides = {}
     for pair in args.env:
         k, sep, v = pair.partition("=")
         if not sep:
             p.error(f"--env {pair}: expected KEY=VALUE")
         try:
-            ENV[k] = json.loads(v)
+            overrides[k] = json.loads(v)
         except json.JSONDecodeError:
             p.error(f"--env {pair}: the value is not JSON")
     if args.horizon and min(args.horizon) < 1:
@@ -217,9 +220,10 @@ def main(argv=None) -> int:
         if not bool(rec["fullstate"]):
             p.error(f"{path} was recorded without --fullstate: its features are the agent's estimates")
     for path in args.recordings:
-        print(drift(np.load(path), sorted(set(args.horizon))) if args.horizon else defenders(np.load(path)))
+        rec = np.load(path)
+        print(drift(rec, sorted(set(args.horizon)), overrides) if args.horizon else defenders(rec, overrides))
     for path in args.commands:
-        print(commands(np.load(path)))
+        print(commands(np.load(path), overrides))
     return 0
 
 
