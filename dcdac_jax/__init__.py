@@ -1,10 +1,16 @@
 """dcdac-jax: DCDAC (Deep RL with Fuse Adaptive Weighted Demonstration Data) in JAX.
 
 ``dcdac_jax.make("HFO-2v2-v0")`` builds an environment, ``dcdac_jax.load_policy(run_dir)`` a
-trained policy; both are imported on first use.
+trained policy; both are imported on first use. Importing the package adds XLA's CPU flags
+for the simulator to ``XLA_FLAGS`` (:func:`dcdac_jax.jax_setup.use_cpu_flags`;
+``DCDAC_CPU_FLAGS=0`` leaves ``XLA_FLAGS`` alone).
 """
 
 from typing import Any
+
+from dcdac_jax.jax_setup import use_cpu_flags
+
+use_cpu_flags()
 
 __version__ = "0.1.0"
 

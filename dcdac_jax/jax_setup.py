@@ -1,16 +1,61 @@
-"""Setting JAX up before it starts: the persistent compilation cache, host devices, multi-process runs.
+"""Setting JAX up before it starts: XLA's CPU flags, the persistent compilation cache, host devices,
+multi-process runs.
 
 Nothing here imports JAX at module level: the compilation cache is read from the environment
-when JAX is imported, so :func:`use_compilation_cache` must run first.
+when JAX is imported, so :func:`use_compilation_cache` must run first; XLA reads ``XLA_FLAGS``
+when JAX starts its backend (the first computation), so :func:`use_cpu_flags` runs when
+``dcdac_jax`` is imported.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import sys
+from importlib import metadata
 from pathlib import Path
 
-__all__ = ["enable_compilation_cache", "start_jax", "use_compilation_cache"]
+__all__ = ["CPU_FLAGS", "enable_compilation_cache", "start_jax", "use_compilation_cache", "use_cpu_flags"]
+
+
+CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=-reduce",)
+"""XLA flags for the CPU backend: YNNPACK's reduce fusions off. XLA hands reductions to YNNPACK
+by default; for the simulator's many reductions over a few players or x / y pairs per lane,
+XLA's own fused loops are several times faster (``docs/benchmarks.md``)."""
+
+CPU_FLAGS_JAXLIB = ((0, 9), (0, 11))
+"""jaxlib versions [low, high) whose XLA knows :data:`CPU_FLAGS` (an unknown flag in
+``XLA_FLAGS`` aborts the process, so other versions get none)."""
+
+
+def _jaxlib_version() -> tuple[int, int] | None:
+    try:
+        m = re.match(r"(\d+)\.(\d+)", metadata.version("jaxlib"))
+    except metadata.PackageNotFoundError:
+        return None
+    return (int(m.group(1)), int(m.group(2))) if m else None
+
+
+def use_cpu_flags(environ=os.environ, jaxlib_version: tuple[int, int] | None = None) -> tuple[str, ...]:
+    """Add :data:`CPU_FLAGS` to ``XLA_FLAGS`` in ``environ`` (changed in place) -> the flags added.
+
+    Nothing is added when ``DCDAC_CPU_FLAGS=0``, when ``XLA_FLAGS`` already sets a flag of the
+    same name (the user's choice wins), or when jaxlib (``jaxlib_version``, default the
+    installed one) is outside :data:`CPU_FLAGS_JAXLIB`. Takes effect if JAX has not started its
+    backend yet; the flags change how XLA compiles for the CPU, not what it computes, beyond
+    float rounding. Accelerator backends ignore them.
+    """
+    if environ.get("DCDAC_CPU_FLAGS", "1") == "0":
+        return ()
+    version = _jaxlib_version() if jaxlib_version is None else jaxlib_version
+    low, high = CPU_FLAGS_JAXLIB
+    if version is None or not low <= version < high:
+        return ()
+    flags = environ.get("XLA_FLAGS", "")
+    added = tuple(f for f in CPU_FLAGS if f.split("=", 1)[0] not in flags)
+    if added:
+        environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
+    return added
 
 
 def use_compilation_cache(environ=os.environ) -> str | None:
