@@ -43,7 +43,8 @@ else:  # off for the CLI called in-process and its children as well (it turns th
 
 # the flags as the user set them (the first conftest import; pytest-xdist's workers inherit both)
 USERS_XLA_FLAGS = os.environ.setdefault("DCDAC_USERS_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
-if os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in USERS_XLA_FLAGS:
+TEST_CODEGEN = os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in USERS_XLA_FLAGS
+if TEST_CODEGEN:
     os.environ["XLA_FLAGS"] = (
         USERS_XLA_FLAGS + " --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
     ).strip()
@@ -54,7 +55,7 @@ def pytest_pyfunc_call(pyfuncitem):
     """A ``users_codegen`` test (two programs that must agree bit for bit, which holds with the
     code generation of users' runs, not with the tests' faster-compiling one) runs in a child
     pytest compiled as users' runs are; its failure is this test's."""
-    if pyfuncitem.get_closest_marker("users_codegen") is None or os.environ["XLA_FLAGS"] == USERS_XLA_FLAGS:
+    if pyfuncitem.get_closest_marker("users_codegen") is None or not TEST_CODEGEN:
         return None
     env = {**os.environ, "DCDAC_TEST_XLA_OPT": "1", "XLA_FLAGS": USERS_XLA_FLAGS}
     cmd = [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", pyfuncitem.nodeid]
