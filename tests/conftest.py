@@ -43,7 +43,9 @@ else:  # off for the CLI called in-process and its children as well (it turns th
 
 # the flags as the user set them (the first conftest import; pytest-xdist's workers inherit both)
 USERS_XLA_FLAGS = os.environ.setdefault("DCDAC_USERS_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
-TEST_CODEGEN = os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in USERS_XLA_FLAGS
+TEST_CODEGEN = (
+    os.environ.get("DCDAC_TEST_XLA_OPT", "") != "1" and "xla_backend_optimization_level" not in USERS_XLA_FLAGS
+)
 if TEST_CODEGEN:
     os.environ["XLA_FLAGS"] = (
         USERS_XLA_FLAGS + " --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.params import EnvParams, Scenario
-from dcdac_jax.soccer.physics import KICK, NONE, Command, length
+from dcdac_jax.soccer.physics import KICK, NONE, PI, Command, length
 
 
 def goalie_position(ball_pos, params: EnvParams):
@@ -101,7 +101,8 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
     )
 
     # --- with the ball: hold it at the feet, on the side away from the goal
-    away = jnp.arctan2(jnp.sign(pos[:, 1] + 1e-3), -1.0)
+    side = jnp.sign(pos[:, 1] + 1e-3)
+    away = jnp.where(side == 0, PI, side * (3 * PI / 4))  # arctan2(side, -1)
     want = skills.dribble_velocity(pos, vel, ball, away, params, speed=0.0)
     kp, kd = skills.kick_to_velocity(pos, body, ball, state.ball_vel, want, params)
     kickable = dist_ball <= params.kickable_area

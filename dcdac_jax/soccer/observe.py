@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dcdac_jax.soccer.params import EnvParams, Scenario
+from dcdac_jax.soccer.physics import any_axis, sum_axis
 
 
 def landmarks(params: EnvParams):
@@ -64,11 +65,11 @@ def _rank_select(key, feats, slots: int):
     less = (key[:, None, :] < key[:, :, None]) | (
         (key[:, None, :] == key[:, :, None]) & (idx[None, None, :] < idx[None, :, None])
     )
-    rank = jnp.sum(less, axis=-1)  # [A, N]: how many candidates come before each
+    rank = sum_axis(less.astype(jnp.int32), axis=-1)  # [A, N]: how many candidates come before each
     onehot = (rank[:, None, :] == jnp.arange(slots)[None, :, None]) & jnp.isfinite(key)[:, None, :]  # [A, S, N]
     w = onehot.astype(feats.dtype)
     # an elementwise product + sum: a batched dot of tiny matrices is slow on CPU
-    return jnp.sum(w[..., None] * feats[:, None, :, :], axis=2), jnp.any(onehot, axis=-1), w
+    return sum_axis(w[..., None] * feats[:, None, :, :], axis=2), any_axis(onehot, axis=-1), w
 
 
 def observe(state, params: EnvParams, sc: Scenario):

@@ -56,9 +56,44 @@ def norm_angle(a):
     return a - (2 * PI) * jnp.floor((a + PI) * (1.0 / (2 * PI)))
 
 
+# atan(a) = a * P(a^2) on [0, 1], P of degree 8: a weighted least-squares fit to float64 atan
+# on Chebyshev nodes (maximum error 9e-8 rad evaluated in float32)
+_ATAN_COEFFS = (
+    0.9999999403953552,
+    -0.33332908153533936,
+    0.19989615678787231,
+    -0.1418042629957199,
+    0.10549730807542801,
+    -0.0730803832411766,
+    0.04035060852766037,
+    -0.01461702212691307,
+    0.0024848973844200373,
+)
+
+
+def atan2(y, x):
+    """``arctan2(y, x)`` in radians, [-pi, pi], within 4e-7 rad of the exact value.
+
+    A polynomial on the octant ``min(|x|, |y|) / max(|x|, |y|)`` and three reflections: plain
+    multiplies and selects, which XLA vectorises on CPU where its own atan2 runs element by
+    element. Signs follow ``arctan2``: atan2(+-0, x < 0) = +-pi, atan2(0, 0) = 0.
+    """
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    big, small = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
+    a = small / jnp.where(big > 0, big, 1.0)
+    s = a * a
+    p = jnp.float32(_ATAN_COEFFS[-1])
+    for c in _ATAN_COEFFS[-2::-1]:
+        p = p * s + c
+    r = a * p
+    r = jnp.where(ay > ax, PI / 2 - r, r)
+    r = jnp.where(x < 0, PI - r, r)
+    return jnp.where(jnp.signbit(y), -r, r)
+
+
 def angle_of(v):
-    """Direction of vectors [..., 2] in radians (atan2(0, 0) = 0)."""
-    return jnp.arctan2(v[..., 1], v[..., 0])
+    """Direction of vectors [..., 2] in radians (:func:`atan2`; atan2(0, 0) = 0)."""
+    return atan2(v[..., 1], v[..., 0])
 
 
 def dot(u, v):
@@ -68,6 +103,28 @@ def dot(u, v):
     size 2 far more slowly than two slices (docs/benchmarks.md).
     """
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
+
+
+def sum_axis(x, axis: int):
+    """``jnp.sum(x, axis)`` for a small ``axis`` (players, ball-path samples), written out as
+    slice additions in index order: XLA on CPU reduces a short axis of a batched array far more
+    slowly than it adds the slices (docs/benchmarks.md)."""
+    axis = axis % x.ndim
+    parts = [jax.lax.index_in_dim(x, i, axis, keepdims=False) for i in range(x.shape[axis])]
+    total = parts[0]
+    for part in parts[1:]:
+        total = total + part
+    return total
+
+
+def any_axis(x, axis: int):
+    """``jnp.any(x, axis)`` for a small ``axis``, written out as :func:`sum_axis` is."""
+    axis = axis % x.ndim
+    parts = [jax.lax.index_in_dim(x, i, axis, keepdims=False) for i in range(x.shape[axis])]
+    total = parts[0]
+    for part in parts[1:]:
+        total = total | part
+    return total
 
 
 def length(v):
@@ -178,16 +235,16 @@ def collide(ball_pos, ball_vel, player_pos, player_vel, params: EnvParams):
     overlap = jnp.where(not_self, jnp.maximum(0.0, 2 * params.player_size - dist), 0.0)
     fallback = jnp.array([1.0, 0.0])
     direction = jnp.where((dist > 1e-6)[..., None], rel / dist[..., None], fallback)
-    push = jnp.sum(0.5 * overlap[..., None] * direction, axis=1)
-    hit_player = jnp.any(overlap > 0, axis=1)
+    push = sum_axis(0.5 * overlap[..., None] * direction, axis=1)
+    hit_player = any_axis(overlap > 0, axis=1)
     # ball-player
     brel = ball_pos[None, :] - player_pos  # [P, 2]
     bdist = safe_length(brel)
     boverlap = jnp.maximum(0.0, params.player_size + params.ball_size - bdist)
     bdir = jnp.where((bdist > 1e-6)[..., None], brel / bdist[..., None], fallback)
     hit_ball = boverlap > 0
-    ball_pos = ball_pos + jnp.sum(boverlap[:, None] * bdir, axis=0)
-    ball_vel = jnp.where(jnp.any(hit_ball), -0.1 * ball_vel, ball_vel)
+    ball_pos = ball_pos + sum_axis(boverlap[:, None] * bdir, axis=0)
+    ball_vel = jnp.where(any_axis(hit_ball, axis=0), -0.1 * ball_vel, ball_vel)
     player_pos = player_pos + push
     player_vel = jnp.where((hit_player | hit_ball)[:, None], -0.1 * player_vel, player_vel)
     return ball_pos, ball_vel, player_pos, player_vel, hit_ball, hit_player
@@ -236,7 +293,7 @@ def simulate(state: EnvState, cmd: Command, key: jax.Array, params: EnvParams) -
         kick_a,
         params,
     )
-    ball_accel = jnp.sum(jnp.where(is_kick[:, None], ka, 0.0), axis=0)
+    ball_accel = sum_axis(jnp.where(is_kick[:, None], ka, 0.0), axis=0)
 
     ball_pos, ball_vel = move(
         state.ball_pos,

@@ -91,12 +91,14 @@ def intercept(pos, vel, body, ball_pos, ball_vel, params: EnvParams):
     path = ball_path(ball_pos, ball_vel, params)
     need = reach_cycles(pos, vel, body, path, params.kickable_area * 0.8, params)
     t = jnp.arange(1, INTERCEPT_HORIZON + 1, dtype=jnp.float32)
-    ok = need <= t
-    # also count "already kickable" as reachable at once
-    first = jnp.argmax(ok)
-    any_ok = jnp.any(ok)
-    point = jnp.where(any_ok, path[first], path[-1])
-    cycles = jnp.where(any_ok, t[first], need[-1])
+    # the first reachable ball time as a min (an argmax is a slow two-value reduction on CPU),
+    # its point from the path's closed form rather than a gather
+    first = jnp.min(jnp.where(need <= t, t, jnp.inf))
+    any_ok = jnp.isfinite(first)
+    first = jnp.where(any_ok, first, float(INTERCEPT_HORIZON))
+    travel = (1.0 - params.ball_decay**first) / (1.0 - params.ball_decay)
+    point = ball_pos + travel * ball_vel
+    cycles = jnp.where(any_ok, first, need[-1])
     kickable_now = length(ball_pos - pos) <= params.kickable_area
     point = jnp.where(kickable_now, ball_pos, point)
     cycles = jnp.where(kickable_now, 0.0, cycles)
