@@ -463,3 +463,32 @@ def test_env_free_ball_matches_closed_form():
         np.testing.assert_array_equal(s.player_pos[:2], far[:2])  # idle attackers do not move
         assert int(s.time) == n
     chex.assert_shape(s.ball_pos, (2,))
+
+
+def test_atan2_against_float64_everywhere_and_at_the_signs_edges():
+    """The polynomial arctangent: within 4e-7 rad of float64's over random, tiny and huge
+    vectors and every octant boundary; arctan2's signs at the axes and signed zeros."""
+    rng = np.random.default_rng(3)
+    y = rng.normal(size=200_000) * np.exp(rng.uniform(-20, 20, size=200_000))
+    x = rng.normal(size=200_000) * np.exp(rng.uniform(-20, 20, size=200_000))
+    t = rng.uniform(-math.pi, math.pi, size=20_000)
+    diag = np.array([1.0, -1.0, 1e-30, 3.0, -7.5], np.float64)
+    y = np.concatenate([y, np.sin(t), diag, diag, -diag]).astype(np.float32)
+    x = np.concatenate([x, np.cos(t), diag, -diag, diag]).astype(np.float32)
+    got = np.asarray(jax.jit(ph.atan2)(y, x), np.float64)
+    ref = np.arctan2(y.astype(np.float64), x.astype(np.float64))
+    assert np.max(np.abs(got - ref)) < 4e-7
+    edges = [(0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -1.0, math.pi), (-0.0, -1.0, -math.pi),
+             (1.0, 0.0, math.pi / 2), (-1.0, 0.0, -math.pi / 2), (2.0, -2.0, 3 * math.pi / 4)]  # fmt: skip
+    for yy, xx, want in edges:
+        assert float(ph.atan2(jnp.float32(yy), jnp.float32(xx))) == pytest.approx(want, abs=3e-7), (yy, xx)
+    assert float(ph.angle_of(jnp.array([0.0, 0.0]))) == 0.0
+
+
+@pytest.mark.parametrize("axis", [0, 1, -1])
+def test_sum_axis_and_any_axis_are_the_reductions(axis):
+    x = jax.random.normal(jax.random.key(0), (5, 9, 2))
+    np.testing.assert_allclose(ph.sum_axis(x, axis), jnp.sum(x, axis), rtol=1e-6, atol=1e-6)
+    chex.assert_shape(ph.sum_axis(x, axis), jnp.sum(x, axis).shape)
+    b = x > 1.0
+    np.testing.assert_array_equal(ph.any_axis(b, axis), jnp.any(b, axis))
