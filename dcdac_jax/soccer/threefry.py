@@ -74,8 +74,7 @@ def uniform(key, shape: tuple[int, ...]):
     b0, b1 = threefry2x32(words[0], words[1], jnp.uint32(0), _counters(shape))
     mantissa = (b0 ^ b1) >> np.uint32(32 - 23)
     one = jax.lax.bitcast_convert_type(mantissa | np.uint32(0x3F800000), jnp.float32)
-    # materialised once: XLA would otherwise fuse the 20 rounds into every consumer of a slice
-    return jax.lax.optimization_barrier(jnp.maximum(0.0, one - 1.0))
+    return jnp.maximum(0.0, one - 1.0)
 
 
 def split(key, num: int = 2):
