@@ -37,7 +37,7 @@ def test_jaxlib_versions_that_do_not_know_the_flag_get_none():
     assert use_cpu_flags({}, low) == CPU_FLAGS
 
 
-def test_importing_the_package_sets_the_flags_xla_compiles_with(tmp_path):
+def test_importing_the_package_sets_the_flags_xla_compiles_with():
     """A fresh process: ``import dcdac_jax`` puts the flags in ``XLA_FLAGS`` before JAX's backend
     starts, and the compiled program of a per-lane reduction holds no YNNPACK fusion."""
     code = (

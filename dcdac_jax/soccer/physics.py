@@ -11,7 +11,9 @@ every object moves, overlapping objects are separated, and stamina recovers.
 
 from __future__ import annotations
 
+import functools
 import math
+import operator
 
 import jax
 import jax.numpy as jnp
@@ -105,26 +107,22 @@ def dot(u, v):
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
 
 
+def _slices(x, axis: int):
+    """The slices of ``x`` along ``axis``, in index order."""
+    axis = axis % x.ndim
+    return [jax.lax.index_in_dim(x, i, axis, keepdims=False) for i in range(x.shape[axis])]
+
+
 def sum_axis(x, axis: int):
     """``jnp.sum(x, axis)`` for a small ``axis`` (players, ball-path samples), written out as
     slice additions in index order: XLA on CPU reduces a short axis of a batched array far more
     slowly than it adds the slices (docs/benchmarks.md)."""
-    axis = axis % x.ndim
-    parts = [jax.lax.index_in_dim(x, i, axis, keepdims=False) for i in range(x.shape[axis])]
-    total = parts[0]
-    for part in parts[1:]:
-        total = total + part
-    return total
+    return functools.reduce(operator.add, _slices(x, axis))
 
 
 def any_axis(x, axis: int):
     """``jnp.any(x, axis)`` for a small ``axis``, written out as :func:`sum_axis` is."""
-    axis = axis % x.ndim
-    parts = [jax.lax.index_in_dim(x, i, axis, keepdims=False) for i in range(x.shape[axis])]
-    total = parts[0]
-    for part in parts[1:]:
-        total = total | part
-    return total
+    return functools.reduce(operator.or_, _slices(x, axis))
 
 
 def length(v):

@@ -58,11 +58,16 @@ def face_point(pos, body, target):
     return kind, diff, jnp.zeros_like(diff)
 
 
+def path_travel(t, params: EnvParams):
+    """Distance travelled after ``t`` cycles of free motion, in units of the ball's velocity:
+    ``(1 - decay^t) / (1 - decay)`` [...] for cycles ``t`` [...] (float)."""
+    return (1.0 - params.ball_decay**t) / (1.0 - params.ball_decay)
+
+
 def ball_path(ball_pos, ball_vel, params: EnvParams, horizon: int = INTERCEPT_HORIZON):
     """Ball positions after 1..horizon cycles of free motion: [horizon, 2]."""
     t = jnp.arange(1, horizon + 1, dtype=jnp.float32)
-    travel = (1.0 - params.ball_decay**t) / (1.0 - params.ball_decay)
-    return ball_pos + travel[:, None] * ball_vel
+    return ball_pos + path_travel(t, params)[:, None] * ball_vel
 
 
 def reach_cycles(pos, vel, body, points, radius, params: EnvParams):
@@ -96,8 +101,7 @@ def intercept(pos, vel, body, ball_pos, ball_vel, params: EnvParams):
     first = jnp.min(jnp.where(need <= t, t, jnp.inf))
     any_ok = jnp.isfinite(first)
     first = jnp.where(any_ok, first, float(INTERCEPT_HORIZON))
-    travel = (1.0 - params.ball_decay**first) / (1.0 - params.ball_decay)
-    point = ball_pos + travel * ball_vel
+    point = ball_pos + path_travel(first, params) * ball_vel
     cycles = jnp.where(any_ok, first, need[-1])
     kickable_now = length(ball_pos - pos) <= params.kickable_area
     point = jnp.where(kickable_now, ball_pos, point)
