@@ -50,8 +50,10 @@ def cmd_eval(args):
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
     if args.greedy and not ev.is_trained_spec(args.policy):
         raise ValueError(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
+    from dcdac_jax.learn.overrides import env_overrides
+
     scenario = args.scenario or ev.policy_spec_scenario(args.policy)
-    env = make_env(scenario or "2v2")
+    env = make_env(scenario or "2v2", **env_overrides(args.set or [], "dcdac eval"))
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
     policy, name = ev.policy_from_spec(env, args.policy, args.greedy)
     res = evaluate(
@@ -342,6 +344,8 @@ def build_parser():
     e.add_argument("--json", default=None, help="also write the result as JSON here")
     e.add_argument("--rcg", default=None, help="also write replays of the policy here (RoboCup game log .rcg, ULG5)")
     e.add_argument("--rcg-episodes", type=int, default=3, help="episodes in the --rcg replay file (default 3)")
+    e.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
+                   help="a simulator parameter (EnvParams field, JSON value); repeatable")  # fmt: skip
     e.set_defaults(fn=cmd_eval)
 
     d = sub.add_parser("demo", help="collect a demonstration dataset from the scripted demonstrator")

@@ -1,5 +1,6 @@
 """Command line: demo collection round trip, eval output, clear errors for bad input."""
 
+import json
 import subprocess
 import sys
 
@@ -39,6 +40,15 @@ def test_eval_prints_rate(capsys):
     assert "goal rate" in out and "20 episodes" in out
 
 
+def test_eval_set_changes_the_simulator(tmp_path):
+    # a trial clock of 20 cycles: the demonstrator alone before an empty goal cannot get there
+    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "16", "--lanes", "8", "--json"]
+    main(argv + [str(tmp_path / "full.json")])
+    main(argv + [str(tmp_path / "short.json"), "--set", "env_overrides.max_trial_time=20"])
+    full, short = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("full", "short"))
+    assert full["goal_rate"] > 0.5 and short["goal_rate"] == 0.0
+
+
 @pytest.mark.parametrize(
     "argv, msg",
     [
@@ -46,6 +56,9 @@ def test_eval_prints_rate(capsys):
         (["eval", "--policy", "nonexistent_dir", "--scenario", "1v0"], "--policy must be"),
         (["demo", "--scenario", "1v0", "--episodes", "0", "--out", "x.npz"], "--episodes must be an integer >= 1"),
         (["demo", "--scenario", "1v0", "--set", "lr=0.1", "--out", "x.npz"], "takes only env_overrides"),
+        (["eval", "--scenario", "1v0", "--set", "lr=0.1"], "dcdac eval takes only env_overrides.FIELD=VALUE"),
+        (["eval", "--scenario", "1v0", "--set", "env_overrides.no_such=1"], "unknown EnvParams field"),
+        (["eval", "--scenario", "1v0", "--set", "env_overrides.agent2d_goalie=3"], "agent2d_goalie"),
     ],
 )
 def test_bad_input_gives_message(argv, msg, capsys):

@@ -36,3 +36,27 @@ def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
         else:
             d[head] = value
     return TrainConfig.from_dict(d)
+
+
+def env_overrides(pairs: Sequence[str], command: str) -> dict:
+    """``["env_overrides.mark_radius=0", ...]`` -> ``{"mark_radius": 0}``, checked against
+    :class:`EnvParams` (the ``--set`` of commands that take only simulator parameters)."""
+    from dcdac_jax.soccer.params import check_env_overrides
+
+    out = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        head, _, field = key.partition(".")
+        if not sep or head != "env_overrides" or not field:
+            raise ValueError(
+                f"--set {pair!r}: {command} takes only env_overrides.FIELD=VALUE (the simulator's parameters)"
+            )
+        try:
+            out[field] = json.loads(text)
+        except json.JSONDecodeError:
+            out[field] = text
+    try:
+        check_env_overrides(out)
+    except TypeError as err:  # an unknown field: bad input, as a wrong value is
+        raise ValueError(str(err)) from None
+    return out

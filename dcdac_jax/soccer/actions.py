@@ -122,9 +122,9 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
 
     direction = (k % 8).astype(jnp.float32) * (math.pi / 4)
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
-    drib_want = skills.dribble_velocity(pos, vel, ball, direction, params)
+    drib_want = skills.dribble_velocity(pos, vel, ball, direction, params, speed=params.dribble_speed)
     drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)
-    rolling = skills.dribble_rolling(pos, ball, ball_vel, direction)
+    rolling = skills.dribble_rolling(pos, ball, ball_vel, direction, min_speed=0.5 * params.dribble_speed)
 
     _, p_point, p_speed, _, p_score = ctx["pass_"]
     has_mate = jnp.isfinite(p_score)

@@ -10,6 +10,11 @@ penalty box (shrunk 1 m) and it is not more than ``goalie_chase_slack`` cycles s
 attackers, or when a shot is heading into the goal; otherwise stand on the line x = 49.8 where
 the line from (59.5, 0) to the ball crosses it (``Bhv_GoalieBasicMove``), stepping there once it
 is more than ``max(0.5, goalie_move_thr_rate x ball distance)`` metres away.
+
+``EnvParams`` switches put agent2d's own rules in place of these (``params.AGENT2D`` sets them
+all): ``agent2d_formation`` (home positions from its Delaunay formation at the ball's point when
+the first player reaches it), ``agent2d_chase`` (``Bhv_BasicMove``'s interception rule) and
+``agent2d_goalie`` (``Bhv_GoalieChaseBall``'s chase rule).
 """
 
 from __future__ import annotations
@@ -43,6 +48,51 @@ def shot_on_goal(ball_pos, ball_vel, params: EnvParams):
     return (ball_vel[0] > 0.1) & (end_x >= gx) & (jnp.abs(y_cross) <= params.goal_half_width + 0.5)
 
 
+def field_chasers(def_pos, d_cyc, att_best, ball, params: EnvParams):
+    """agent2d's ``Bhv_BasicMove`` interception rule: the field defenders [D] (goalie first,
+    never chosen) that intercept: none while a teammate has the ball in its kickable area, else
+    each that reaches the ball within 3 cycles, or first of its team (ties included, the goalie
+    counted) and less than 3 cycles after the fastest attacker (``att_best``, cycles).
+
+    ``def_pos`` [D, 2], ``d_cyc`` [D] the defenders' intercept cycles, ``ball`` [2]."""
+    d = d_cyc.shape[0]
+    me = jnp.eye(d, dtype=bool)
+    mate_min = jnp.min(jnp.where(me, jnp.inf, d_cyc[None, :]), axis=1)
+    kickable = length(ball - def_pos) <= params.kickable_area
+    mate_kickable = jnp.any(~me & kickable[None, :], axis=1)
+    field = jnp.arange(d) > 0
+    return field & ~mate_kickable & ((d_cyc <= 3.0) | ((d_cyc <= mate_min) & (d_cyc < att_best + 3.0)))
+
+
+def goalie_chases(state, def_pos, g_pt, g_cyc, att_best, params: EnvParams, a: int):
+    """agent2d's ``Bhv_GoalieChaseBall::is_ball_chase_situation`` (global frame, goal at +x):
+    near the goal (the ball's next position within 8 m of the line, inside the posts + 3 m) chase
+    unless a defender has the ball, or when the attackers are more than 3 cycles faster and within
+    7; elsewhere chase a shot it reaches first, or an intercept point inside the penalty box (shrunk
+    by 1 m + 10% of the ball's distance) that no defender holds, the attackers do not reach 2
+    cycles sooner and no attacker stands 2 m nearer to.
+
+    ``def_pos`` [D, 2] (goalie first), ``g_pt`` [2] / ``g_cyc`` [] the goalie's intercept point and
+    cycles, ``att_best`` [] the fastest attacker's cycles, ``a`` the number of attackers (the
+    first rows of ``state.player_pos``). Returns bool []."""
+    ball, ball_vel = state.ball_pos, state.ball_vel
+    gx = params.pitch_half_length
+    dist_ball = length(ball - def_pos)  # [D]
+    mate_kickable = jnp.any(dist_ball[1:] <= params.kickable_area)
+    opp_kickable = jnp.any(length(ball - state.player_pos[:a]) <= params.kickable_area)
+    nxt = ball + ball_vel
+    danger = (nxt[0] > gx - 8.0) & (jnp.abs(nxt[1]) < params.goal_half_width + 3.0)
+    very_near = (dist_ball[0] < 3.0) & (g_cyc <= 3.0)
+    outrun = (g_cyc > att_best + 3.0) & (att_best < 7.0)
+    chase_danger = ~mate_kickable & (very_near | ~outrun)
+    shot = shot_on_goal(ball, ball_vel, params) & (g_cyc < att_best)
+    thr = 0.1 * dist_ball[0] + 1.0
+    inside = (jnp.abs(g_pt[1]) <= params.penalty_area_half_width - thr) & (g_pt[0] >= params.penalty_area_x + thr)
+    opp_nearer = jnp.min(length(state.player_pos[:a] - g_pt)) < length(g_pt - def_pos[0]) - 2.0
+    general = inside & ~(mate_kickable & ~opp_kickable) & (att_best > g_cyc - 2.0) & ~opp_nearer
+    return jnp.where(danger, chase_danger, shot | general)
+
+
 def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario) -> Command:
     """Commands for the defense players (goalie first) [D] of one lane.
 
@@ -63,9 +113,13 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
     # --- field defenders: the fastest one intercepts
     fastest = jnp.argmin(jnp.where(field, d_cyc, jnp.inf))
     chase = field & (idx == fastest) & ((d_cyc <= att_best + params.intercept_slack) | (d_cyc <= 3.0))
+    chase = jnp.where(params.agent2d_chase, field_chasers(pos, d_cyc, att_best, ball, params), chase)
 
     # --- marking / formation for the rest
-    form = skills.formation_point(jnp.asarray(sc.defense_unums), ball, False, params)  # [D, 2]
+    lead = jnp.min(icpt_cyc)  # agent2d's Strategy: the ball where the first player reaches it
+    ball_then = ball + skills.path_travel(lead, params) * state.ball_vel
+    ball_form = jnp.where(params.agent2d_formation, ball_then, ball)
+    form = skills.formation_point(jnp.asarray(sc.defense_unums), ball_form, False, params)  # [D, 2]
     att_pos = state.player_pos[:a]
     carrier = jnp.argmin(icpt_cyc[:a])
     markable = jnp.arange(a) != carrier
@@ -81,6 +135,7 @@ def defense_commands(state, icpt_pts, icpt_cyc, params: EnvParams, sc: Scenario)
     g_pt = icpt_pts[a]
     in_box = (g_pt[0] >= params.penalty_area_x + 1.0) & (jnp.abs(g_pt[1]) <= params.penalty_area_half_width - 1.0)
     g_chase = (in_box & (d_cyc[0] <= att_best + params.goalie_chase_slack)) | shot_on_goal(ball, state.ball_vel, params)
+    g_chase = jnp.where(params.agent2d_goalie, goalie_chases(state, pos, g_pt, d_cyc[0], att_best, params, a), g_chase)
     g_home = goalie_position(skills.ball_path(ball, state.ball_vel, params, 3)[-1], params)
 
     target = jnp.where(chase[:, None], icpt_pts[a:], hold_pt)

@@ -21,7 +21,7 @@ from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT
 from dcdac_jax.soccer.params import EnvParams
 from dcdac_jax.soccer.referee import OUTCOME_NAMES
 
-__all__ = ["MAX_RENDER_STEPS", "Episode", "go_to_ball_and_shoot_policy", "rollout_episode"]
+__all__ = ["MAX_RENDER_STEPS", "Episode", "episodes_program", "go_to_ball_and_shoot_policy", "rollout_episode"]
 
 MAX_RENDER_STEPS = 500
 """Hard cap on the cycles ``rollout_episode`` runs (HFO's default trial length)."""
@@ -109,8 +109,8 @@ def go_to_ball_and_shoot_policy(num_agents: int, kickable_area: float | None = N
     return jax.jit(policy)
 
 
-def _episode_program(env, policy: Policy):
-    """jit: ``(key, params, max_steps) -> (T, frames [N+1, ...], actions [N, A], rewards [N, A],
+def _episode_fn(env, policy: Policy):
+    """``(key, params, max_steps) -> (T, frames [N+1, ...], actions [N, A], rewards [N, A],
     outcome)`` with N = ``MAX_RENDER_STEPS``; rows past T (frames past T + 1) are zeros."""
     a, n = env.num_agents, MAX_RENDER_STEPS
 
@@ -144,7 +144,19 @@ def _episode_program(env, policy: Policy):
         frames = jax.tree.map(lambda buf, x: buf.at[t].set(x), frames, frame(state))
         return t, frames, actions, rewards, outcome
 
-    return jax.jit(run)
+    return run
+
+
+def _episode_program(env, policy: Policy):
+    """jit of :func:`_episode_fn`: one episode."""
+    return jax.jit(_episode_fn(env, policy))
+
+
+def episodes_program(env, policy: Policy):
+    """jit: ``(keys [E], params, max_steps) -> (T [E], frames [E, N+1, ...], actions [E, N, A],
+    rewards [E, N, A], outcome [E])``: :func:`rollout_episode`'s episodes for ``E`` keys at once
+    (the same episode per key), as arrays; rows past each episode's T are zeros."""
+    return jax.jit(jax.vmap(_episode_fn(env, policy), in_axes=(0, None, None)))
 
 
 def rollout_episode(env, policy: Policy, key, params: EnvParams | None = None, max_steps: int | None = None) -> Episode:

@@ -101,11 +101,38 @@ class EnvParams(struct.PyTreeNode):
     # the goalie moves to its line point once it is more than max(0.5, rate x ball distance)
     # away (agent2d's Bhv_GoalieBasicMove: rate 0.08); 0 keeps the 0.5 m threshold
     goalie_move_thr_rate: float = 0.0
+    # agent2d's own rules for HFO's defense NPCs, each False by default (the calibrated defense):
+    # home positions from its formation file by Delaunay triangulation, at the ball's position when
+    # the first player reaches it (Strategy; else the linear fit of skills.FORMATION at the ball);
+    # a field defender intercepts as Bhv_BasicMove decides (within 3 cycles, or first of its team
+    # and less than 3 cycles after the attackers) rather than the fastest one within
+    # intercept_slack; the goalie chases as Bhv_GoalieChaseBall::is_ball_chase_situation decides
+    agent2d_formation: bool = False
+    agent2d_chase: bool = False
+    agent2d_goalie: bool = False
+    # the dribble kick's ball speed along the dribble direction (m/cycle; skills.dribble_velocity)
+    dribble_speed: float = 1.0
 
     @property
     def kickable_area(self):
         """player_size + kickable_margin + ball_size = 1.085."""
         return self.player_size + self.kickable_margin + self.ball_size
+
+
+AGENT2D = {
+    "agent2d_formation": True,
+    "agent2d_chase": True,
+    "agent2d_goalie": True,
+    "mark_radius": 0.0,
+    "goalie_move_thr_rate": 0.08,
+    "catch_dist": 1.25,
+    "dribble_speed": 0.7,
+}
+"""``EnvParams`` overrides of the simulator closest to the real HFO server against its agent2d
+defense NPCs: the defense's decisions as agent2d makes them (its formation, interception and
+goalie rules, no marking, the goalie's 0.08 step threshold of ``Bhv_GoalieBasicMove``), the
+goalie's catch at agent2d's reach inside the box (``catchable_area`` 1.3 m less its 0.05 margin)
+and a dribble kick at the speed HFO's ``DRIBBLE_TO`` (librcsc ``Body_Dribble2008``) kicks."""
 
 
 def check_env_overrides(overrides) -> None:

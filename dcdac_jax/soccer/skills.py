@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dcdac_jax.soccer import formation
 from dcdac_jax.soccer.params import EnvParams, unit
 from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, angle_of, dot, kick_efficiency, length, norm_angle
 
@@ -239,11 +240,12 @@ def dribble_velocity(player_pos, player_vel, ball_pos, direction, params: EnvPar
     return along[..., None] * u - lateral / 3.0
 
 
-def dribble_rolling(player_pos, ball_pos, ball_vel, direction):
-    """True when a dribbled ball already rolls ahead along ``direction``: chase, don't kick."""
+def dribble_rolling(player_pos, ball_pos, ball_vel, direction, min_speed=0.5):
+    """True when a dribbled ball already rolls ahead along ``direction`` at ``min_speed`` m/cycle
+    or more: chase, don't kick."""
     u = unit(direction)
     ahead = dot((ball_pos - player_pos), u)
-    return (ahead > 0.3) & (dot(ball_vel, u) >= 0.5)
+    return (ahead > 0.3) & (dot(ball_vel, u) >= min_speed)
 
 
 def kick_command(player_pos, body, ball_pos, ball_vel, want_vel, params: EnvParams):
@@ -269,7 +271,8 @@ FORMATION = _F
 
 
 def formation_point(unum, ball_pos, offense: bool, params: EnvParams):
-    """agent2d formation point (global frame) of player ``unum`` [...] for the ball position [2].
+    """agent2d formation point (global frame) of player ``unum`` [...] for the ball position [2]:
+    agent2d's Delaunay formation with ``params.agent2d_formation``, else the linear fit.
 
     ``offense``: the left team (team frame = global); else the right team (team frame = -global).
     """
@@ -279,6 +282,7 @@ def formation_point(unum, ball_pos, offense: bool, params: EnvParams):
     coef = jnp.asarray(FORMATION)[unum, half]  # [..., 2, 3]
     feats = jnp.stack([jnp.ones_like(b[0]), b[0], b[1]])
     p = jnp.sum(coef * feats, axis=-1)  # [..., 2]
+    p = jnp.where(params.agent2d_formation, formation.home_position(unum, b), p)
     lim = jnp.array([params.pitch_half_length, params.pitch_half_width])
     return sign * jnp.clip(p, -lim, lim)
 

@@ -155,8 +155,9 @@ def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
 
     sc = parse_scenario(scenario)
     a, d = sc.num_offense, sc.num_defense
+    log_dir = args.log_dir and args.log_dir / f"{scenario}-{'fullstate' if fullstate else 'noisy'}"
     cmd, env = server_command(args.hfo, args.hfo_python, f"--offense-agents={a}", d, args.trials, args.seed,
-                              args.port, fullstate)  # fmt: skip
+                              args.port, fullstate, log_dir)  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="hfo-transfer-"))
     t0 = time.perf_counter()
     log = open(tmp / "server.log", "w")
@@ -210,8 +211,9 @@ def run_policy(args, spec: str, scenario: str, fullstate: bool) -> dict:
     }
 
 
-def simulated(spec: str, episodes: int, seed: int) -> dict:
-    """The policy's rate in this simulator (``dcdac eval --seed SEED``'s evaluation)."""
+def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None) -> dict:
+    """The policy's rate in this simulator (``dcdac eval --seed SEED``'s evaluation), with
+    ``EnvParams`` ``overrides`` (``--sim-set``)."""
     import jax
 
     from dcdac_jax import evaluate as ev
@@ -219,12 +221,13 @@ def simulated(spec: str, episodes: int, seed: int) -> dict:
     from dcdac_jax.soccer import make_env
 
     if spec.startswith(SCRIPTED):
-        r = ev.evaluate_scripted(make_env(spec[len(SCRIPTED) :]), episodes).as_row()
+        r = ev.evaluate_scripted(make_env(spec[len(SCRIPTED) :], **(overrides or {})), episodes).as_row()
     else:
-        env = make_env(load_policy(spec).scenario)
+        env = make_env(load_policy(spec).scenario, **(overrides or {}))
         policy, _ = ev.policy_from_spec(env, spec)
         r = ev.evaluate(env, policy, episodes, jax.random.key(seed)).as_row()
-    return {k: r[k] for k in r if k.startswith(("goal_rate", "ci95", "n_", "mean_length", "episodes"))}
+    out = {k: r[k] for k in r if k.startswith(("goal_rate", "ci95", "n_", "mean_length", "episodes"))}
+    return {**out, "env_overrides": overrides or {}}
 
 
 def markdown(doc: dict) -> str:
@@ -261,9 +264,12 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--port", type=int, default=6000)
     p.add_argument("--sim-episodes", type=int, default=2000, help="episodes of the simulator's evaluation (0: none)")
+    p.add_argument("--sim-set", action="append", default=[], metavar="env_overrides.FIELD=VALUE",
+                   help="a simulator parameter of that evaluation, as for dcdac eval --set; repeatable")  # fmt: skip
     p.add_argument("--record", type=int, default=0, help="cycles of agent 0 to keep as a fixture")
     p.add_argument("--record-out", type=Path)
     p.add_argument("--out", type=Path)
+    p.add_argument("--log-dir", type=Path, help="keep HFO's game logs (.rcg / .rcl), a folder per run (default: none)")
     p.add_argument("--verbose", action="store_true", help="agents log every command (in their logs)")
     p.add_argument("--agent", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--agent-out", help=argparse.SUPPRESS)
@@ -276,6 +282,12 @@ def main(argv=None) -> int:
         p.error(f"{args.hfo}/bin/HFO not found: build HFO first (experiments/hfo/build_hfo.sh)")
     if args.record and not args.record_out:
         p.error("--record needs --record-out")
+    from dcdac_jax.learn.overrides import env_overrides
+
+    try:
+        sim_overrides = env_overrides(args.sim_set, "--sim-set")
+    except (TypeError, ValueError) as e:
+        p.error(str(e))
     from dcdac_jax.bench import cpu_model
     from dcdac_jax.policies import load_policy
 
@@ -289,7 +301,7 @@ def main(argv=None) -> int:
     for spec in args.policy:
         scenario = spec[len(SCRIPTED) :] if spec.startswith(SCRIPTED) else load_policy(spec).scenario
         if args.sim_episodes:
-            doc["simulated"][spec] = simulated(spec, args.sim_episodes, args.seed)
+            doc["simulated"][spec] = simulated(spec, args.sim_episodes, args.seed, sim_overrides)
             print(f"{spec} in the simulator: {doc['simulated'][spec]['goal_rate']:.3f}", flush=True)
         for fullstate in modes:
             row = run_policy(args, spec, scenario, fullstate)

@@ -50,10 +50,12 @@ OUTCOMES = ("GOAL", "CAPTURED_BY_DEFENSE", "OUT_OF_BOUNDS", "OUT_OF_TIME")
 
 
 def server_command(hfo: Path, python: str, offense: str, defense: int, trials: int, seed: int, port: int,
-                   fullstate: bool) -> tuple[list[str], dict]:  # fmt: skip
+                   fullstate: bool, log_dir: Path | None = None) -> tuple[list[str], dict]:  # fmt: skip
     """``(argv, environment)`` of ``bin/HFO`` headless with this simulator's trial clock (500 cycles,
-    100 untouched) and agent2d's defense; ``offense``: ``--offense-npcs=N`` or ``--offense-agents=N``."""
-    cmd = [python, str(hfo / "bin" / "HFO"), "--headless", "--no-logging", offense,
+    100 untouched) and agent2d's defense; ``offense``: ``--offense-npcs=N`` or ``--offense-agents=N``;
+    ``log_dir``: keep the server's game and command logs (``.rcg`` / ``.rcl``) there, else none."""
+    logging = [f"--log-dir={Path(log_dir).resolve()}/"] if log_dir else ["--no-logging"]
+    cmd = [python, str(hfo / "bin" / "HFO"), "--headless", *logging, offense,
            f"--defense-npcs={defense}", f"--trials={trials}", "--frames-per-trial=500", "--untouched-time=100",
            f"--seed={seed}", f"--port={port}"] + (["--fullstate"] if fullstate else [])  # fmt: skip
     return cmd, {**os.environ, "PATH": f"{Path(python).parent}:{os.environ.get('PATH', '')}"}
@@ -70,8 +72,9 @@ def outcome_cells(r: dict) -> str:
 
 
 def run_scenario(hfo: Path, python: str, offense: int, defense: int, trials: int, seed: int, port: int,
-                 fullstate: bool) -> dict:  # fmt: skip
-    cmd, env = server_command(hfo, python, f"--offense-npcs={offense}", defense, trials, seed, port, fullstate)
+                 fullstate: bool, log_dir: Path | None = None) -> dict:  # fmt: skip
+    cmd, env = server_command(hfo, python, f"--offense-npcs={offense}", defense, trials, seed, port, fullstate,
+                              log_dir and Path(log_dir) / f"{offense}v{defense}")  # fmt: skip
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=hfo, capture_output=True, text=True, env=env, timeout=6 * 3600)
     wall = time.perf_counter() - t0
@@ -111,6 +114,7 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--port", type=int, default=6000)
     p.add_argument("--fullstate", action="store_true")
+    p.add_argument("--log-dir", type=Path, help="keep HFO's game logs, one folder per scenario (default: none)")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     if not (args.hfo / "bin" / "HFO").exists():
@@ -118,7 +122,7 @@ def main(argv=None) -> int:
     rows = []
     for sc in args.scenarios.split(","):
         a, d = (int(x) for x in sc.lower().split("v"))
-        row = run_scenario(args.hfo, args.python, a, d, args.trials, args.seed, args.port, args.fullstate)
+        row = run_scenario(args.hfo, args.python, a, d, args.trials, args.seed, args.port, args.fullstate, args.log_dir)
         print(f"{row['scenario']}: {row['goal_rate']:.3f} over {row['episodes']} trials ({row['wall_s']} s)")
         rows.append(row)
     versions = args.hfo.parent / "versions.json"

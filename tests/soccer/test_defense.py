@@ -74,3 +74,81 @@ def test_goalie_holds_within_its_ball_distance_threshold():
             s = cycle(s, params)
         left[rate] = float(jnp.linalg.norm(s.player_pos[a] - goalie_position(ball, P)))
     assert left[0.0] < 0.5 and abs(left[0.08] - 1.2) < 0.05, left
+
+
+def _state(scenario, ball, ball_vel, players):
+    """A reset state of ``scenario`` with the ball and every player put at hand-chosen places."""
+    import jax
+
+    env = make_env(scenario, deterministic_mode=True)
+    _, state = env.reset(jax.random.key(0))
+    return state.replace(ball_pos=f(*ball), ball_vel=f(*ball_vel), player_pos=jnp.asarray(players, jnp.float32),
+                         player_vel=jnp.zeros_like(state.player_vel))  # fmt: skip
+
+
+def test_agent2d_field_chasers_hand_worked():
+    from dcdac_jax.soccer.defense import field_chasers
+
+    pos = jnp.asarray([[50.0, 0.0], [30.0, 5.0], [30.0, -5.0], [25.0, 10.0], [20.0, -10.0]], jnp.float32)
+    ball = f(10.0, 0.0)  # nobody's kickable area
+    cases = (
+        # within 3 cycles: both chase, the goalie never
+        ((1.0, 2.0, 2.0, 6.0, 9.0), 5.0, [0, 1, 1, 0, 0]),
+        # first of the team (5 <= 6) and less than 3 cycles after the attackers (5 < 4 + 3)
+        ((8.0, 5.0, 6.0, 7.0, 9.0), 4.0, [0, 1, 0, 0, 0]),
+        # first, but not less than 3 cycles after them (5 < 2 + 3 fails)
+        ((8.0, 5.0, 6.0, 7.0, 9.0), 2.0, [0, 0, 0, 0, 0]),
+        # ties are first too
+        ((8.0, 5.0, 5.0, 7.0, 9.0), 4.0, [0, 1, 1, 0, 0]),
+    )
+    for d_cyc, att_best, want in cases:
+        got = field_chasers(pos, f(*d_cyc), f(att_best), ball, P)
+        assert np.asarray(got).astype(int).tolist() == want, (d_cyc, att_best)
+    # a defender with the ball in its kickable area: the others leave it to him
+    held = pos.at[2].set(f(10.5, 0.0))
+    got = field_chasers(held, f(1.0, 2.0, 0.0, 6.0, 9.0), f(5.0), ball, P)
+    assert np.asarray(got).astype(int).tolist() == [0, 0, 1, 0, 0]
+
+
+def test_agent2d_goalie_chase_rule_hand_worked():
+    from dcdac_jax.soccer.defense import goalie_chases
+
+    far_attackers = [[10.0, 20.0], [10.0, -20.0]]
+
+    def chases(ball, vel, field, g_pt, g_cyc, att_best, attackers=far_attackers):
+        s = _state("2v2", ball, vel, attackers + [[51.0, 0.0], field])
+        return bool(goalie_chases(s, s.player_pos[2:], f(*g_pt), f(g_cyc), f(att_best), P, 2))
+
+    # near the goal (next ball x 48 > 44.5, |y| 2 < 10.01): chase ...
+    assert chases((48.0, 2.0), (0.0, 0.0), [30.0, 20.0], (48.5, 2.0), 2.0, 5.0)
+    # ... unless the field defender has it
+    assert not chases((48.0, 2.0), (0.0, 0.0), [48.5, 2.0], (48.5, 2.0), 2.0, 5.0)
+    # ... or the attackers are more than 3 cycles faster and within 7 (10 > 2 + 3)
+    assert not chases((48.0, 2.0), (0.0, 0.0), [30.0, 20.0], (47.0, 2.0), 10.0, 2.0)
+    # elsewhere: the intercept point must lie inside the box shrunk by 1 + 0.1 x 21 = 3.1 m
+    # (x >= 36 + 3.1), which (38, 0) does not and (40, 0) does
+    assert not chases((30.0, 0.0), (0.0, 0.0), [20.0, 30.0], (38.0, 0.0), 4.0, 9.0)
+    assert chases((30.0, 0.0), (0.0, 0.0), [20.0, 30.0], (40.0, 0.0), 4.0, 9.0)
+    # ... not when the attackers get there 2 cycles sooner (9 <= 11 - 2) ...
+    assert not chases((30.0, 0.0), (0.0, 0.0), [20.0, 30.0], (40.0, 0.0), 11.0, 9.0)
+    # ... nor with an attacker more than 2 m nearer to it than the goalie (11 m away)
+    near = [[39.0, 0.5], [10.0, -20.0]]
+    assert not chases((30.0, 0.0), (0.0, 0.0), [20.0, 30.0], (40.0, 0.0), 4.0, 9.0, attackers=near)
+    # a shot on goal it reaches first: chase, wherever the point
+    assert chases((30.0, 0.0), (2.5, 0.0), [20.0, 30.0], (38.0, 0.0), 4.0, 9.0)
+    assert not chases((30.0, 0.0), (2.5, 0.0), [20.0, 30.0], (38.0, 0.0), 9.0, 4.0)
+
+
+def test_agent2d_preset_is_valid_and_plays():
+    import jax
+
+    from dcdac_jax.soccer.params import AGENT2D, check_env_overrides
+
+    check_env_overrides(AGENT2D)
+    env = make_env("4v5", **AGENT2D)
+    assert all(getattr(env.default_params, k) == v for k, v in AGENT2D.items())
+    obs, state = env.reset(jax.random.key(0))
+    step = jax.jit(env.step)
+    for i in range(20):
+        obs, state, reward, term, trunc, info = step(jax.random.key(i), state, jnp.zeros((4,), jnp.int32))
+    assert np.isfinite(np.asarray(obs)).all() and np.isfinite(np.asarray(state.player_pos)).all()

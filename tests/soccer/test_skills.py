@@ -183,6 +183,12 @@ def test_dribble_velocity_and_rolling():
     assert bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.6, 0.0), f(0.0)))
     assert not bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.4, 0.0), f(0.0)))
     assert not bool(sk.dribble_rolling(f(0.0, 0.0), f(-0.5, 0.0), f(0.6, 0.0), f(0.0)))
+    # HFO's slower dribble (speed 0.7): along = max(0.7, 0.8 + 0 - 0.5) = 0.7, and a ball rolling
+    # at 0.4 >= 0.5 x 0.7 is still left rolling
+    np.testing.assert_allclose(
+        sk.dribble_velocity(f(0.0, 0.0), f(0.0, 0.0), f(0.5, 0.3), f(0.0), P, speed=0.7), [0.7, -0.1], atol=1e-6
+    )
+    assert bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.4, 0.0), f(0.0), min_speed=0.35))
 
 
 def test_shot_target_on_goal_mouth_away_from_goalie():
