@@ -171,7 +171,7 @@ def simulator_trials(spec: str, scenario: str | None, episodes: int, overrides: 
 def table(name: str, s: dict) -> str:
     lines = [f"{name}: {s['trials']} trials, mean length {s['mean_length']:.1f} cycles",
              "  endings: " + ", ".join(f"{k} {v:.3f}" for k, v in s["endings"].items()),
-             f"  shots (median {s['shot_median_m']} m from the goal):"]  # fmt: skip
+             f"  shots (median {s['shot_median_m'] or 0.0:.1f} m from the goal):"]  # fmt: skip
     lines += [f"    {r['from_m']:.0f}-{r['to_m']:.0f} m: {r['shots']} shots, goal {r['goal']:.2f}, "
               f"goalie {r['goalie']:.2f}" for r in s["shots"]]  # fmt: skip
     bins = s["kick_speed_bins"]
