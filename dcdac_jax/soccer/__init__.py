@@ -2,7 +2,7 @@
 
 from dcdac_jax.soccer.actions import ACTION_NAMES, NUM_ACTIONS
 from dcdac_jax.soccer.env import Env, make_env, reset_state
-from dcdac_jax.soccer.params import SCENARIOS, EnvParams, Scenario, deterministic, parse_scenario
+from dcdac_jax.soccer.params import AGENT2D, SCENARIOS, EnvParams, Scenario, deterministic, parse_scenario
 from dcdac_jax.soccer.referee import (
     CAPTURED_BY_DEFENSE,
     GOAL,
@@ -22,6 +22,7 @@ __all__ = [
     "make_env",
     "reset_state",
     "SCENARIOS",
+    "AGENT2D",
     "EnvParams",
     "Scenario",
     "deterministic",
