@@ -23,7 +23,7 @@ import jax.numpy as jnp
 
 from dcdac_jax.soccer import skills
 from dcdac_jax.soccer.params import EnvParams, Scenario, unit
-from dcdac_jax.soccer.physics import KICK, NONE, Command, length
+from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, length
 
 NUM_ACTIONS = 12
 AUTOPASS, MOVE, GO_TO_BALL, SHOOT = 8, 9, 10, 11
@@ -110,6 +110,48 @@ def formation_targets(state, params: EnvParams, sc: Scenario):
     return form.at[:, 0].set(jnp.minimum(form[:, 0], cap))
 
 
+def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Scenario):
+    """librcsc's ``Body_Dribble2008`` (HFO's ``DRIBBLE_TO``) along ``direction`` [A] for the
+    attacker nearest the ball (``agent2d_dribble``; the one that can kick) -> (active [A]: that
+    attacker, kind [A], power [A], kick velocity [A, 2]).
+
+    Turned away from a defender in its way (:func:`skills.dodge_direction`), a dribbler not
+    facing its direction turns, or kicks the ball to keep it while it turns
+    (:func:`skills.dribble_turn`); facing it, it dashes when the ball stays kickable after the
+    dash (:func:`skills.dash_keeps_ball`), else kicks the ball to stay at its feet for the most
+    dashes (:func:`skills.keep_dribble`), else (none found) kicks it ahead along its body
+    (:func:`skills.dribble_velocity`). ``power`` is the TURN's moment or the DASH's power.
+    """
+    a = sc.num_offense
+    i = ctx["passer"]
+    one = lambda x: jax.lax.dynamic_slice_in_dim(x[:a], i, 1)
+    pos, vel, body, effort = one(state.player_pos), one(state.player_vel), one(state.player_body), one(state.effort)
+    direction = one(direction)
+    ball, ball_vel = state.ball_pos, state.ball_vel
+    opp_pos, opp_vel, opp_valid = ctx["opp_pos"], ctx["opp_vel"], ctx["opp_valid"]
+    dodge = skills.dodge_situation(pos, direction, opp_pos, opp_valid, params)
+    drib_dir = jnp.where(dodge, skills.dodge_direction(pos, body, direction, opp_pos, opp_valid, params), direction)
+    opp_reach = jnp.min(icpt_cyc[a:])
+    turn, turn_only, moment, hold_vel = skills.dribble_turn(
+        pos, vel, body, ball, ball_vel, drib_dir, opp_pos, opp_vel, state.player_body[a:], opp_reach, params
+    )
+    dash = ~turn & skills.dash_keeps_ball(
+        pos, vel, body, effort, ball, ball_vel, opp_pos, opp_vel, opp_valid, opp_reach, params
+    )
+    found, keep_vel = skills.keep_dribble(pos, vel, body, effort, ball, ball_vel, opp_pos, opp_valid, params)
+    ahead = skills.dribble_velocity(pos, vel, ball, body, params, speed=params.dribble_speed)
+    want = jnp.where(turn[:, None], hold_vel, jnp.where(found[:, None], keep_vel, ahead))
+    kind = jnp.where(turn_only, TURN, jnp.where(dash, DASH, KICK)).astype(jnp.int32)
+    power = jnp.where(turn_only, moment, params.max_power)
+    active = jnp.arange(a) == i
+    return active, jnp.where(active, kind, KICK), jnp.where(active, power, 0.0), jnp.where(active[:, None], want, 0.0)
+
+
+def _plain_dribble(direction):
+    no = jnp.zeros(direction.shape, bool)
+    return no, jnp.full(direction.shape, KICK, jnp.int32), jnp.zeros_like(direction), jnp.zeros(direction.shape + (2,))
+
+
 def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams, sc: Scenario):
     """Low-level commands [A] for high-level actions [A] int32; also the kick-fault mask [A]."""
     a = sc.num_offense
@@ -123,8 +165,15 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     direction = (k % 8).astype(jnp.float32) * (math.pi / 4)
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
     drib_want = skills.dribble_velocity(pos, vel, ball, direction, params, speed=params.dribble_speed)
-    drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)
     rolling = skills.dribble_rolling(pos, ball, ball_vel, direction, min_speed=0.5 * params.dribble_speed)
+    a2d, a2d_kind, a2d_power, a2d_want = jax.lax.cond(
+        params.agent2d_dribble,
+        lambda: _agent2d_dribble(state, direction, icpt_cyc, ctx, params, sc),
+        lambda: _plain_dribble(direction),
+    )
+    drib_want = jnp.where(a2d[:, None], a2d_want, drib_want)
+    rolling = rolling & ~a2d
+    drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)
 
     _, p_point, p_speed, _, p_score = ctx["pass_"]
     has_mate = jnp.isfinite(p_score)
@@ -156,9 +205,12 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     )
     zeros = jnp.zeros((a,))
     kick = jnp.full((a,), KICK, jnp.int32)
-    kinds = jnp.stack([run[0], kick, kick, kick, basic[0], to_ball[0], jnp.full((a,), NONE, jnp.int32)])
-    powers = jnp.stack([run[1], drib[0], pas[0], shot[0], basic[1], to_ball[1], zeros])
-    dirs = jnp.stack([run[2], drib[1], pas[1], shot[1], basic[2], to_ball[2], zeros])
+    drib_kind = jnp.where(a2d, a2d_kind, KICK).astype(jnp.int32)
+    drib_power = jnp.where(drib_kind == KICK, drib[0], a2d_power)
+    drib_dir_cmd = jnp.where(drib_kind == KICK, drib[1], 0.0)
+    kinds = jnp.stack([run[0], drib_kind, kick, kick, basic[0], to_ball[0], jnp.full((a,), NONE, jnp.int32)])
+    powers = jnp.stack([run[1], drib_power, pas[0], shot[0], basic[1], to_ball[1], zeros])
+    dirs = jnp.stack([run[2], drib_dir_cmd, pas[1], shot[1], basic[2], to_ball[2], zeros])
     pick = lambda x: jnp.take_along_axis(x, opt[None, :], axis=0)[0]
     kick_fault = ((k == AUTOPASS) | (k == SHOOT)) & (opt == 6)
     return Command(pick(kinds).astype(jnp.int32), pick(powers), pick(dirs)), kick_fault

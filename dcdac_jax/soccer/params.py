@@ -112,6 +112,10 @@ class EnvParams(struct.PyTreeNode):
     agent2d_goalie: bool = False
     # the dribble kick's ball speed along the dribble direction (m/cycle; skills.dribble_velocity)
     dribble_speed: float = 1.0
+    # a dribble as librcsc's Body_Dribble2008 (HFO's DRIBBLE_TO): it turns away from a defender
+    # in its way (skills.dodge_situation / dodge_direction) and turns to its direction before it
+    # kicks (skills.dribble_turn); False: one kick along the action's direction
+    agent2d_dribble: bool = False
 
     @property
     def kickable_area(self):

@@ -88,6 +88,40 @@ def test_dribble_action_kicks_ball_ahead():
     assert float(s2.ball_pos[0]) > float(s2.player_pos[0, 0]) + 0.385
 
 
+def test_agent2d_dribble_dodges_a_defender_in_the_way():
+    # MOVE_E with a defender 2.7 m ahead-left (2.5, 1.0) of a player facing +y: Body_Dribble2008
+    # dodges along its body line (+y: 68 degrees from the defender, the point 4.4 m ahead 4.2 m
+    # from it) and, the ball still kickable after a dash that way, dashes; the plain dribble
+    # kicks along +x into the defender
+    s = place([30.5, 5.0], [[30.0, 5.0], [1.0, 30.0], [52.0, -33.0], [32.5, 6.0]], body=[90 * DEG, 0.0, 0.0, 0.0])
+    plain = STEP(ENV2, jax.random.PRNGKey(0), s, jnp.array([0, 11], jnp.int32), P)[1]
+    a2d = STEP(ENV2, jax.random.PRNGKey(0), s, jnp.array([0, 11], jnp.int32), P.replace(agent2d_dribble=True))[1]
+    assert float(plain.ball_vel[0]) > 0.5 and abs(float(plain.ball_vel[1])) < 0.2
+    assert float(jnp.linalg.norm(a2d.ball_vel)) < 1e-6  # the ball left alone
+    assert float(a2d.player_vel[0, 1]) > 0.2 and abs(float(a2d.player_vel[0, 0])) < 1e-3
+
+
+def test_agent2d_dribble_keeps_the_ball_at_the_feet():
+    # 25 cycles of MOVE_E from rest, the ball just ahead, no defender near: agent2d's dribble
+    # keeps it kickable in most cycles (kick, dashes, kick, ...) and covers at least 15 m; the
+    # plain dribble kicks it ahead and chases it
+    a2d = P.replace(agent2d_dribble=True)
+
+    def run(params):
+        s = place([10.6, 0.0], [[10.0, 0.0], [1.0, 30.0]] + FAR_DEF)
+        kickable = 0
+        for t in range(25):
+            s = STEP(ENV2, jax.random.PRNGKey(t), s, jnp.array([0, 11], jnp.int32), params)[1]
+            kickable += float(jnp.linalg.norm(s.ball_pos - s.player_pos[0])) <= params.kickable_area
+        return kickable, float(s.player_pos[0, 0]) - 10.0, s
+
+    kept, moved, s = run(a2d)
+    assert kept >= 20 and moved >= 15.0
+    assert abs(float(s.ball_pos[1])) < 1.0  # along the body line (+x)
+    plain_kept, _, _ = run(P)
+    assert plain_kept < kept
+
+
 def test_random_policy_one_lane_and_many_lanes():
     from dcdac_jax.soccer.actions import NUM_ACTIONS, random_policy
 

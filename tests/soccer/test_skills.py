@@ -191,6 +191,66 @@ def test_dribble_velocity_and_rolling():
     assert bool(sk.dribble_rolling(f(0.0, 0.0), f(0.5, 0.0), f(0.4, 0.0), f(0.0), min_speed=0.35))
 
 
+def test_dodge_situation_hand_worked():
+    # player at the origin dribbling along +x; two dashes reach 2 x min(1.05, 0.006 x 100 / 0.6) = 2.0 m
+    opp = jnp.array([[1.8, 0.0], [2.5, 2.5], [2.0, 1.5], [-1.2, 0.0], [-0.9, 0.0]])
+    one = lambda i, valid=True: bool(
+        sk.dodge_situation(f(0.0, 0.0)[None], f(0.0)[None], opp[i : i + 1], jnp.array([valid]), P)[0]
+    )
+    assert one(0)  # in the 40-degree sector 0.6-2.0 m ahead
+    assert not one(1)  # 3.54 m > 1.5 x 2 x 1.05 = 3.15 m
+    assert one(2)  # 2.5 m, 36.9 degrees < 60
+    assert not one(3)  # 1.2 m but behind (180 > 120 degrees)
+    assert one(4)  # within 1 m
+    assert not one(0, valid=False)
+
+
+def _dodge(pos, body, direction, opp):
+    out = sk.dodge_direction(f(*pos)[None], f(body)[None], f(direction)[None], jnp.asarray(opp, jnp.float32),
+                             jnp.ones((len(opp),), bool), P)  # fmt: skip
+    return float(out[0])
+
+
+def test_dodge_direction_hand_worked():
+    # a defender 2 m straight ahead (within 3 m): the body line forward is blocked (2 m, 0 degrees),
+    # backward its point (-4.4, 5) is 6.4 m from the defender: dribble back
+    a = _dodge((0.0, 5.0), 0.0, 0.0, [[2.0, 5.0]])
+    assert math.cos(a) == pytest.approx(-1.0, abs=1e-6)
+    # a defender at (3, 1) from the player (3.16 m, 18.4 degrees): +36, -36 and +72 pass within
+    # 60 + 5.8 / 3.16 degrees of it; -72 does not and its point (1.36, -4.18) is 5.43 m from it
+    assert _dodge((0.0, 5.0), 0.0, 0.0, [[3.0, 6.0]]) == pytest.approx(-72.0 * DEG, abs=1e-5)
+    # the mirror image searches the other way first and finds the mirrored direction
+    assert _dodge((0.0, -5.0), 0.0, 0.0, [[3.0, -6.0]]) == pytest.approx(72.0 * DEG, abs=1e-5)
+    # near the side line (y = 31) the +36, +72 and +108 points (y 33.6, 35.2, 35.2) are outside
+    # 34 - 1.285 m; -36 and -72 pass within 61.8 degrees of a defender at (3, -1); -108 is clear
+    assert _dodge((0.0, 31.0), 0.0, 0.0, [[3.0, 30.0]]) == pytest.approx(-108.0 * DEG, abs=1e-5)
+
+
+def test_dodge_direction_least_crowded_fallback_matches_float64_loop():
+    # boxed in by four defenders 2.5 m away: no direction is clear, so the dribble heads for the
+    # least crowded point of the grid (getAvoidAngle's last resort), checked against a float64 loop
+    pos = np.array([35.0, 4.0])
+    opp = pos + np.array([[2.5, 0.0], [0.0, 2.5], [-2.5, 0.0], [0.0, -2.5], [3.0, 3.0]])
+    best, best_score = pos, np.inf
+    x = min(0.0, max(-8.0, 30.0 - pos[0]))
+    while x < 8.5:
+        for y in np.arange(-8.0, 8.5, 1.0):
+            c = pos + [x, y]
+            if abs(c[0]) > 52.5 - 2.0 or abs(c[1]) > 34.0 - 2.0:
+                continue
+            d2 = np.sum((opp - c) ** 2, axis=1)
+            with np.errstate(divide="ignore"):
+                score = float(np.sum(np.where(d2 <= 225.0, 1.0 / d2, 0.0)))
+            if score < best_score:
+                best, best_score = c, score
+        x += 1.0
+    want = math.atan2(best[1] - pos[1], best[0] - pos[0])
+    off_search = min(abs(math.remainder(want - k * 36.0 * DEG, 2 * math.pi)) for k in range(10))
+    assert off_search > 1.0 * DEG  # not one of the searched directions: the fallback's
+    got = _dodge(tuple(pos), 0.0, 0.0, opp.tolist())
+    assert math.cos(got - want) == pytest.approx(1.0, abs=1e-9)
+
+
 def test_shot_target_on_goal_mouth_away_from_goalie():
     # ball (40, 0), goalie at (50, -3): the chosen target is on the goal line inside the mouth,
     # on the far side from the goalie. Targets: y = k/3 * (7.01 - m), m = 0.6 + 0.042 * 14.3314
