@@ -131,7 +131,7 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     opp_pos, opp_vel, opp_valid = ctx["opp_pos"], ctx["opp_vel"], ctx["opp_valid"]
     dodge = skills.dodge_situation(pos, direction, opp_pos, opp_valid, params)
     drib_dir = jnp.where(dodge, skills.dodge_direction(pos, body, direction, opp_pos, opp_valid, params), direction)
-    opp_reach = jnp.min(icpt_cyc[a:])
+    opp_reach = jnp.min(icpt_cyc[a:], initial=jnp.inf)
     turn, turn_only, moment, hold_vel = skills.dribble_turn(
         pos, vel, body, ball, ball_vel, drib_dir, opp_pos, opp_vel, state.player_body[a:], opp_reach, params
     )

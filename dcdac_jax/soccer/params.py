@@ -131,12 +131,15 @@ AGENT2D = {
     "goalie_move_thr_rate": 0.08,
     "catch_dist": 1.25,
     "dribble_speed": 0.7,
+    "agent2d_dribble": True,
 }
 """``EnvParams`` overrides of the simulator closest to the real HFO server against its agent2d
 defense NPCs: the defense's decisions as agent2d makes them (its formation, interception and
 goalie rules, no marking, the goalie's 0.08 step threshold of ``Bhv_GoalieBasicMove``), the
 goalie's catch at agent2d's reach inside the box (``catchable_area`` 1.3 m less its 0.05 margin)
-and a dribble kick at the speed HFO's ``DRIBBLE_TO`` (librcsc ``Body_Dribble2008``) kicks."""
+and the attackers' dribble as HFO's ``DRIBBLE_TO`` plays it (librcsc's ``Body_Dribble2008``: its
+dodge, its turn before the kick, the ball kept at the feet, a kick ahead at 0.7 m/cycle when no
+such kick exists)."""
 
 
 def check_env_overrides(overrides) -> None:

@@ -306,7 +306,7 @@ def dodge_direction(pos, body, direction, opp_pos, opp_valid, params: EnvParams)
 
     body_cand = body[:, None] + jnp.array([0.0, PI])  # [A, 2]
     body_ok, _ = clear(body_cand, 30.0, 3.0, 1.8)
-    nearest = jnp.min(jnp.where(opp_valid[None], dist, jnp.inf), axis=-1)
+    nearest = jnp.min(jnp.where(opp_valid[None], dist, jnp.inf), axis=-1, initial=jnp.inf)
     body_ok = body_ok & (nearest < 3.0)[:, None]
 
     i = np.arange(1, DODGE_DIVISIONS)
@@ -361,12 +361,14 @@ def dribble_turn(
     kept1 = length(ball1 - me1) <= margin
     two_turns = diff <= (PI / (1.0 + params.inertia_moment * speed))  # librcsc compares the signed angle
     kept2 = ~two_turns | (length(ball2 - me2) <= margin)
-    near = jnp.argmin(length(opp_pos - ball_pos))
-    opp_next = opp_pos[near] + opp_vel[near]
-    heading = unit(opp_body[near])
-    rel = ball1 - opp_next
-    line_dist = jnp.abs(heading[0] * rel[..., 1] - heading[1] * rel[..., 0])
-    cut = (line_dist < 1.1) & (length(ball1 - opp_pos[near]) < 2.0)
+    cut = jnp.zeros((), bool)
+    if opp_pos.shape[0]:
+        near = jnp.argmin(length(opp_pos - ball_pos))
+        opp_next = opp_pos[near] + opp_vel[near]
+        heading = unit(opp_body[near])
+        rel = ball1 - opp_next
+        line_dist = jnp.abs(heading[0] * rel[..., 1] - heading[1] * rel[..., 0])
+        cut = (line_dist < 1.1) & (length(ball1 - opp_pos[near]) < 2.0)
     turn_only = turn & kept1 & kept2 & (opp_reach > 1.0) & ~cut
     moment = jnp.clip(diff * (1.0 + params.inertia_moment * speed), -PI, PI)
     hold_vel = (me2 + 0.5 * unit(direction) - ball_pos) / (1.0 + params.ball_decay)
@@ -421,7 +423,9 @@ def keep_dribble(pos, vel, body, effort, ball_pos, ball_vel, opp_pos, opp_valid,
     accel = length(first_vel - ball_vel)
     hl, hw = params.pitch_half_length - 0.2, params.pitch_half_width - 0.2
     in_pitch = lambda q: (jnp.abs(q[..., 0]) <= hl) & (jnp.abs(q[..., 1]) <= hw)
-    opp_d = lambda q: jnp.min(jnp.where(opp_valid, length(q[..., None, :] - opp_pos), jnp.inf), axis=-1)
+    opp_d = lambda q: jnp.min(
+        jnp.where(opp_valid, length(q[..., None, :] - opp_pos), jnp.inf), axis=-1, initial=jnp.inf
+    )
     first_opp = opp_d(first)
     reach = params.kickable_area + 0.2
     valid = (~forward_only[None]) & in_pitch(first) & (length(first_vel) <= params.ball_speed_max)

@@ -102,21 +102,30 @@ def summarise(trials) -> dict:
     }
 
 
+BALL_RE = re.compile(r"\(\(b\) (\S+) (\S+) (\S+) (\S+)\)")
+PLAYER_RE = re.compile(r"\(\((l|r) (\d+)\) \S+ (\S+) (\S+) (\S+)")
+
+
+def read_shows(rcg: Path) -> dict:
+    """The server's true world in an ``.rcg``: ``{cycle: (ball [x, y, vx, vy], {(side, unum): (x, y)})}``
+    (players on the field only)."""
+    shows = {}
+    for line in rcg.open():
+        if line.startswith("(show "):
+            t = int(line.split()[1])
+            b = [float(v) for v in BALL_RE.search(line).groups()]  # type: ignore[union-attr]
+            players = {(s, int(u)): (float(x), float(y)) for s, u, st, x, y in PLAYER_RE.findall(line) if int(st, 16)}
+            shows[t] = (b, players)
+    return shows
+
+
 def hfo_trials(log_dir: Path, num_offense: int, num_defense: int):
     """The trials of one HFO run's logs: positions from the ``.rcg`` shows, trial starts and
     outcomes from the referee lines of the ``.rcl``."""
     rcg, rcl = sorted(log_dir.glob("*.rcg")), sorted(log_dir.glob("*.rcl"))
     if not rcg or not rcl:
         raise SystemExit(f"{log_dir}: no .rcg / .rcl (keep them with transfer.py --log-dir)")
-    ball_re = re.compile(r"\(\(b\) (\S+) (\S+) (\S+) (\S+)\)")
-    player_re = re.compile(r"\(\((l|r) (\d+)\) \S+ (\S+) (\S+) (\S+)")
-    shows = {}
-    for line in rcg[0].open():
-        if line.startswith("(show "):
-            t = int(line.split()[1])
-            b = [float(v) for v in ball_re.search(line).groups()]  # type: ignore[union-attr]
-            players = {(s, int(u)): (float(x), float(y)) for s, u, st, x, y in player_re.findall(line) if int(st, 16)}
-            shows[t] = (b, players)
+    shows = read_shows(rcg[0])
     starts, ends = [], []
     for line in rcl[0].open():
         m = re.match(r"(\d+),\d+\t\(referee (\w+)", line)

@@ -135,3 +135,13 @@ def test_random_policy_one_lane_and_many_lanes():
     assert np.all(np.abs(counts - expected) < 0.25 * expected)  # uniform: each action within 25% of 1/12
     with pytest.raises(ValueError, match=r"not \[\.\.\., 2, D\]"):
         policy(jax.random.key(0), None, jnp.zeros((3, 85)))
+
+
+def test_agent2d_dribble_without_defenders():
+    # 1v0 has no defender to dodge or to reach the ball: the lone scripted attacker with HFO's
+    # dribble still takes the ball to the empty goal
+    from dcdac_jax.evaluate import evaluate_scripted
+    from dcdac_jax.soccer import AGENT2D
+
+    row = evaluate_scripted(make_env("1v0", **AGENT2D), 64).as_row()
+    assert row["goal_rate"] >= 0.9
