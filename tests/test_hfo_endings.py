@@ -49,6 +49,14 @@ def test_endings_hand_worked():
     assert endings.classify(*lost) == "CAPTURED-field-dribble"
     far = _trial(ball, np.zeros((t, 2)), np.tile([[[0.0, 0.0]]], (t, 1, 1)), lost[3], "CAPTURED")
     assert endings.classify(*far) == "CAPTURED-field-loose"
+    # a shot wide of the post over the goal line; a ball dribbled over the touch line
+    wide = _shot_trial("OUT", keeper_at_ball=False)
+    wide[0][:, 1] = np.linspace(0.0, 9.0, len(wide[0]))
+    assert endings.classify(*wide) == "OUT-goal-line-kick"
+    side = _trial(np.tile([[20.0, 34.2]], (t, 1)), np.zeros((t, 2)), np.tile([[[20.0, 33.0]]], (t, 1, 1)),
+                  lost[3], "OUT")  # fmt: skip
+    assert endings.classify(*side) == "OUT-touch-dribble"
+    assert endings.out_line([-0.3, 10.0]) == "halfway"
     s = endings.summarise([caught, _shot_trial("GOAL", keeper_at_ball=False), lost])
     assert s["trials"] == 3 and abs(sum(s["endings"].values()) - 1.0) < 1e-12
     assert s["shots"] == [{"from_m": 20.0, "to_m": 25.0, "shots": 2, "goal": 0.5, "goalie": 0.5}]

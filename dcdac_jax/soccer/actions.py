@@ -21,7 +21,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from dcdac_jax.soccer import skills
+from dcdac_jax.soccer import perception, skills
 from dcdac_jax.soccer.params import EnvParams, Scenario, unit
 from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, length
 
@@ -61,15 +61,26 @@ def kick_options(state, params: EnvParams, sc: Scenario):
     shot = (target [2], margin [], score []) of ``skills.shot_target``; pass_ = (receiver [],
     point [2], speed [], margin [], score []) of ``skills.pass_target``. Only the kick actions
     (dribble, AUTOPASS, SHOOT) of a kickable attacker read them, so a batched step may compute
-    them for the lanes where an attacker can kick only (``Env.step_lanes``).
+    them for the lanes where an attacker can kick only (``Env.step_lanes``). With
+    ``params.hfo_perception`` the search reads the other players where the passer sees them.
     """
     a = sc.num_offense
     ball = state.ball_pos
     opp_pos, opp_vel, opp_valid, is_goalie = _opponents(state, sc)
+    passer = _passer(state, sc)
+    mate_pos = state.player_pos[:a]
+    if params.hfo_perception:  # the players where the passer sees them (soccer.perception)
+        seen = perception.seen_positions(
+            jax.lax.dynamic_slice_in_dim(state.player_pos, passer, 1),
+            jax.lax.dynamic_slice_in_dim(state.player_body, passer, 1),
+            state.player_pos,
+            params,
+        )[0]
+        mate_pos, opp_pos = seen[:a], seen[a:]
     shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
-    mate_valid = jnp.arange(a) != _passer(state, sc)
+    mate_valid = jnp.arange(a) != passer
     pas = skills.pass_target(
-        ball, state.player_pos[:a], state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
+        ball, mate_pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
     )
     return shot, pas
 

@@ -13,7 +13,9 @@ Layout (indices for one attacker, its own frame = the offense frame, angles rela
  then 8 per teammate and 8 per opponent, nearest first (sin, cos of bearing - body, proximity,
  sin/cos of body, speed over [0, 0.75], sin/cos of velocity direction), then T + O uniform
  numbers / 100. A teammate/opponent is listed only if its x > 0; missing slots are zeros
- with uniform number -1 (as HFO). Proximity = 1 - 2 min(d / D, 1); norm(v, lo, hi) =
+ with uniform number -1 (as HFO). With ``EnvParams.hfo_perception`` the other players'
+ bearings, proximities and x > 0 test use the positions each attacker sees
+ (``soccer.perception``). Proximity = 1 - 2 min(d / D, 1); norm(v, lo, hi) =
  2 (v - lo) / (hi - lo) - 1, clipped.
 """
 
@@ -22,6 +24,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from dcdac_jax.soccer import perception
 from dcdac_jax.soccer.params import EnvParams, Scenario
 from dcdac_jax.soccer.physics import any_axis, sum_axis
 
@@ -161,14 +164,20 @@ def observe(state, params: EnvParams, sc: Scenario):
     )  # [A, 8]
 
     # other players: 8-feature blocks, nearest first, only those with x > 0
-    os_, oc, op, od = relative(px, py)  # [A, P]
+    if params.hfo_perception:  # where each attacker sees them (soccer.perception): [A, P]
+        seen = perception.seen_positions(state.player_pos[:a], state.player_body[:a], state.player_pos, params)
+        seen = jnp.where(jnp.eye(a, p, dtype=bool)[..., None], state.player_pos[None], seen)
+        opx, opy = seen[..., 0], seen[..., 1]
+    else:
+        opx, opy = px, py
+    os_, oc, op, od = relative(opx, opy)  # [A, P]
     per_player = jnp.stack([hy, hx, _norm(speed, 0.0, 0.75), vs, vc], axis=-1)  # [P, 5]
     feats = jnp.concatenate([jnp.stack([os_, oc, op], axis=-1), jnp.broadcast_to(per_player, (a, p, 5))], axis=-1)
     unums = jnp.asarray(np.array(sc.offense_unums + sc.defense_unums, np.float32) / 100.0)
     feats = jnp.concatenate([feats, jnp.broadcast_to(unums[:, None], (a, p, 1))], axis=-1)  # [A, P, 9]
-    listed = px > 0.0
+    listed = jnp.broadcast_to(opx > 0.0, (a, p))
     not_self = ~jnp.eye(a, p, dtype=bool)
-    key = jnp.where(listed[None, :] & not_self, od, jnp.inf)  # [A, P]
+    key = jnp.where(listed & not_self, od, jnp.inf)  # [A, P]
     out = [head, lmf, lines, ballf]
     unum_out = []
     for lo, hi, slots in ((0, a, a - 1), (a, p, p - a)):

@@ -116,6 +116,12 @@ class EnvParams(struct.PyTreeNode):
     # in its way (skills.dodge_situation / dodge_direction) and turns to its direction before it
     # kicks (skills.dribble_turn); False: one kick along the action's direction
     agent2d_dribble: bool = False
+    # the attackers see the other players as rcssserver's sight reports them without HFO's
+    # --fullstate (soccer.perception: distances quantised on a log scale, directions to a whole
+    # degree), in their observation and in the shot and pass search; static (a Python bool in
+    # the pytree's structure): changing it compiles another program, and it is not vmapped over
+    hfo_perception: bool = struct.field(pytree_node=False, default=False)
+    dist_quantize_step: float = 0.1  # quantize_step
 
     @property
     def kickable_area(self):

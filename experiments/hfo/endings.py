@@ -7,8 +7,9 @@
 ``LOG_DIR`` holds one HFO run's game log (``.rcg``) and command log (``.rcl``), as
 ``transfer.py --log-dir`` or ``yardstick.py --log-dir`` keep them; the simulator's episodes are
 played by ``--policy`` (any ``dcdac eval --policy``) with ``--set`` simulator parameters.
-Each trial's end is one of GOAL, OUT (of bounds), TIME, or CAPTURED by the goalie or by a field
-defender (whoever is nearer the ball at the end), split by how the ball got there: ``kick``
+Each trial's end is one of GOAL, TIME, OUT (of bounds, by the line the ball crossed: beside the
+goal, a touch line or the halfway line) or CAPTURED by the goalie or by a field defender
+(whoever is nearer the ball at the end); OUT and CAPTURED split by how the ball got there: ``kick``
 (it moved faster than 1.2 m/cycle in the last 5 cycles: a shot or pass stopped), ``dribble``
 (an attacker within 2 m of it 5 cycles before the end), else ``loose``. Beside the mix: every
 shot (the last attacker kick of a trial heading inside the posts + 1 m), by distance from the
@@ -28,23 +29,36 @@ from pathlib import Path
 import numpy as np
 
 GOAL_X = 52.5
+HALF_WIDTH = 34.0
 SHOT_BINS = (0.0, 10.0, 15.0, 20.0, 25.0, 40.0)
 SPEED_BINS = (0.0, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.6, 2.0, 2.5, 3.1)
 OUTCOME = {"GOAL": "GOAL", "CAPTURED_BY_DEFENSE": "CAPTURED", "OUT_OF_BOUNDS": "OUT", "OUT_OF_TIME": "TIME"}
 
 
+def out_line(ball_pos) -> str:
+    """The line a ball at ``ball_pos`` [2] (out of HFO's half field) crossed: ``goal-line``
+    (x > 52.5, beside the goal), ``touch`` (|y| > 34) or ``halfway`` (x < 0)."""
+    x, y = float(ball_pos[0]), float(ball_pos[1])
+    over = {"goal-line": x - GOAL_X, "touch": abs(y) - HALF_WIDTH, "halfway": -x}
+    return max(over, key=over.__getitem__)
+
+
 def classify(ball, ball_vel, offense, defense, outcome: str) -> str:
     """A trial's end: ``ball`` / ``ball_vel`` [T, 2], ``offense`` [T, A, 2], ``defense`` [T, D, 2]
-    (goalie first), ``outcome`` GOAL / CAPTURED / OUT / TIME."""
-    if outcome != "CAPTURED":
+    (goalie first), ``outcome`` GOAL / CAPTURED / OUT / TIME. CAPTURED splits by who took the
+    ball and OUT by the line it crossed (:func:`out_line`), each then by how the ball got
+    there (``kick``, ``dribble`` or ``loose``)."""
+    if outcome not in ("CAPTURED", "OUT"):
         return outcome
-    d_goalie = np.linalg.norm(defense[-1, 0] - ball[-1])
-    d_field = np.linalg.norm(defense[-1, 1:] - ball[-1], axis=-1).min() if defense.shape[1] > 1 else np.inf
-    who = "goalie" if d_goalie < d_field else "field"
     k = max(0, len(ball) - 6)
     speed = np.linalg.norm(ball_vel[k : len(ball) - 1], axis=-1).max() if len(ball) > 1 else 0.0
     near = np.nanmin(np.linalg.norm(offense[k] - ball[k], axis=-1))
     how = "kick" if speed > 1.2 else ("dribble" if near < 2.0 else "loose")
+    if outcome == "OUT":
+        return f"OUT-{out_line(ball[-1])}-{how}"
+    d_goalie = np.linalg.norm(defense[-1, 0] - ball[-1])
+    d_field = np.linalg.norm(defense[-1, 1:] - ball[-1], axis=-1).min() if defense.shape[1] > 1 else np.inf
+    who = "goalie" if d_goalie < d_field else "field"
     return f"CAPTURED-{who}-{how}"
 
 
