@@ -75,6 +75,7 @@ def kick_options(state, params: EnvParams, sc: Scenario):
             jax.lax.dynamic_slice_in_dim(state.player_body, passer, 1),
             state.player_pos,
             params,
+            jax.lax.dynamic_slice_in_dim(perception.sight_normals(state, a), passer, 1),
         )[0]
         mate_pos, opp_pos = seen[:a], seen[a:]
     shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)

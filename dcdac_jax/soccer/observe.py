@@ -165,7 +165,8 @@ def observe(state, params: EnvParams, sc: Scenario):
 
     # other players: 8-feature blocks, nearest first, only those with x > 0
     if params.hfo_perception:  # where each attacker sees them (soccer.perception): [A, P]
-        seen = perception.seen_positions(state.player_pos[:a], state.player_body[:a], state.player_pos, params)
+        normals = perception.sight_normals(state, a)
+        seen = perception.seen_positions(state.player_pos[:a], state.player_body[:a], state.player_pos, params, normals)
         seen = jnp.where(jnp.eye(a, p, dtype=bool)[..., None], state.player_pos[None], seen)
         opx, opy = seen[..., 0], seen[..., 1]
     else:

@@ -122,6 +122,9 @@ class EnvParams(struct.PyTreeNode):
     # the pytree's structure): changing it compiles another program, and it is not vmapped over
     hfo_perception: bool = struct.field(pytree_node=False, default=False)
     dist_quantize_step: float = 0.1  # quantize_step
+    # with hfo_perception, a Gaussian error on each seen player's position on top of the
+    # quantisation: its standard deviation per axis in metres per metre of distance
+    sight_noise: float = 0.0
 
     @property
     def kickable_area(self):

@@ -12,7 +12,7 @@ from simtools import place
 from dcdac_jax.soccer import deterministic, make_env
 from dcdac_jax.soccer.actions import kick_options
 from dcdac_jax.soccer.observe import observe
-from dcdac_jax.soccer.perception import seen_distance, seen_positions
+from dcdac_jax.soccer.perception import seen_distance, seen_positions, sight_normals
 
 ENV = make_env("2v2")
 P = deterministic(ENV.default_params)
@@ -134,3 +134,30 @@ def test_perception_is_static_and_named():
     assert "hfo_perception" not in [str(p) for p, _ in jax.tree_util.tree_leaves_with_path(PS)]
     with pytest.raises(ValueError, match="hfo_perception must be a bool"):
         make_env("2v2", hfo_perception=1)
+
+
+def test_sight_normals_are_standard_normal_and_a_function_of_the_state():
+    _, s = jax.jit(ENV.reset)(jax.random.PRNGKey(3), P)
+    draws = jax.jit(jax.vmap(lambda t: sight_normals(s.replace(time=t), 2)))(jnp.arange(4000, dtype=jnp.int32))
+    z = np.asarray(draws).reshape(-1, 2)  # 4000 cycles x 2 viewers x 4 players
+    assert z.shape == (32000, 2)
+    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=0.03)
+    np.testing.assert_allclose(z.std(axis=0), 1.0, atol=0.02)
+    assert abs(np.corrcoef(z[:, 0], z[:, 1])[0, 1]) < 0.03
+    # the share beyond 1.96 sigma is a normal's 5%
+    assert abs(np.mean(np.abs(z) > 1.96) - 0.05) < 0.006
+    again = np.asarray(sight_normals(s.replace(time=jnp.int32(7)), 2))
+    np.testing.assert_array_equal(again, np.asarray(draws[7]))  # the same state, the same picture
+    other = np.asarray(sight_normals(s.replace(time=jnp.int32(7), episode=s.episode + 1), 2))
+    assert np.max(np.abs(other - again)) > 0.1  # another episode, another picture
+
+
+def test_sight_noise_scales_with_distance():
+    pn = PS.replace(sight_noise=0.03)
+    viewer = jnp.zeros((1, 2))
+    targets = jnp.array([[5.0, 0.0], [20.0, 0.0]])
+    z = jnp.ones((1, 2, 2))
+    exact = np.asarray(seen_positions(viewer, jnp.zeros(1), targets, pn))
+    noisy = np.asarray(seen_positions(viewer, jnp.zeros(1), targets, pn, z))
+    # the error is 0.03 m per metre of true distance along each axis: 0.15 m at 5 m, 0.6 m at 20 m
+    np.testing.assert_allclose(noisy - exact, [[[0.15, 0.15], [0.6, 0.6]]], atol=1e-5)
