@@ -178,11 +178,10 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
     drib_want = skills.dribble_velocity(pos, vel, ball, direction, params, speed=params.dribble_speed)
     rolling = skills.dribble_rolling(pos, ball, ball_vel, direction, min_speed=0.5 * params.dribble_speed)
-    a2d, a2d_kind, a2d_power, a2d_want = jax.lax.cond(
-        params.agent2d_dribble,
-        lambda: _agent2d_dribble(state, direction, icpt_cyc, ctx, params, sc),
-        lambda: _plain_dribble(direction),
-    )
+    if params.agent2d_dribble:
+        a2d, a2d_kind, a2d_power, a2d_want = _agent2d_dribble(state, direction, icpt_cyc, ctx, params, sc)
+    else:
+        a2d, a2d_kind, a2d_power, a2d_want = _plain_dribble(direction)
     drib_want = jnp.where(a2d[:, None], a2d_want, drib_want)
     rolling = rolling & ~a2d
     drib = skills.kick_to_velocity(pos, body, ball, ball_vel, drib_want, params)

@@ -114,8 +114,9 @@ class EnvParams(struct.PyTreeNode):
     dribble_speed: float = 1.0
     # a dribble as librcsc's Body_Dribble2008 (HFO's DRIBBLE_TO): it turns away from a defender
     # in its way (skills.dodge_situation / dodge_direction) and turns to its direction before it
-    # kicks (skills.dribble_turn); False: one kick along the action's direction
-    agent2d_dribble: bool = False
+    # kicks (skills.dribble_turn); False: one kick along the action's direction. Static (a
+    # Python bool in the pytree's structure): changing it compiles another program
+    agent2d_dribble: bool = struct.field(pytree_node=False, default=False)
     # the attackers see the other players as rcssserver's sight reports them without HFO's
     # --fullstate (soccer.perception: distances quantised on a log scale, directions to a whole
     # degree), in their observation and in the shot and pass search; static (a Python bool in

@@ -2,6 +2,7 @@
 
 import math
 
+import jax
 import pytest
 
 from dcdac_jax.soccer import SCENARIOS, EnvParams, deterministic, parse_scenario
@@ -36,3 +37,16 @@ def test_deterministic_zeroes_the_noise_only():
 def test_start_offsets_are_hfo_distinct_grid_points():
     assert len(START_OFFSETS) == len(set(START_OFFSETS)) == 10
     assert all(math.hypot(x, y) > 0 for x, y in START_OFFSETS)
+
+
+def test_program_switches_are_static():
+    # agent2d_dribble and hfo_perception pick which code is traced: they live in the pytree's
+    # structure (a change compiles another program, jit retraces), not among its leaves
+    on = EnvParams(agent2d_dribble=True, hfo_perception=True)
+    names = {jax.tree_util.keystr(k) for k, _ in jax.tree_util.tree_leaves_with_path(on)}
+    assert ".agent2d_dribble" not in names and ".hfo_perception" not in names and ".sight_noise" in names
+    assert jax.tree_util.tree_structure(on) != jax.tree_util.tree_structure(EnvParams())
+    traced = []
+    f = jax.jit(lambda p: traced.append(p.agent2d_dribble) or p.sight_noise)
+    f(EnvParams()), f(on), f(on)
+    assert traced == [False, True]  # one trace per setting, each a Python bool
