@@ -10,6 +10,8 @@ import pytest
 from simtools import RESET, STEP
 
 from dcdac_jax.soccer import deterministic, make_env
+from dcdac_jax.soccer.physics import length
+from dcdac_jax.soccer.referee import OUTCOME_NAMES
 from dcdac_jax.soccer.reward import shaping_features
 
 P = deterministic(make_env("2v2").default_params)
@@ -138,10 +140,24 @@ def test_random_policy_one_lane_and_many_lanes():
 
 
 def test_agent2d_dribble_without_defenders():
-    # 1v0 has no defender to dodge or to reach the ball: the lone scripted attacker with HFO's
-    # dribble still takes the ball to the empty goal
-    from dcdac_jax.evaluate import evaluate_scripted
+    # 1v0 has no defender to dodge or to reach the ball: HFO's dribble (an empty defender axis
+    # in every search) keeps the ball at the lone attacker's feet toward the goal, and its shot
+    # from there scores
+    import simtools
+
     from dcdac_jax.soccer import AGENT2D
 
-    row = evaluate_scripted(make_env("1v0", **AGENT2D), 64).as_row()
-    assert row["goal_rate"] >= 0.9
+    env = make_env("1v0", **AGENT2D)
+    params = deterministic(env.default_params)
+    s = simtools.place(env, params, [25.5, 0.0], players=[[25.0, 0.0]])
+    for t in range(40):
+        dribbling = float(s.ball_pos[0]) < 38.0
+        _, s, _, term, _, info = STEP(env, jax.random.PRNGKey(t), s, jnp.array([0 if dribbling else 11]), params)
+        if dribbling:
+            assert float(length(s.ball_pos - s.player_pos[0])) < 2.0  # kept at the feet
+            assert not bool(term)
+            x = float(s.player_pos[0, 0])
+        elif bool(term):
+            break  # (the step returns the next episode's state)
+    assert bool(term) and OUTCOME_NAMES[int(info["outcome"])] == "GOAL"
+    assert t < 39 and x > 35.0  # it dribbled 10 m and more, then scored
