@@ -10,8 +10,9 @@ host device, compile apart:
 * ``learner step``: the learner step alone on a recorded trajectory (forward, backward,
   V-trace or PPO's epochs, optimiser) with its demonstration batches;
 
-one gradient of the shared network on a minibatch's rows, vmapped over the agents as the learners
-run it and as one flat product (a lever; it changes the float rounding of training); and, as
+one gradient of the shared network on a minibatch's rows, and the whole learner step, each as one
+flat product (how the learners run it) and vmapped over the agents (the former layout, whose
+gradient rounds differently), the learner steps timed in alternation; and, as
 yardsticks measured in the same process, a 2048 x 2048 f32 matmul (the peak), a matmul
 of the learner's own first-layer shape, and an elementwise kernel's throughput. From
 these it prints the bound the network alone puts on env-steps/s at the measured throughput of
@@ -70,20 +71,61 @@ def yardsticks(rows: int, obs_dim: int, width: int, repeats: int) -> dict:
     )
 
 
+def vmapped_apply(net, params, obs):
+    """The former layout of ``apply_agents`` for a shared copy: the network vmapped over the agent
+    axis (the same forward as one flat product, a gradient summed in another order)."""
+    import jax
+
+    shared = jax.tree.map(lambda x: x[0], params)
+    flat = obs.reshape((-1,) + obs.shape[-2:])
+    logits, values = jax.vmap(net.apply, in_axes=(None, 1), out_axes=1)(shared, flat)
+    return logits.reshape(obs.shape[:-1] + logits.shape[-1:]), values.reshape(obs.shape[:-1])
+
+
+def learner_step_layouts(make_learn, args, rounds: int) -> dict:
+    """ms of the whole learner step with ``apply_agents`` as the learners run it (one flat product
+    per layer) and with the former vmapped layout, both compiled in this process and timed in
+    alternation (``rounds`` calls each, best and median), so that the machine's drift falls on
+    both alike. ``make_learn()`` builds the step's function; the former layout is swapped into
+    the learner modules only while it is traced."""
+    import statistics
+    from unittest import mock
+
+    import jax
+
+    from dcdac_jax.learn import dcdac, ppo, truncation
+
+    flat = jax.jit(make_learn())
+    with (
+        mock.patch.object(ppo, "apply_agents", vmapped_apply),
+        mock.patch.object(dcdac, "apply_agents", vmapped_apply),
+        mock.patch.object(truncation, "apply_agents", vmapped_apply),
+    ):
+        vmapped = jax.jit(make_learn())
+        jax.block_until_ready(vmapped(*args))  # traced and compiled under the swap
+    jax.block_until_ready(flat(*args))
+    times = {"flat_product": [], "vmap_over_agents": []}
+    for _ in range(rounds):
+        for name, fn in (("flat_product", flat), ("vmap_over_agents", vmapped)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(*args))
+            times[name].append(time.perf_counter() - t0)
+    out = {}
+    for name, ts in times.items():
+        out[f"{name}_best_ms"] = round(1e3 * min(ts), 2)
+        out[f"{name}_median_ms"] = round(1e3 * statistics.median(ts), 2)
+    return out
+
+
 def shared_layouts(net, params, obs, actions, repeats: int) -> dict:
     """ms of one gradient of a PPO-style minibatch loss (log-prob, entropy, value) of the shared
-    network on ``obs [..., A, D]``: through ``apply_agents`` (the network vmapped over the agent
-    axis, as the learners run it) and as one flat ``[rows, D]`` product (a lever, not used: its
-    gradient sums the rows in another order, so it changes every trained run's float rounding)."""
+    network on ``obs [..., A, D]``: through ``apply_agents`` (one flat ``[rows, D]`` product per
+    layer, as the learners run it) and with the network vmapped over the agent axis (the former
+    layout: the same forward, a gradient summed in another order)."""
     import jax
     import jax.numpy as jnp
 
     from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
-
-    def flat(p, o):
-        shared = jax.tree.map(lambda x: x[0], p)
-        logits, values = net.apply(shared, o.reshape((-1, o.shape[-1])))
-        return logits.reshape(o.shape[:-1] + logits.shape[-1:]), values.reshape(o.shape[:-1])
 
     def grad_of(forward):
         def loss(p):
@@ -96,9 +138,11 @@ def shared_layouts(net, params, obs, actions, repeats: int) -> dict:
     return dict(
         rows=int(obs[..., 0].size),
         vmap_over_agents_ms=round(
+            1e3 * best_time(grad_of(lambda p, o: vmapped_apply(net, p, o)), params, repeats=repeats), 3
+        ),
+        flat_product_ms=round(
             1e3 * best_time(grad_of(lambda p, o: apply_agents(net, p, o)), params, repeats=repeats), 3
         ),
-        flat_product_ms=round(1e3 * best_time(grad_of(flat), params, repeats=repeats), 3),
     )
 
 
@@ -132,15 +176,21 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
 
     (_, last_obs), traj = jax.jit(acting)(state)
     demo_key = jax.random.key(1)
-    step = LEARNERS[cfg.algo](cfg, learner.net, learner.optimizer)
 
-    def learn(s, traj, last_obs):
-        demo = None
-        if cfg.uses_demo:
-            demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch * cfg.demo_draws)
-            if cfg.algo in PPO_ALGOS:
-                demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
-        return step(s.params, s.opt_state, LearnBatch(traj, last_obs, demo, 0.1), demo_key)[:2]
+    def make_learn():
+        step = LEARNERS[cfg.algo](cfg, learner.net, learner.optimizer)
+
+        def learn(s, traj, last_obs):
+            demo = None
+            if cfg.uses_demo:
+                demo = sample_demo(demo_key, inputs.demo, cfg.demo_batch * cfg.demo_draws)
+                if cfg.algo in PPO_ALGOS:
+                    demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
+            return step(s.params, s.opt_state, LearnBatch(traj, last_obs, demo, 0.1), demo_key)[:2]
+
+        return learn
+
+    learn = make_learn()
 
     t = dict(
         update=best_time(update, state, inputs, repeats=repeats),
@@ -152,6 +202,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
     mb = cfg.num_lanes // cfg.ppo_minibatches  # a PPO minibatch's lanes (the V-trace learner: 1/4 of its batch)
     layouts = shared_layouts(learner.net, state.params, traj.obs[:, :mb], traj.action[:, :mb], 2 * repeats)
+    step_layouts = learner_step_layouts(make_learn, (state, traj, last_obs), 2 * repeats) if cfg.share_params else {}
     ys = yardsticks((T + 1) * cfg.num_lanes * env.num_agents, env.obs_dim, cfg.hidden[0], repeats)
     return dict(
         scenario=scenario,
@@ -173,6 +224,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
         network_bound_env_steps_per_s_at_layer_matmul=round(ys["layer_matmul_gflops"] * 1e9 / flops),
         network_bound_env_steps_per_s_at_peak=round(ys["matmul_peak_gflops"] * 1e9 / flops),
         shared_network_gradient=layouts,
+        learner_step_layouts=step_layouts,
     )
 
 
@@ -198,7 +250,8 @@ def main(argv=None):
             f"{r['network_bound_env_steps_per_s_at_layer_matmul']:,} env-steps/s (its own shapes) / "
             f"{r['network_bound_env_steps_per_s_at_peak']:,} (at the peak); one shared-network gradient of "
             f"{r['shared_network_gradient']['rows']} rows: {r['shared_network_gradient']['vmap_over_agents_ms']} ms "
-            f"vmapped over the agents, {r['shared_network_gradient']['flat_product_ms']} ms as one flat product",
+            f"vmapped over the agents, {r['shared_network_gradient']['flat_product_ms']} ms as one flat product; "
+            f"the whole learner step, alternating: {r['learner_step_layouts']}",
             flush=True,
         )
     write_results(args.out, rows)

@@ -5,8 +5,8 @@ whose leaves carry a leading *agent axis* ``[A, ...]`` and the network is ``vmap
 axis by :func:`apply_agents`.
 
 Parameter sharing: with ``share=True`` :func:`init_agent_params` stores **one** copy with a
-leading axis of size 1 (``[1, ...]``), and :func:`apply_agents` broadcasts that copy to all
-agents (``vmap`` with ``in_axes=None`` for the params). Every consumer of the params (optimiser,
+leading axis of size 1 (``[1, ...]``), and :func:`apply_agents` applies that copy to all
+agents' rows at once (one ``[B * A, D]`` product per layer). Every consumer of the params (optimiser,
 policy-lag buffer, checkpoints) therefore sees the same ``[P, ...]`` layout with ``P in {1, A}``.
 """
 
@@ -114,10 +114,9 @@ def apply_agents(net: ActorCritic, params: Params, obs: jax.Array) -> tuple[jax.
     if p == a:
         fn = jax.vmap(net.apply, in_axes=(0, 1), out_axes=1)
         logits, value = fn(params, flat)
-    else:  # shared copy: drop the size-1 axis and broadcast to all agents
+    else:  # shared copy: one product per layer over every agent's rows ([B * A, D])
         shared = jax.tree_util.tree_map(lambda x: x[0], params)
-        fn = jax.vmap(net.apply, in_axes=(None, 1), out_axes=1)
-        logits, value = fn(shared, flat)
+        logits, value = net.apply(shared, flat.reshape((-1, d)))
     logits, value = jnp.asarray(logits), jnp.asarray(value)
     return logits.reshape((*lead, a, logits.shape[-1])), value.reshape((*lead, a))
 

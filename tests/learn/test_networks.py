@@ -78,6 +78,46 @@ def test_shared_params():
         np.testing.assert_allclose(value[:, i], value[:, 0], rtol=1e-6)
 
 
+def _mlp64(p, x):
+    """The network in float64 numpy: ReLU torso, then the policy and value heads."""
+    p = jax.tree_util.tree_map(lambda v: np.asarray(v, np.float64), p["params"])
+    h = np.asarray(x, np.float64)
+    for i in range(len(NET.hidden)):
+        h = np.maximum(h @ p[f"torso_{i}"]["kernel"] + p[f"torso_{i}"]["bias"], 0.0)
+    return h @ p["policy"]["kernel"] + p["policy"]["bias"], (h @ p["value"]["kernel"] + p["value"]["bias"])[..., 0]
+
+
+@pytest.mark.parametrize("share", [True, False])
+def test_apply_agents_against_float64(share):
+    params = init_agent_params(jax.random.PRNGKey(4), NET, A, D, share=share)
+    obs = jax.random.normal(jax.random.PRNGKey(5), (3, 2, A, D))
+    logits, value = apply_agents(NET, params, obs)
+    for i in range(A):
+        p_i = jax.tree_util.tree_map(lambda x, i=i: x[0 if share else i], params)
+        l64, v64 = _mlp64(p_i, obs[:, :, i])
+        np.testing.assert_allclose(logits[:, :, i], l64, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(value[:, :, i], v64, rtol=1e-5, atol=1e-6)
+
+
+def test_shared_gradient_sums_every_agents_rows():
+    """The shared copy's gradient is the sum of the gradients of each agent's own rows."""
+    sp = init_agent_params(jax.random.PRNGKey(9), NET, A, D, share=True)
+    obs = jax.random.normal(jax.random.PRNGKey(10), (6, A, D))
+
+    def loss(p):
+        logits, value = apply_agents(NET, p, obs)
+        return jnp.sum(jnp.tanh(logits)) + jnp.sum(value**2)
+
+    def loss_agent(p, i):
+        logits, value = NET.apply(jax.tree_util.tree_map(lambda x: x[0], p), obs[:, i])
+        return jnp.sum(jnp.tanh(logits)) + jnp.sum(value**2)
+
+    g = jax.grad(loss)(sp)
+    parts = [jax.grad(loss_agent)(sp, i) for i in range(A)]
+    total = jax.tree_util.tree_map(lambda *xs: sum(xs), *parts)
+    jax.tree_util.tree_map(lambda x, y: np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-6), g, total)
+
+
 def test_bad_agent_count(params):
     with pytest.raises(ValueError, match="leading axis"):
         apply_agents(NET, params, jnp.zeros((2, A + 1, D)))
