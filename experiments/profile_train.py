@@ -82,12 +82,12 @@ def vmapped_apply(net, params, obs):
     return logits.reshape(obs.shape[:-1] + logits.shape[-1:]), values.reshape(obs.shape[:-1])
 
 
-def learner_step_layouts(make_learn, args, rounds: int) -> dict:
+def learner_step_layouts(flat, make_learn, args, rounds: int) -> dict:
     """ms of the whole learner step with ``apply_agents`` as the learners run it (one flat product
-    per layer) and with the former vmapped layout, both compiled in this process and timed in
+    per layer: ``flat``, the step already compiled) and with the former vmapped layout, timed in
     alternation (``rounds`` calls each, best and median), so that the machine's drift falls on
-    both alike. ``make_learn()`` builds the step's function; the former layout is swapped into
-    the learner modules only while it is traced."""
+    both alike. ``make_learn()`` builds the step's function again; the former layout is swapped
+    into the learner modules only while that one is traced."""
     import statistics
     from unittest import mock
 
@@ -95,7 +95,6 @@ def learner_step_layouts(make_learn, args, rounds: int) -> dict:
 
     from dcdac_jax.learn import dcdac, ppo, truncation
 
-    flat = jax.jit(make_learn())
     with (
         mock.patch.object(ppo, "apply_agents", vmapped_apply),
         mock.patch.object(dcdac, "apply_agents", vmapped_apply),
@@ -103,7 +102,6 @@ def learner_step_layouts(make_learn, args, rounds: int) -> dict:
     ):
         vmapped = jax.jit(make_learn())
         jax.block_until_ready(vmapped(*args))  # traced and compiled under the swap
-    jax.block_until_ready(flat(*args))
     times = {"flat_product": [], "vmap_over_agents": []}
     for _ in range(rounds):
         for name, fn in (("flat_product", flat), ("vmap_over_agents", vmapped)):
@@ -190,19 +188,21 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
 
         return learn
 
-    learn = make_learn()
+    learn = jax.jit(make_learn())
 
     t = dict(
         update=best_time(update, state, inputs, repeats=repeats),
         rollout_acting=best_time(jax.jit(acting), state, repeats=repeats),
         rollout_random=best_time(jax.jit(random), state, repeats=repeats),
-        learner_step=best_time(jax.jit(learn), state, traj, last_obs, repeats=repeats),
+        learner_step=best_time(learn, state, traj, last_obs, repeats=repeats),
     )
     steps = cfg.steps_per_update
     flops = network_flops_per_env_step(cfg, env.obs_dim, env.num_agents)
     mb = cfg.num_lanes // cfg.ppo_minibatches  # a PPO minibatch's lanes (the V-trace learner: 1/4 of its batch)
     layouts = shared_layouts(learner.net, state.params, traj.obs[:, :mb], traj.action[:, :mb], 2 * repeats)
-    step_layouts = learner_step_layouts(make_learn, (state, traj, last_obs), 2 * repeats) if cfg.share_params else {}
+    step_layouts = {}
+    if cfg.share_params:
+        step_layouts = learner_step_layouts(learn, make_learn, (state, traj, last_obs), 2 * repeats)
     ys = yardsticks((T + 1) * cfg.num_lanes * env.num_agents, env.obs_dim, cfg.hidden[0], repeats)
     return dict(
         scenario=scenario,

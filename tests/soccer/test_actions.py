@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import simtools
 from simtools import RESET, STEP
 
 from dcdac_jax.soccer import deterministic, make_env
@@ -143,8 +144,6 @@ def test_agent2d_dribble_without_defenders():
     # 1v0 has no defender to dodge or to reach the ball: HFO's dribble (an empty defender axis
     # in every search) keeps the ball at the lone attacker's feet toward the goal, and its shot
     # from there scores
-    import simtools
-
     from dcdac_jax.soccer import AGENT2D
 
     env = make_env("1v0", **AGENT2D)
