@@ -8,8 +8,11 @@ Each run directory is a ``dcdac train`` run (``config.json``, ``metrics.csv`` an
 batch (``ppo_epochs x ppo_minibatches``), the correction (V-trace's importance ratios, or 1), the
 env steps until the 5-chunk training goal rate first passes the scripted demonstrator's
 calibrated rate (``experiments/results/calibration/scripted-<scenario>.json``), that windowed rate
-at 0.5M and 1M steps and at the end, where beta reached 0, and the evaluation with its 95%
-interval. ``--out FILE`` also writes the table there.
+at 0.5M and 1M steps and at the end, where beta reached 0, how far the workers' behaviour ``mu``
+was from the policy the learner corrected against (the mean of ``|log pi / mu|`` over the first
+1M steps and over the whole run, and the mean of ``min(1, pi / mu)``: ``lag_abs_log_rho`` /
+``lag_clipped_rho`` of DCDAC-APPO, ``mean_abs_log_rho`` of the single-step learners; ``-`` where
+a run did not log it), and the evaluation with its 95% interval. ``--out FILE`` also writes the table there.
 """
 
 from __future__ import annotations
@@ -48,6 +51,11 @@ def run_dirs(paths) -> list[Path]:
     return out
 
 
+def _mean(x: np.ndarray) -> float | None:
+    """The mean of ``x``, ``None`` where it is empty or holds a NaN (a metric the run did not log)."""
+    return float(np.mean(x)) if x.size and np.isfinite(x).all() else None
+
+
 def summarise(run: Path) -> dict:
     """One run's row as a dict of numbers (NaN / None where a run has no such point)."""
     cfg, _ = read_run(run)
@@ -55,6 +63,9 @@ def summarise(run: Path) -> dict:
     steps = np.array([float(r["env_steps"]) for r in rows])
     goal = trailing_mean(np.array([float(r["goal_rate"]) for r in rows]), WINDOW)
     beta = np.array([float(r["beta"]) for r in rows])
+    key = "lag_abs_log_rho" if cfg.algo in PPO_ALGOS else "mean_abs_log_rho"
+    log_rho = np.array([float(r.get(key) or "nan") for r in rows])
+    clipped = np.array([float(r.get("lag_clipped_rho") or "nan") for r in rows])
     demo = demonstrator_rate(cfg.scenario)
     passed = np.flatnonzero(goal > demo)
     off = np.flatnonzero(beta <= 0.0)
@@ -74,6 +85,7 @@ def summarise(run: Path) -> dict:
         demonstrator=demo, passed_at=float(steps[passed[0]]) if passed.size else None,
         at_05M=at(0.5e6), at_1M=at(1e6), end=float(goal[-1]), env_steps=float(steps[-1]),
         beta_off=float(steps[off[0]]) if off.size else None,
+        log_rho_1M=_mean(log_rho[steps <= 1e6]), log_rho=_mean(log_rho), clipped_rho=_mean(clipped),
         eval=None if ev is None else (ev["goal_rate"], ev["ci95_low"], ev["ci95_high"], ev["episodes"]),
         demo_eval=None if ev is None or "demonstrator" not in ev else ev["demonstrator"]["goal_rate"],
     )  # fmt: skip
@@ -83,11 +95,16 @@ def _m(x) -> str:
     return "-" if x is None else f"{x / 1e6:.2f}M"
 
 
+def _f(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
 def table(summaries) -> list[str]:
     lines = [
         "| run | scenario | algo | seed | workers' lags | passes | correction | passes the demonstrator | "
-        "at 0.5M | at 1M | at the end | beta 0 at | evaluation (95% CI) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "at 0.5M | at 1M | at the end | beta 0 at | mean abs log rho (first 1M, all) | mean min(1, rho) | "
+        "evaluation (95% CI) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in summaries:
         ev = "-" if s["eval"] is None else f"{s['eval'][0]:.3f} ({s['eval'][1]:.3f}-{s['eval'][2]:.3f})"
@@ -95,7 +112,8 @@ def table(summaries) -> list[str]:
             f"| {Path(s['run']).name} | {s['scenario']} | {s['algo']} | {s['seed']} "
             f"| {', '.join(map(str, s['lags']))} | {s['passes']} | {s['correction']} "
             f"| {_m(s['passed_at'])} (of {s['demonstrator']:.3f}) | {s['at_05M']:.3f} | {s['at_1M']:.3f} "
-            f"| {s['end']:.3f} ({_m(s['env_steps'])}) | {_m(s['beta_off'])} | {ev} |"
+            f"| {s['end']:.3f} ({_m(s['env_steps'])}) | {_m(s['beta_off'])} "
+            f"| {_f(s['log_rho_1M'])}, {_f(s['log_rho'])} | {_f(s['clipped_rho'])} | {ev} |"
         )
     return lines
 

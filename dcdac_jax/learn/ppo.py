@@ -40,15 +40,24 @@ __all__ = ["make_step"]
 
 
 def vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts):
-    """DCDAC-APPO's ``(advantages, value targets, log pi_old)``, ``[T, L, A]`` each: V-trace
-    (eq. 1) of ``params`` (``pi_old``, ``V``) on ``traj.obs`` and ``last_obs`` against the
-    behaviour log-probabilities ``traj.logp``, stop-gradient."""
+    """DCDAC-APPO's ``(advantages, value targets, log pi_old, lag metrics)``, ``[T, L, A]`` each
+    but the metrics: V-trace (eq. 1) of ``params`` (``pi_old``, ``V``) on ``traj.obs`` and
+    ``last_obs`` against the behaviour log-probabilities ``traj.logp``, stop-gradient.
+
+    The metrics measure the workers' lag whether or not it is corrected: ``lag_abs_log_rho``,
+    the mean of ``|log pi_old - log mu|``, and ``lag_clipped_rho``, the mean of
+    ``min(rho_bar, pi_old / mu)`` (1 without lag)."""
     obs_all = jnp.concatenate([traj.obs, last_obs[None]], axis=0)
     logits_all, values_all = apply_agents(net, params, obs_all)
     logp_old, _ = log_prob_entropy(logits_all[:-1], traj.action)
-    log_rhos = logp_old - traj.logp if cfg.lag_correction else jnp.zeros_like(logp_old)
+    lag_log_rhos = sg(logp_old - traj.logp)
+    log_rhos = lag_log_rhos if cfg.lag_correction else jnp.zeros_like(logp_old)
     vt = vtrace(log_rhos, discounts, rewards, values_all[:-1], values_all[-1], cfg.rho_bar, cfg.c_bar, cfg.rho_bar)
-    return sg(vt.pg_advantages), sg(vt.vs), sg(logp_old)
+    lag = dict(
+        lag_abs_log_rho=jnp.mean(jnp.abs(lag_log_rhos)),
+        lag_clipped_rho=jnp.mean(jnp.minimum(cfg.rho_bar, jnp.exp(lag_log_rhos))),
+    )
+    return sg(vt.pg_advantages), sg(vt.vs), sg(logp_old), lag
 
 
 def make_step(cfg, net, optimizer):
@@ -64,8 +73,9 @@ def make_step(cfg, net, optimizer):
     def step(params, opt_state, batch: LearnBatch, key):
         traj, last_obs, demo, beta_weight = batch.traj, batch.last_obs, batch.demo, batch.beta_weight
         rewards, discounts = bootstrapped_rewards(traj, final_values(net, params, traj), cfg.gamma)
+        lag = {}
         if cfg.algo == "dcdac-appo":
-            adv, ret, logp_old = vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts)
+            adv, ret, logp_old, lag = vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts)
         else:
             _, v_last = apply_agents(net, params, last_obs)
             adv, ret = L.gae(rewards, traj.value, v_last, discounts, cfg.gae_lambda)
@@ -114,6 +124,7 @@ def make_step(cfg, net, optimizer):
         idxs = perms.reshape(cfg.ppo_epochs * M, Lm)
         (params, opt_state), aux = jax.lax.scan(mb_step, (params, opt_state), (idxs, demo))
         aux = {k: (jnp.max(v) if k == "max_abs_log_rho" else jnp.mean(v)) for k, v in aux.items()}
+        aux.update(lag)
         if demo is not None:
             aux["beta_weight"] = beta_weight
         return params, opt_state, aux

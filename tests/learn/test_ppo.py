@@ -156,13 +156,18 @@ def test_appo_targets_are_float64_vtrace_against_the_lagged_behaviour(correction
     cfg, net, params, traj, last = _lagged_setup()
     cfg = dataclasses.replace(cfg, lag_correction=correction)
     discounts = 0.99 * (1.0 - traj.terminated[..., None].astype(jnp.float32)) * jnp.ones((T, L, A))
-    adv, vs, logp_old = ppo.vtrace_targets(cfg, net, params, traj, last, traj.reward, discounts)
+    adv, vs, logp_old, lag = ppo.vtrace_targets(cfg, net, params, traj, last, traj.reward, discounts)
     chex.assert_shape([adv, vs, logp_old], (T, L, A))
     logits, values = apply_agents(net, params, traj.obs)
     np.testing.assert_allclose(logp_old, log_prob_entropy(logits, traj.action)[0], rtol=1e-6)
     _, v_last = apply_agents(net, params, last)
     log_rhos = np.asarray(logp_old, np.float64) - np.asarray(traj.logp, np.float64)
     assert np.abs(log_rhos).mean() > 0.1  # the behaviour is really another policy
+    # the lag is measured whether or not it is corrected
+    np.testing.assert_allclose(float(lag["lag_abs_log_rho"]), np.abs(log_rhos).mean(), rtol=1e-5)
+    clipped = np.minimum(cfg.rho_bar, np.exp(log_rhos)).mean()
+    np.testing.assert_allclose(float(lag["lag_clipped_rho"]), clipped, rtol=1e-5)
+    assert clipped < 0.95
     for lane in range(L):
         for a in range(A):
             ref_vs, ref_adv = _naive_vtrace(

@@ -99,9 +99,9 @@ def _check_metrics(m, cfg, chunks):
         "dcdac": RL_METRICS + ("beta_weight", "loss_demo"),
         "ippo": RL_METRICS,
         "dcdac-ppo": RL_METRICS + ("beta_weight", "loss_demo"),
-        "dcdac-appo": RL_METRICS + ("beta_weight", "loss_demo"),
+        "dcdac-appo": RL_METRICS + ("beta_weight", "loss_demo", "lag_abs_log_rho", "lag_clipped_rho"),
     }[cfg.algo]
-    learner_keys = set(RL_METRICS) | {"beta_weight", "loss_demo"}
+    learner_keys = set(RL_METRICS) | {"beta_weight", "loss_demo", "lag_abs_log_rho", "lag_clipped_rho"}
     assert set(expected) == learner_keys & set(m), sorted(m)  # no placeholder for what it does not have
     for k in expected + ("beta",):
         assert np.isfinite(np.asarray(m[k])).all(), k
