@@ -12,7 +12,8 @@ at 0.5M and 1M steps and at the end, where beta reached 0, how far the workers' 
 was from the policy the learner corrected against (the mean of ``|log pi / mu|`` over the first
 1M steps and over the whole run, and the mean of ``min(1, pi / mu)``: ``lag_abs_log_rho`` /
 ``lag_clipped_rho`` of DCDAC-APPO, ``mean_abs_log_rho`` of the single-step learners; ``-`` where
-a run did not log it), and the evaluation with its 95% interval. ``--out FILE`` also writes the table there.
+a run did not log it), and the evaluation with its 95% interval. ``--out FILE`` also writes the
+table there.
 """
 
 from __future__ import annotations

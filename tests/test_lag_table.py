@@ -18,11 +18,10 @@ _spec.loader.exec_module(lag_table)
 
 def make_run(path: Path, cfg: TrainConfig, goal, beta, ev=None, extra=None) -> Path:
     write_run(path, cfg, None)
-    rows = [dict(env_steps=(i + 1) * 250_000, goal_rate=g, beta=b) for i, (g, b) in enumerate(zip(goal, beta))]
-    for k, v in (extra or {}).items():
-        for r, x in zip(rows, v):
-            r[k] = x
-    write_csv(path / "metrics.csv", rows, ["env_steps", "goal_rate", "beta", *(extra or {})])
+    extra = extra or {}
+    rows = [dict(env_steps=(i + 1) * 250_000, goal_rate=g, beta=b, **{k: v[i] for k, v in extra.items()})
+            for i, (g, b) in enumerate(zip(goal, beta))]  # fmt: skip
+    write_csv(path / "metrics.csv", rows, ["env_steps", "goal_rate", "beta", *extra])
     if ev is not None:
         write_json(path / "eval.json", ev)
     return path
