@@ -239,14 +239,15 @@ class Learner:
             if cfg.algo in PPO_ALGOS:  # one batch per minibatch step, even a single one: [draws, demo_batch, ...]
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
         step = LEARNERS[cfg.algo](cfg, self.net, self.optimizer)
-        opt_state = set_hyperparams(state.opt_state, cfg.lr * self.config.lr_scale(state.update), cfg.max_grad_norm)
+        lr = cfg.lr * self.config.lr_scale(state.update)
+        opt_state = set_hyperparams(state.opt_state, lr, cfg.max_grad_norm)
         batch = LearnBatch(traj=traj, last_obs=obs, demo=demo, beta_weight=self.beta_weight(state.beta.beta, k_beta))
         params, opt_state, aux = step(state.params, opt_state, batch, k_learn)
         aux["goal_rate"] = goal_rate_from_counts(roll.goals, roll.episodes)
         if "c_e" in off:
             aux["entropy_cost"] = cfg.c_e
-        if "lr" in off:
-            aux["learning_rate"] = cfg.lr
+        if "lr" in off or self.config.lr_schedule != "constant":
+            aux["learning_rate"] = lr
         new = state.replace(
             params=params,
             opt_state=opt_state,

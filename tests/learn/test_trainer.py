@@ -194,6 +194,17 @@ def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
     assert float(jnp.mean(m_on["beta_weight"])) == pytest.approx(0.25)
 
 
+def test_linear_schedule_logs_the_learning_rate_it_applies(demo_buf):
+    # 4 updates of 64 env steps, 2 per chunk: the scales are 1, 0.75 | 0.5, 0.25, and each
+    # chunk's learning_rate is the mean of lr times them
+    r = Run(tiny(env_steps=256, lr_schedule="linear", lr_off=None), demo_buf)
+    assert r.config.num_updates == 4
+    s1, m1 = r.chunk(r.init(jax.random.PRNGKey(0)))
+    _, m2 = r.chunk(s1)
+    np.testing.assert_allclose(float(m1["learning_rate"]), 2e-3 * 0.875, rtol=1e-6)
+    np.testing.assert_allclose(float(m2["learning_rate"]), 2e-3 * 0.375, rtol=1e-6)
+
+
 @pytest.mark.parametrize("name", ["bc", "ippo", "impala_sync"])
 def test_lr_off_is_for_the_beta_controlled_algorithms_only(runs, name):
     # the default lr_off (5e-4) never applies to BC (beta fixed at 1) nor to IPPO / IMPALA (fixed
