@@ -13,4 +13,4 @@ ON_POLICY_ALGOS = ("bc", "ippo", "dcdac-ppo")
 BETA_ALGOS = ("dcdac", "dcdac-ppo", "dcdac-appo")
 """The algorithms whose demonstration weight is the run's beta controller (``TrainConfig.beta``)."""
 DEMO_MODES = ("weight", "sample")
-LR_SCHEDULES = ("constant", "linear")
+LR_SCHEDULES = ("constant", "linear", "linear_off")

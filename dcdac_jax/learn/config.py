@@ -86,8 +86,11 @@ class TrainConfig:
         hidden: torso widths.
         lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
             global-norm gradient clipping.
-        lr_schedule: ``"constant"`` (paper) or ``"linear"``: ``lr`` decays linearly to 0 over the
-            run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon).
+        lr_schedule: ``"constant"`` (paper), ``"linear"``: the learning rate in use (``lr``, or
+            ``lr_off`` once beta is 0) times ``1 - update / num_updates``, 0 at the end of the
+            run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon), or
+            ``"linear_off"``: constant while the beta controller's beta is above 0 (the algorithms
+            of :data:`BETA_ALGOS`), the same factor once it is 0.
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
@@ -179,12 +182,16 @@ class TrainConfig:
         """``ceil(num_updates / updates_per_chunk)`` (the last chunk may overshoot env_steps)."""
         return -(-self.num_updates // self.updates_per_chunk)
 
-    def lr_scale(self, update):
-        """The factor of ``lr`` at ``update`` (0-based, int32 scalar): 1, or ``1 - update /
-        num_updates`` under ``lr_schedule="linear"``."""
+    def lr_scale(self, update, demos_on: Any = False):
+        """The factor of the learning rate at ``update`` (0-based, int32 scalar) -> float32: 1, or
+        ``1 - update / num_updates`` under ``lr_schedule="linear"``, and under ``"linear_off"``
+        where ``demos_on`` (bool scalar: the beta controller's beta > 0) is false."""
         if self.lr_schedule == "constant":
             return 1.0
-        return jnp.clip(1.0 - update.astype(jnp.float32) / self.num_updates, 0.0, 1.0)
+        linear = jnp.clip(1.0 - update.astype(jnp.float32) / self.num_updates, 0.0, 1.0)
+        if self.lr_schedule == "linear_off":
+            return jnp.where(demos_on, jnp.float32(1.0), linear)
+        return linear
 
     @property
     def lanes_per_worker(self) -> int:

@@ -239,7 +239,8 @@ class Learner:
             if cfg.algo in PPO_ALGOS:  # one batch per minibatch step, even a single one: [draws, demo_batch, ...]
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
         step = LEARNERS[cfg.algo](cfg, self.net, self.optimizer)
-        lr = cfg.lr * self.config.lr_scale(state.update)
+        demos_on = state.beta.beta > 0 if self.config.algo in BETA_ALGOS else False
+        lr = cfg.lr * self.config.lr_scale(state.update, demos_on)
         opt_state = set_hyperparams(state.opt_state, lr, cfg.max_grad_norm)
         batch = LearnBatch(traj=traj, last_obs=obs, demo=demo, beta_weight=self.beta_weight(state.beta.beta, k_beta))
         params, opt_state, aux = step(state.params, opt_state, batch, k_learn)

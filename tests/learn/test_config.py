@@ -186,5 +186,9 @@ def test_lr_schedule_scales_the_learning_rate_linearly_to_zero():
     lin = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16, lr_schedule="linear")
     got = [float(lin.lr_scale(jnp.int32(u))) for u in (0, 1, 5, 9, 10, 12)]
     assert got == pytest.approx([1.0, 0.9, 0.5, 0.1, 0.0, 0.0])
+    off = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16, lr_schedule="linear_off")
+    assert [float(off.lr_scale(jnp.int32(u), jnp.bool_(True))) for u in (0, 5, 9)] == [1.0, 1.0, 1.0]
+    got = [float(off.lr_scale(jnp.int32(u), jnp.bool_(False))) for u in (0, 5, 9)]
+    assert got == pytest.approx([1.0, 0.5, 0.1])  # once the demonstrations are off: the linear factor
     with pytest.raises(ValueError, match="TrainConfig.lr_schedule: unknown schedule 'cosine'"):
         TrainConfig(lr_schedule="cosine").validate()

@@ -205,6 +205,18 @@ def test_linear_schedule_logs_the_learning_rate_it_applies(demo_buf):
     np.testing.assert_allclose(float(m2["learning_rate"]), 2e-3 * 0.375, rtol=1e-6)
 
 
+def test_linear_off_schedule_decays_only_once_beta_is_zero(demo_buf):
+    # 4 updates of 64 env steps, 2 per chunk: with beta > 0 the rate stays lr; the same program
+    # with beta 0 applies lr times 1, 0.75 (mean 0.875)
+    fixed = BetaConfig(schedule="fixed", beta0=0.25)
+    r = Run(tiny(env_steps=256, lr_schedule="linear_off", lr_off=None, beta=fixed), demo_buf)
+    s0 = r.init(jax.random.PRNGKey(0))
+    _, m_on = r.chunk(s0)
+    _, m_off = r.chunk(s0.replace(beta=s0.beta.replace(beta=jnp.float32(0.0))))
+    np.testing.assert_allclose(float(m_on["learning_rate"]), 2e-3, rtol=1e-6)
+    np.testing.assert_allclose(float(m_off["learning_rate"]), 2e-3 * 0.875, rtol=1e-6)
+
+
 @pytest.mark.parametrize("name", ["bc", "ippo", "impala_sync"])
 def test_lr_off_is_for_the_beta_controlled_algorithms_only(runs, name):
     # the default lr_off (5e-4) never applies to BC (beta fixed at 1) nor to IPPO / IMPALA (fixed
