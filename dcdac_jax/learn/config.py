@@ -89,8 +89,8 @@ class TrainConfig:
         lr_schedule: ``"constant"`` (paper), ``"linear"``: the learning rate in use (``lr``, or
             ``lr_off`` once beta is 0) times ``1 - update / num_updates``, 0 at the end of the
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon), or
-            ``"linear_off"``: constant while the beta controller's beta is above 0 (the algorithms
-            of :data:`BETA_ALGOS`), the same factor once it is 0.
+            ``"linear_off"``: constant while the beta controller's beta is above 0, the same factor
+            once it is 0 (the algorithms of :data:`BETA_ALGOS`; the others decay from the start).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
