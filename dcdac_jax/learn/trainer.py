@@ -214,10 +214,12 @@ class Learner:
     def update(self, state: TrainState, inputs: ChunkInputs) -> tuple[TrainState, dict]:
         """One update: rollout -> demonstration batch -> learner step -> lag push."""
         cfg, _ = self.configs(inputs)
+        beta_controlled = self.config.algo in BETA_ALGOS
+        demos_on = state.beta.beta > 0 if beta_controlled else False
         off = {  # the values once the demonstrations are off (beta 0)
-            name: jnp.where(state.beta.beta > 0, getattr(cfg, name), getattr(cfg, f"{name}_off"))
+            name: jnp.where(demos_on, getattr(cfg, name), getattr(cfg, f"{name}_off"))
             for name in ("c_e", "lr")
-            if getattr(self.config, f"{name}_off") is not None and self.config.algo in BETA_ALGOS
+            if getattr(self.config, f"{name}_off") is not None and beta_controlled
         }
         cfg = with_values(cfg, off)
         key, k_roll, k_demo, k_beta, k_learn = jax.random.split(state.key, 5)
@@ -239,7 +241,6 @@ class Learner:
             if cfg.algo in PPO_ALGOS:  # one batch per minibatch step, even a single one: [draws, demo_batch, ...]
                 demo = jax.tree.map(lambda x: x.reshape((cfg.demo_draws, cfg.demo_batch) + x.shape[1:]), demo)
         step = LEARNERS[cfg.algo](cfg, self.net, self.optimizer)
-        demos_on = state.beta.beta > 0 if self.config.algo in BETA_ALGOS else False
         lr = cfg.lr * self.config.lr_scale(state.update, demos_on)
         opt_state = set_hyperparams(state.opt_state, lr, cfg.max_grad_norm)
         batch = LearnBatch(traj=traj, last_obs=obs, demo=demo, beta_weight=self.beta_weight(state.beta.beta, k_beta))
