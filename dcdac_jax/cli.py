@@ -30,7 +30,20 @@ def positive(name: str, value) -> None:
 
 
 WANDB_HELP = "also log to Weights & Biases (the wandb extra; WANDB_MODE=offline works without a network)"
-POLICY_HELP = "scripted, random, pretrained:<scenario> (a committed team), a training run directory or an exported .npz"
+POLICY_HELP = "scripted, random, pretrained:<name> (a committed team), a training run directory or an exported .npz"
+SIM_HELP = (
+    "the simulator: calibrated (default: the defense calibrated to the paper's demonstrator) or agent2d "
+    "(closest to real HFO against agent2d's NPCs); set before any --set"
+)
+
+
+def sim_pairs(name) -> list[str]:
+    """``--sim NAME`` as the ``--set env_overrides.FIELD=VALUE`` pairs it stands for ([] for None)."""
+    from dcdac_jax.soccer.params import simulator_overrides
+
+    if name is None:
+        return []
+    return [f"env_overrides.{k}={json.dumps(v)}" for k, v in simulator_overrides(name).items()]
 
 
 def cmd_eval(args):
@@ -53,7 +66,10 @@ def cmd_eval(args):
     from dcdac_jax.learn.overrides import env_overrides
 
     scenario = args.scenario or ev.policy_spec_scenario(args.policy)
-    env = make_env(scenario or "2v2", **env_overrides(args.set or [], "dcdac eval"))
+    sim = args.sim or ev.policy_spec_simulator(args.policy)
+    if args.sim is None and sim is not None:
+        sys.stderr.write(f"simulator: {sim}, the one {args.policy} was trained in (--sim for another)\n")
+    env = make_env(scenario or "2v2", **env_overrides(sim_pairs(sim) + (args.set or []), "dcdac eval"))
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
     policy, name = ev.policy_from_spec(env, args.policy, args.greedy)
     res = evaluate(
@@ -91,7 +107,7 @@ def cmd_demo(args):
         if not pair.startswith("env_overrides"):
             raise ValueError(f"--set {pair!r}: dcdac demo takes only env_overrides (the simulator's parameters)")
     # the training defaults' simulator (their reward included), so that `dcdac train --demos` accepts the file
-    config = apply_overrides(TrainConfig(scenario=args.scenario), args.set or []).validate()
+    config = apply_overrides(TrainConfig(scenario=args.scenario), sim_pairs(args.sim) + (args.set or [])).validate()
     writable_output(args.out, "--out", suffixes=(".npz",), overwrite=args.force)
     env = config.make_env()
     path, st = collect_to_file(
@@ -122,7 +138,10 @@ def cmd_render(args):
         writable_output(args.gif, "--gif", suffixes=(".gif",))
     if args.rcg:
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    env = make_env(args.scenario or ev.policy_spec_scenario(args.policy) or "2v2")
+    from dcdac_jax.soccer.params import simulator_overrides
+
+    sim = args.sim or ev.policy_spec_simulator(args.policy) or "calibrated"
+    env = make_env(args.scenario or ev.policy_spec_scenario(args.policy) or "2v2", **simulator_overrides(sim))
     policy, _ = ev.policy_from_spec(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
     if png:
@@ -153,6 +172,7 @@ RUN_FLAGS = (  # (argument, flag, TrainConfig field or None)
     ("demo_mode", "--demo-mode", "demo_mode"),
     ("beta", "--beta", None),
     ("beta0", "--beta0", None),
+    ("sim", "--sim", None),
     ("set", "--set", None),
     ("out", "--out", None),
 )
@@ -199,7 +219,7 @@ def config_from_args(args):
         except ValueError as e:
             raise ValueError(f"TrainConfig.beta: {e}") from None
         config = dataclasses.replace(config, beta=beta)
-    config = apply_overrides(config, getattr(args, "set", None) or [])
+    config = apply_overrides(config, sim_pairs(getattr(args, "sim", None)) + (getattr(args, "set", None) or []))
     config.validate()
     out = Path(args.out) if args.out else Path("runs") / f"{config.scenario}-{config.algo}-s{config.seed}"
     return config, out, False
@@ -236,9 +256,8 @@ def cmd_train(args):
 def cmd_sweep(args):
     from dcdac_jax.sweep import plan, run_sweep
 
-    sweep = plan(
-        args.out, args.scenario, args.algo, args.env_steps, args.grid or [], args.set or [], args.seeds, vmap=args.vmap
-    )
+    fixed = sim_pairs(args.sim) + (args.set or [])
+    sweep = plan(args.out, args.scenario, args.algo, args.env_steps, args.grid or [], fixed, args.seeds, vmap=args.vmap)
     if not isinstance(args.eval_episodes, int) or args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be an integer >= 1, got {args.eval_episodes!r}")
     n = sum(1 for _ in sweep.runs())
@@ -293,6 +312,7 @@ def build_parser():
         metavar="KEY=VALUE",
         help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)",
     )
+    t.add_argument("--sim", default=None, help=SIM_HELP)
     t.add_argument("--quiet", action="store_true")
     t.add_argument(
         "--eval-episodes",
@@ -324,6 +344,7 @@ def build_parser():
     w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")
+    w.add_argument("--sim", default=None, help=SIM_HELP)
     w.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 of every variant")
     w.add_argument("--env-steps", type=int, default=None)
     w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")
@@ -346,6 +367,8 @@ def build_parser():
     e.add_argument("--rcg-episodes", type=int, default=3, help="episodes in the --rcg replay file (default 3)")
     e.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter (EnvParams field, JSON value); repeatable")  # fmt: skip
+    e.add_argument("--sim", default=None,
+                   help=SIM_HELP + " (default: a pretrained team's own simulator, else calibrated)")  # fmt: skip
     e.set_defaults(fn=cmd_eval)
 
     d = sub.add_parser("demo", help="collect a demonstration dataset from the scripted demonstrator")
@@ -358,6 +381,7 @@ def build_parser():
     d.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter, as for dcdac train (default: the training defaults' "
                         "env_overrides, the team goal reward; other ones need a dataset of their own)")  # fmt: skip
+    d.add_argument("--sim", default=None, help=SIM_HELP)
     d.set_defaults(fn=cmd_demo)
 
     r = sub.add_parser("render", help="draw one episode (PNG, optional GIF, optional .rcg replay)")
@@ -367,6 +391,7 @@ def build_parser():
     r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)
     r.add_argument("--rcg", default=None, help="RoboCup game log (.rcg, ULG5) for soccerwindow2 / rcssmonitor")
+    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + " (default: a pretrained team's own)")
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="environment throughput benchmark")

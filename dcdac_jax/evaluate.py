@@ -269,6 +269,16 @@ def policy_spec_scenario(spec: str) -> str | None:
     return load_policy(spec).scenario
 
 
+def policy_spec_simulator(spec: str) -> str | None:
+    """The simulator (a :data:`~dcdac_jax.soccer.params.SIMULATORS` name) a pretrained team was
+    trained in, as its index entry records it; None for every other ``--policy`` spec."""
+    from dcdac_jax.policies import PRETRAINED_PREFIX, pretrained_index
+
+    if not spec.startswith(PRETRAINED_PREFIX):
+        return None
+    return pretrained_index().get(spec[len(PRETRAINED_PREFIX) :], {}).get("simulator")
+
+
 def policy_from_spec(env, spec: str, greedy: bool = False):
     """``(one-lane policy, label)`` of a ``--policy`` spec: ``scripted``, ``random``,
     ``pretrained:<scenario>``, a run directory or an exported ``.npz`` (``greedy``: a trained

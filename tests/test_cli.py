@@ -59,6 +59,9 @@ def test_eval_set_changes_the_simulator(tmp_path):
         (["eval", "--scenario", "1v0", "--set", "lr=0.1"], "dcdac eval takes only env_overrides.FIELD=VALUE"),
         (["eval", "--scenario", "1v0", "--set", "env_overrides.no_such=1"], "unknown EnvParams field"),
         (["eval", "--scenario", "1v0", "--set", "env_overrides.agent2d_goalie=3"], "agent2d_goalie"),
+        (["eval", "--scenario", "1v0", "--sim", "hfo"], "--sim 'hfo': no such simulator; known: calibrated, agent2d"),
+        (["train", "--scenario", "1v0", "--sim", "real", "--out", "unused-run-dir"], "no such simulator"),
+        (["train", "--resume", "unused-run-dir", "--sim", "agent2d"], "--sim cannot be changed on an existing run"),
     ],
 )
 def test_bad_input_gives_message(argv, msg, capsys):
@@ -112,6 +115,23 @@ def test_train_set_overrides_reach_the_config():
         **TrainConfig().env_overrides,
         "ball_decay": 0.9,
     }
+
+
+def test_train_sim_is_its_overrides_and_set_comes_after():
+    from dcdac_jax.cli import build_parser, config_from_args
+    from dcdac_jax.soccer import AGENT2D
+
+    def config(*argv):
+        return config_from_args(build_parser().parse_args(["train", "--scenario", "1v0", *argv]))[0]
+
+    base = dict(TrainConfig().env_overrides)
+    assert config("--sim", "calibrated") == config() and config().env_overrides == base
+    assert config("--sim", "agent2d").env_overrides == {**base, **AGENT2D}
+    tuned = config("--sim", "agent2d", "--set", "env_overrides.catch_dist=1.2", "--set", "env_overrides.mark_radius=2")
+    assert tuned.env_overrides == {**base, **AGENT2D, "catch_dist": 1.2, "mark_radius": 2}
+    # the preset is the same run as its --set list written out
+    pairs = [f"env_overrides.{k}={json.dumps(v)}" for k, v in AGENT2D.items()]
+    assert config("--sim", "agent2d") == config(*[x for p in pairs for x in ("--set", p)])
 
 
 @pytest.mark.parametrize(

@@ -2,7 +2,16 @@
 
 from dcdac_jax.soccer.actions import ACTION_NAMES, NUM_ACTIONS
 from dcdac_jax.soccer.env import Env, make_env, reset_state
-from dcdac_jax.soccer.params import AGENT2D, SCENARIOS, EnvParams, Scenario, deterministic, parse_scenario
+from dcdac_jax.soccer.params import (
+    AGENT2D,
+    SCENARIOS,
+    SIMULATORS,
+    EnvParams,
+    Scenario,
+    deterministic,
+    parse_scenario,
+    simulator_overrides,
+)
 from dcdac_jax.soccer.referee import (
     CAPTURED_BY_DEFENSE,
     GOAL,
@@ -23,6 +32,8 @@ __all__ = [
     "reset_state",
     "SCENARIOS",
     "AGENT2D",
+    "SIMULATORS",
+    "simulator_overrides",
     "EnvParams",
     "Scenario",
     "deterministic",

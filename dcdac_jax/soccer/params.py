@@ -151,6 +151,19 @@ and the attackers' dribble as HFO's ``DRIBBLE_TO`` plays it (librcsc's ``Body_Dr
 dodge, its turn before the kick, the ball kept at the feet, a kick ahead at 0.7 m/cycle when no
 such kick exists)."""
 
+SIMULATORS = {"calibrated": {}, "agent2d": AGENT2D}
+"""The named simulators (``--sim`` of the ``dcdac`` commands) as ``EnvParams`` overrides:
+``calibrated`` (the defaults: the scripted defense calibrated to the paper's demonstrator rates)
+and ``agent2d`` (:data:`AGENT2D`, the simulator closest to real HFO against agent2d's NPCs)."""
+
+
+def simulator_overrides(name: str) -> dict:
+    """The ``EnvParams`` overrides of the simulator ``name`` (:data:`SIMULATORS`; ``ValueError``
+    naming the known ones)."""
+    if name not in SIMULATORS:
+        raise ValueError(f"--sim {name!r}: no such simulator; known: {', '.join(SIMULATORS)}")
+    return dict(SIMULATORS[name])
+
 
 def check_env_overrides(overrides) -> None:
     """The one check of ``make_env(**overrides)`` and ``TrainConfig.env_overrides``: every key an

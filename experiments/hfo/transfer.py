@@ -264,6 +264,8 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--port", type=int, default=6000)
     p.add_argument("--sim-episodes", type=int, default=2000, help="episodes of the simulator's evaluation (0: none)")
+    p.add_argument("--sim", default=None, help="the simulator of that evaluation, as for dcdac eval --sim (default: "
+                   "a pretrained team's own, else calibrated)")  # fmt: skip
     p.add_argument("--sim-set", action="append", default=[], metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter of that evaluation, as for dcdac eval --set; repeatable")  # fmt: skip
     p.add_argument("--record", type=int, default=0, help="cycles of agent 0 to keep as a fixture")
@@ -282,10 +284,13 @@ def main(argv=None) -> int:
         p.error(f"{args.hfo}/bin/HFO not found: build HFO first (experiments/hfo/build_hfo.sh)")
     if args.record and not args.record_out:
         p.error("--record needs --record-out")
+    from dcdac_jax.evaluate import policy_spec_simulator
     from dcdac_jax.learn.overrides import env_overrides
+    from dcdac_jax.soccer.params import simulator_overrides
 
     try:
         sim_overrides = env_overrides(args.sim_set, "--sim-set")
+        simulator_overrides(args.sim or "calibrated")
     except (TypeError, ValueError) as e:
         p.error(str(e))
     from dcdac_jax.bench import cpu_model
@@ -301,7 +306,10 @@ def main(argv=None) -> int:
     for spec in args.policy:
         scenario = spec[len(SCRIPTED) :] if spec.startswith(SCRIPTED) else load_policy(spec).scenario
         if args.sim_episodes:
-            doc["simulated"][spec] = simulated(spec, args.sim_episodes, args.seed, sim_overrides)
+            sim = args.sim or policy_spec_simulator(spec) or "calibrated"
+            overrides = {**simulator_overrides(sim), **sim_overrides}
+            label = sim + (f" with {args.sim_set}" if args.sim_set else "")
+            doc["simulated"][spec] = {**simulated(spec, args.sim_episodes, args.seed, overrides), "simulator": label}
             print(f"{spec} in the simulator: {doc['simulated'][spec]['goal_rate']:.3f}", flush=True)
         for fullstate in modes:
             row = run_policy(args, spec, scenario, fullstate)
