@@ -45,7 +45,7 @@ DEFAULT_METHOD = "dcdac-appo-adaptive"
 """The figures' name for the ``dcdac train`` defaults (``experiments/paper.py``)."""
 EVAL_EPISODES = 2000
 HFO_RESULTS = Path("experiments/results/hfo/agent2d-dribble")
-AGENT2D_SOURCES = {"2v2": HFO_RESULTS / "2v2-s0", "4v5": HFO_RESULTS / "4v5-s0"}
+AGENT2D_SOURCES = {"2v2": HFO_RESULTS / "2v2-s0", "4v5": HFO_RESULTS / "4v5-s0-linear"}
 """Scenario -> the run trained in the ``agent2d`` simulator whose final policy is ``<scenario>-agent2d``."""
 
 
@@ -85,6 +85,25 @@ def hfo_rates(path: Path, transfer: Path) -> list[dict]:
     return [{k: r[k] for k in keep} for r in runs if Path(r["policy"]) == path]
 
 
+def train_command(config) -> str:
+    """The ``dcdac train --sim agent2d`` command line of a run trained in the ``agent2d`` simulator:
+    its scenario, seed and budget, and a ``--set`` for every other field that differs from the
+    defaults."""
+    import dataclasses
+
+    from dcdac_jax.learn.config import TrainConfig
+
+    mine, base = config.to_dict(), dataclasses.replace(TrainConfig(), scenario=config.scenario).to_dict()
+    flags = [f"--scenario {config.scenario} --seed {config.seed} --env-steps {config.env_steps} --sim agent2d"]
+    for key in sorted(set(mine) - {"scenario", "seed", "env_steps", "env_overrides", "demos"}):
+        sub = mine[key] if isinstance(mine[key], dict) else {None: mine[key]}
+        for field, value in sub.items():
+            if (base[key] if field is None else base[key].get(field)) != value:
+                name = key if field is None else f"{key}.{field}"
+                flags.append(f"--set {name}={value if isinstance(value, str) else json.dumps(value)}")
+    return "dcdac train " + " ".join(flags)
+
+
 def export_agent2d(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     """Index entry of ``<scenario>-agent2d``, the final policy of :data:`AGENT2D_SOURCES`'s run
     evaluated in the ``agent2d`` simulator it was trained in (``ValueError`` if it was not)."""
@@ -105,9 +124,7 @@ def export_agent2d(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     return dict(
         file=path.name,
         source=str(run),
-        made_by=f"dcdac train --scenario {scenario} --seed {config.seed} --env-steps {config.env_steps} --sim agent2d"
-        + (" --beta fixed" if config.beta.schedule == "fixed" else "")
-        + ", its final policy exported; then python experiments/pretrained.py --agent2d",
+        made_by=f"{train_command(config)}, its final policy exported; then python experiments/pretrained.py --agent2d",
         env_steps=int(float(last["env_steps"])),
         share_params=config.share_params,
         hidden=list(config.hidden),
