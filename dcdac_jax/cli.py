@@ -67,7 +67,7 @@ def cmd_eval(args):
 
     scenario = args.scenario or ev.policy_spec_scenario(args.policy)
     sim = args.sim or ev.policy_spec_simulator(args.policy)
-    if args.sim is None and sim is not None:
+    if args.sim is None and sim not in (None, "calibrated"):
         sys.stderr.write(f"simulator: {sim}, the one {args.policy} was trained in (--sim for another)\n")
     env = make_env(scenario or "2v2", **env_overrides(sim_pairs(sim) + (args.set or []), "dcdac eval"))
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
