@@ -32,8 +32,8 @@ def positive(name: str, value) -> None:
 WANDB_HELP = "also log to Weights & Biases (the wandb extra; WANDB_MODE=offline works without a network)"
 POLICY_HELP = "scripted, random, pretrained:<name> (a committed team), a training run directory or an exported .npz"
 SIM_HELP = (
-    "the simulator: calibrated (default: the defense calibrated to the paper's demonstrator) or agent2d "
-    "(closest to real HFO against agent2d's NPCs); set before any --set"
+    "the simulator: calibrated (its defense fitted to the paper's demonstrator rates) or agent2d (closest to "
+    "real HFO against agent2d's NPCs); applied before any --set"
 )
 
 
@@ -312,7 +312,7 @@ def build_parser():
         metavar="KEY=VALUE",
         help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)",
     )
-    t.add_argument("--sim", default=None, help=SIM_HELP)
+    t.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
     t.add_argument("--quiet", action="store_true")
     t.add_argument(
         "--eval-episodes",
@@ -344,7 +344,7 @@ def build_parser():
     w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")
-    w.add_argument("--sim", default=None, help=SIM_HELP)
+    w.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
     w.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 of every variant")
     w.add_argument("--env-steps", type=int, default=None)
     w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")
@@ -368,7 +368,7 @@ def build_parser():
     e.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter (EnvParams field, JSON value); repeatable")  # fmt: skip
     e.add_argument("--sim", default=None,
-                   help=SIM_HELP + " (default: a pretrained team's own simulator, else calibrated)")  # fmt: skip
+                   help=SIM_HELP + "; default: a pretrained team's own, else calibrated")  # fmt: skip
     e.set_defaults(fn=cmd_eval)
 
     d = sub.add_parser("demo", help="collect a demonstration dataset from the scripted demonstrator")
@@ -381,7 +381,7 @@ def build_parser():
     d.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter, as for dcdac train (default: the training defaults' "
                         "env_overrides, the team goal reward; other ones need a dataset of their own)")  # fmt: skip
-    d.add_argument("--sim", default=None, help=SIM_HELP)
+    d.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
     d.set_defaults(fn=cmd_demo)
 
     r = sub.add_parser("render", help="draw one episode (PNG, optional GIF, optional .rcg replay)")
@@ -391,7 +391,7 @@ def build_parser():
     r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)
     r.add_argument("--rcg", default=None, help="RoboCup game log (.rcg, ULG5) for soccerwindow2 / rcssmonitor")
-    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + " (default: a pretrained team's own)")
+    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + "; default: a pretrained team's own")
     r.set_defaults(fn=cmd_render)
 
     b = sub.add_parser("bench", help="environment throughput benchmark")
