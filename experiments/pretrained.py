@@ -49,32 +49,38 @@ AGENT2D_SOURCES = {"2v2": HFO_RESULTS / "2v2-s0", "4v5": HFO_RESULTS / "4v5-s0-l
 """Scenario -> the run trained in the ``agent2d`` simulator whose final policy is ``<scenario>-agent2d``."""
 
 
+def index_entry(name: str, run: Path, made_by: str, simulator: str, episodes: int) -> dict:
+    """The ``index.json`` entry of the committed team ``name`` (``PRETRAINED_DIR/<name>.npz``, the
+    final policy of ``run``): the file evaluated in the run's own simulator over ``episodes`` fresh
+    episodes with ``policy_eval_seed(seed)``, beside the scripted demonstrator there."""
+    config, _ = read_run(run)
+    last = read_csv(run / "metrics.csv")[0][-1]
+    policy = load_policy(f"{PRETRAINED_PREFIX}{name}")
+    env = config.make_env()
+    eval_seed = policy_eval_seed(config.seed)
+    team = evaluate(env, policy.lane_policy(), episodes, jax.random.key(eval_seed), name=f"{PRETRAINED_PREFIX}{name}")
+    return dict(
+        file=f"{name}.npz",
+        source=str(run),
+        made_by=made_by,
+        env_steps=int(float(last["env_steps"])),
+        share_params=config.share_params,
+        hidden=list(config.hidden),
+        simulator=simulator,
+        eval_seed=eval_seed,
+        eval=team.as_row(),
+        demonstrator=evaluate_scripted(env, episodes).as_row(),
+    )
+
+
 def export_one(scenario: str, episodes: int = EVAL_EPISODES, method: str = DEFAULT_METHOD) -> dict:
     """Export ``scenario``'s seed-0 run of ``method`` and evaluate the file -> its ``index.json`` entry."""
     fig, sweep_dir = SOURCES[scenario]
     name = f"{method}-s0"
     run = sweep_dir / "runs" / name
-    config, _ = read_run(run)
-    last = read_csv(run / "metrics.csv")[0][-1]
-    path = load_policy(run).export(PRETRAINED_DIR / f"{scenario}.npz")
-    policy = load_policy(f"{PRETRAINED_PREFIX}{scenario}")
-    env = config.make_env()
-    eval_seed = policy_eval_seed(config.seed)
-    key = jax.random.key(eval_seed)
-    team = evaluate(env, policy.lane_policy(), episodes, key, name=f"{PRETRAINED_PREFIX}{scenario}").as_row()
-    demo = evaluate_scripted(env, episodes).as_row()
-    return dict(
-        file=path.name,
-        source=str(run),
-        made_by=f"python experiments/paper.py {fig} (its {name}), then python experiments/pretrained.py",
-        env_steps=int(float(last["env_steps"])),
-        share_params=config.share_params,
-        hidden=list(config.hidden),
-        eval_seed=eval_seed,
-        simulator="calibrated",
-        eval=team,
-        demonstrator=demo,
-    )
+    load_policy(run).export(PRETRAINED_DIR / f"{scenario}.npz")
+    made_by = f"python experiments/paper.py {fig} (its {name}), then python experiments/pretrained.py"
+    return index_entry(scenario, run, made_by, "calibrated", episodes)
 
 
 def hfo_rates(path: Path, transfer: Path) -> list[dict]:
@@ -116,24 +122,9 @@ def export_agent2d(scenario: str, episodes: int = EVAL_EPISODES) -> dict:
     path = PRETRAINED_DIR / f"{name}.npz"
     if not path.exists():
         load_policy(run).export(path)
-    last = read_csv(run / "metrics.csv")[0][-1]
-    policy = load_policy(f"{PRETRAINED_PREFIX}{name}")
-    env = config.make_env()
-    eval_seed = policy_eval_seed(config.seed)
-    team = evaluate(env, policy.lane_policy(), episodes, jax.random.key(eval_seed), name=f"{PRETRAINED_PREFIX}{name}")
-    return dict(
-        file=path.name,
-        source=str(run),
-        made_by=f"{train_command(config)}, its final policy exported; then python experiments/pretrained.py --agent2d",
-        env_steps=int(float(last["env_steps"])),
-        share_params=config.share_params,
-        hidden=list(config.hidden),
-        simulator="agent2d",
-        eval_seed=eval_seed,
-        eval=team.as_row(),
-        demonstrator=evaluate_scripted(env, episodes).as_row(),
-        hfo=hfo_rates(Path("dcdac_jax/pretrained") / path.name, HFO_RESULTS / "transfer.json"),
-    )
+    made_by = f"{train_command(config)}, its final policy exported; then python experiments/pretrained.py --agent2d"
+    entry = index_entry(name, run, made_by, "agent2d", episodes)
+    return {**entry, "hfo": hfo_rates(Path("dcdac_jax/pretrained") / path.name, HFO_RESULTS / "transfer.json")}
 
 
 def main(argv=None):
