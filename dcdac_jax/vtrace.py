@@ -7,8 +7,10 @@ Distributed Deep-RL with Importance Weighted Actor-Learner Architectures"):
     vs_s = V(x_s) + sum_{t=s}^{s+n-1} gamma^{t-s} (prod_{i=s}^{t-1} c_i) delta_t V
     delta_t V = rho_t (r_t + gamma V(x_{t+1}) - V(x_t))
     rho_t = min(rho_bar, pi(a_t|x_t) / mu(a_t|x_t))
-    c_i   = min(c_bar,   pi(a_i|x_i) / mu(a_i|x_i))
+    c_i   = lambda min(c_bar, pi(a_i|x_i) / mu(a_i|x_i))
 
+with ``lambda = 1`` as in eq. 1; ``lambda < 1`` is IMPALA's (remark in its section 4.1) mix of
+n-step targets, which on-policy (``pi = mu``, truncations >= 1) are GAE(lambda)'s value targets.
 Here the per-step discount d_t (gamma times the not-terminated flag) replaces
 gamma, and the sum runs to the end of the trajectory (n = T - s), so the
 target is computed with the equivalent backward recursion
@@ -79,6 +81,7 @@ def vtrace(
     rho_bar: float = 1.0,
     c_bar: float = 1.0,
     pg_rho_bar: float = 1.0,
+    lam: float = 1.0,
 ) -> VTraceOutput:
     """V-trace value targets and policy-gradient advantages.
 
@@ -93,6 +96,7 @@ def vtrace(
       rho_bar: truncation level of ``rho_t`` in the TD errors.
       c_bar: truncation level of the trace coefficients ``c_t``.
       pg_rho_bar: truncation level of ``rho_t`` in the policy-gradient advantages.
+      lam: the factor ``lambda`` in ``c_i = lambda min(c_bar, pi/mu)`` (1: eq. 1).
 
     Returns:
       ``VTraceOutput(vs, pg_advantages)``, both ``[T, *B]`` and wrapped in
@@ -122,7 +126,7 @@ def vtrace(
     # delta_t V, rho_t = min(rho_bar, pi/mu) and c_i = min(c_bar, pi/mu).
     ratios = jnp.exp(log_rhos)
     rhos = jnp.minimum(jnp.asarray(rho_bar, dtype), ratios)
-    cs = jnp.minimum(jnp.asarray(c_bar, dtype), ratios)
+    cs = jnp.asarray(lam, dtype) * jnp.minimum(jnp.asarray(c_bar, dtype), ratios)
 
     # V(x_{t+1}) for t = 0..T-1, with V(x_T) = bootstrap_value.
     values_tp1 = jnp.concatenate([values[1:], bootstrap_value[None]], axis=0)

@@ -26,11 +26,11 @@ def _random_inputs(seed, T=7, batch=(3, 2), log_rho_scale=1.5, p_terminal=0.2):
     return log_rhos, discounts, rewards, values, bootstrap
 
 
-def _naive_vtrace_vs(log_rhos, discounts, rewards, values, bootstrap, rho_bar, c_bar):
+def _naive_vtrace_vs(log_rhos, discounts, rewards, values, bootstrap, rho_bar, c_bar, lam=1.0):
     """Eq. 1 written out as an explicit double loop, in float64.
 
     vs_s = V_s + sum_{t=s}^{T-1} (prod_{i=s}^{t-1} d_i c_i) rho_t (r_t + d_t V_{t+1} - V_t)
-    with V_T = bootstrap.
+    with V_T = bootstrap and c_i = lam min(c_bar, pi/mu).
     """
     log_rhos, discounts, rewards, values, bootstrap = (
         np.asarray(x, np.float64) for x in (log_rhos, discounts, rewards, values, bootstrap)
@@ -38,7 +38,7 @@ def _naive_vtrace_vs(log_rhos, discounts, rewards, values, bootstrap, rho_bar, c
     T = values.shape[0]
     ratios = np.exp(log_rhos)
     rhos = np.minimum(rho_bar, ratios)
-    cs = np.minimum(c_bar, ratios)
+    cs = lam * np.minimum(c_bar, ratios)
     v_ext = np.concatenate([values, bootstrap[None]], axis=0)  # V_0 .. V_T
     vs = np.zeros_like(values)
     for s in range(T):
@@ -100,6 +100,45 @@ def test_matches_naive_three_batch_dims_and_no_batch():
         chex.assert_shape(out.pg_advantages, (5, *batch))
         expected = _naive_vtrace_vs(*inputs, rho_bar=0.9, c_bar=0.7)
         np.testing.assert_allclose(np.asarray(out.vs), expected, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.7, 0.95])
+def test_lambda_matches_naive_double_loop(lam):
+    inputs = _random_inputs(3)
+    out = vtrace(*inputs, rho_bar=1.2, c_bar=0.9, lam=lam)
+    expected = _naive_vtrace_vs(*inputs, rho_bar=1.2, c_bar=0.9, lam=lam)
+    np.testing.assert_allclose(np.asarray(out.vs), expected, rtol=RTOL, atol=ATOL)
+    adv = _naive_pg_advantages(*inputs, expected, pg_rho_bar=1.0)
+    np.testing.assert_allclose(np.asarray(out.pg_advantages), adv, rtol=RTOL, atol=ATOL)
+    lam_1 = _naive_vtrace_vs(*inputs, rho_bar=1.2, c_bar=0.9)
+    assert not np.allclose(lam_1, expected, rtol=RTOL, atol=ATOL)
+
+
+def _lambda_returns(discounts, rewards, values, bootstrap, lam):
+    """The lambda-return of Sutton & Barto (12.3), truncated at T by V_T = bootstrap, in float64:
+    G_t = r_t + d_t ((1 - lam) V_{t+1} + lam G_{t+1}), G_T = V_T."""
+    discounts, rewards, values, bootstrap = (np.asarray(x, np.float64) for x in (discounts, rewards, values, bootstrap))
+    v_ext = np.concatenate([values, bootstrap[None]], axis=0)
+    g = np.zeros_like(v_ext)
+    g[-1] = bootstrap
+    for t in reversed(range(values.shape[0])):
+        g[t] = rewards[t] + discounts[t] * ((1.0 - lam) * v_ext[t + 1] + lam * g[t + 1])
+    return g[:-1]
+
+
+def test_lambda_on_policy_targets_are_lambda_returns():
+    """With pi = mu (log rho = 0) the targets are the lambda-returns (GAE(lambda)'s value
+    targets), whatever the truncations >= 1; lam = 1 is the default, bit for bit."""
+    _, discounts, rewards, values, bootstrap = _random_inputs(4)
+    zeros = np.zeros_like(rewards)
+    for lam in (0.0, 0.5, 0.95, 1.0):
+        out = vtrace(zeros, discounts, rewards, values, bootstrap, rho_bar=1.0, c_bar=1.5, lam=lam)
+        expected = _lambda_returns(discounts, rewards, values, bootstrap, lam)
+        np.testing.assert_allclose(np.asarray(out.vs), expected, rtol=RTOL, atol=ATOL)
+    inputs = _random_inputs(6)
+    default, lam_1 = vtrace(*inputs), vtrace(*inputs, lam=1.0)
+    np.testing.assert_array_equal(np.asarray(default.vs), np.asarray(lam_1.vs))
+    np.testing.assert_array_equal(np.asarray(default.pg_advantages), np.asarray(lam_1.pg_advantages))
 
 
 # ---------------------------------------------------------------------------

@@ -36,7 +36,7 @@ __all__ = [
     "TrainConfig",
 ]
 
-SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None}
+SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None, "vtrace_lambda": 1.0}
 """Fields added after the first run directories were written, with the value those runs had:
 :meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
 TEAM_GOAL_REWARD = {"reward_goal_teammate": 5.0}
@@ -93,6 +93,8 @@ class TrainConfig:
             once it is 0 (the algorithms of :data:`BETA_ALGOS`; the others decay from the start).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
+        vtrace_lambda: V-trace's ``lambda`` (trace coefficients ``lambda min(c_bar, rho)``; 1 is
+            eq. 1) for the V-trace learners; on-policy its value targets are GAE(lambda)'s.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
             is 0 (the demonstrations switched off), for DCDAC and DCDAC-PPO (:data:`BETA_ALGOS`);
             ``None``: ``c_e`` / ``lr`` throughout (``lr_schedule`` scales either learning rate).
@@ -139,6 +141,7 @@ class TrainConfig:
     c_e_off: float | None = value_field(None)
     rho_bar: float = value_field(1.0)
     c_bar: float = value_field(1.0)
+    vtrace_lambda: float = value_field(1.0)
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
     demo_mode: str = "weight"
     demo_batch: int = 256
@@ -300,7 +303,7 @@ class TrainConfig:
             v = getattr(self, name)
             if v is not None and (not _is_num(v) or not math.isfinite(v) or v < 0 or (op == "> 0" and v == 0)):
                 bad(name, f"must be null ({low} throughout) or a finite number {op}, got {v!r}")
-        for name in ("gamma", "gae_lambda"):
+        for name in ("gamma", "gae_lambda", "vtrace_lambda"):
             v = getattr(self, name)
             if not _is_num(v) or not 0.0 <= v <= 1.0:
                 bad(name, f"must be in [0, 1], got {v!r}")

@@ -49,7 +49,17 @@ def rl_terms(cfg, net, params, obs_all, traj, rewards, discounts) -> RLTerms:
     logits, values = logits_all[:-1], values_all[:-1]
     logp, ent = log_prob_entropy(logits, traj.action)
     log_rhos = sg(logp) - traj.logp
-    vt = vtrace(log_rhos, discounts, rewards, sg(values), sg(values_all[-1]), cfg.rho_bar, cfg.c_bar, cfg.rho_bar)
+    vt = vtrace(
+        log_rhos,
+        discounts,
+        rewards,
+        sg(values),
+        sg(values_all[-1]),
+        cfg.rho_bar,
+        cfg.c_bar,
+        cfg.rho_bar,
+        cfg.vtrace_lambda,
+    )
     return RLTerms(logp, ent, values, log_rhos, vt)
 
 

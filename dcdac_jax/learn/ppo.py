@@ -52,7 +52,17 @@ def vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts):
     logp_old, _ = log_prob_entropy(logits_all[:-1], traj.action)
     lag_log_rhos = sg(logp_old - traj.logp)
     log_rhos = lag_log_rhos if cfg.lag_correction else jnp.zeros_like(logp_old)
-    vt = vtrace(log_rhos, discounts, rewards, values_all[:-1], values_all[-1], cfg.rho_bar, cfg.c_bar, cfg.rho_bar)
+    vt = vtrace(
+        log_rhos,
+        discounts,
+        rewards,
+        values_all[:-1],
+        values_all[-1],
+        cfg.rho_bar,
+        cfg.c_bar,
+        cfg.rho_bar,
+        cfg.vtrace_lambda,
+    )
     lag = dict(
         lag_abs_log_rho=jnp.mean(jnp.abs(lag_log_rhos)),
         lag_clipped_rho=jnp.mean(jnp.minimum(cfg.rho_bar, jnp.exp(lag_log_rhos))),

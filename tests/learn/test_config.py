@@ -25,6 +25,8 @@ BAD = [
     (dict(lr=-1e-3), "lr"),
     (dict(num_workers=0), "num_workers"),
     (dict(gamma=1.5), "gamma"),
+    (dict(vtrace_lambda=1.5), "vtrace_lambda"),
+    (dict(vtrace_lambda=-0.1), "vtrace_lambda"),
     (dict(hidden=()), "hidden"),
     (dict(demo_batch=0), "demo_batch"),
     (dict(updates_per_chunk=0), "updates_per_chunk"),
@@ -146,6 +148,13 @@ def test_run_config_written_before_lr_off_loads_with_one_learning_rate():
     assert TrainConfig.from_dict(d).lr_off is None
     assert TrainConfig.from_dict({**d, "lr_off": None}).lr_off is None
     assert TrainConfig.from_dict({**d, "lr_off": 1e-3}).lr_off == 1e-3
+
+
+def test_run_config_written_before_vtrace_lambda_loads_with_eq1_traces():
+    d = TrainConfig(vtrace_lambda=0.9).to_dict()
+    del d["vtrace_lambda"]  # runs written before the field computed eq. 1 (lambda = 1)
+    assert TrainConfig.from_dict(d).vtrace_lambda == 1.0
+    assert TrainConfig.from_dict({**d, "vtrace_lambda": 0.9}).vtrace_lambda == 0.9
 
 
 def test_old_run_config_with_per_worker_false_still_loads():

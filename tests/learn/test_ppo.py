@@ -122,12 +122,13 @@ def test_dcdac_ppo_beta_zero_is_ippo():
     assert float(aux_d["loss_demo"]) > 0 and "loss_demo" not in aux_i  # computed, weighted 0
 
 
-def _naive_vtrace(log_rhos, discounts, rewards, values, bootstrap, rho_bar=1.0, c_bar=1.0):
-    """Eq. (1) as written, float64 double loop over one sequence: ``(v_s, pg advantages)``."""
+def _naive_vtrace(log_rhos, discounts, rewards, values, bootstrap, rho_bar=1.0, c_bar=1.0, lam=1.0):
+    """Eq. (1) as written, float64 double loop over one sequence: ``(v_s, pg advantages)``;
+    ``lam`` scales the traces (``c = lam min(c_bar, rho)``)."""
     n = len(rewards)
     v_next = np.append(values[1:], bootstrap)
     rho = np.minimum(rho_bar, np.exp(log_rhos))
-    c = np.minimum(c_bar, np.exp(log_rhos))
+    c = lam * np.minimum(c_bar, np.exp(log_rhos))
     delta = rho * (rewards + discounts * v_next - values)
     vs = np.empty(n)
     for s in range(n):
@@ -151,10 +152,10 @@ def _lagged_setup(scale=0.5):
     return cfg, net, params, traj.replace(logp=logp_mu), last
 
 
-@pytest.mark.parametrize("correction", [True, False])
-def test_appo_targets_are_float64_vtrace_against_the_lagged_behaviour(correction):
+@pytest.mark.parametrize("correction,lam", [(True, 1.0), (False, 1.0), (True, 0.8)])
+def test_appo_targets_are_float64_vtrace_against_the_lagged_behaviour(correction, lam):
     cfg, net, params, traj, last = _lagged_setup()
-    cfg = dataclasses.replace(cfg, lag_correction=correction)
+    cfg = dataclasses.replace(cfg, lag_correction=correction, vtrace_lambda=lam)
     discounts = 0.99 * (1.0 - traj.terminated[..., None].astype(jnp.float32)) * jnp.ones((T, L, A))
     adv, vs, logp_old, lag = ppo.vtrace_targets(cfg, net, params, traj, last, traj.reward, discounts)
     chex.assert_shape([adv, vs, logp_old], (T, L, A))
@@ -178,6 +179,7 @@ def test_appo_targets_are_float64_vtrace_against_the_lagged_behaviour(correction
                 float(v_last[lane, a]),
                 cfg.rho_bar,
                 cfg.c_bar,
+                lam,
             )
             np.testing.assert_allclose(vs[:, lane, a], ref_vs, rtol=1e-5, atol=1e-5)
             np.testing.assert_allclose(adv[:, lane, a], ref_adv, rtol=1e-5, atol=1e-5)
