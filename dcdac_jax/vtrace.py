@@ -9,7 +9,7 @@ Distributed Deep-RL with Importance Weighted Actor-Learner Architectures"):
     rho_t = min(rho_bar, pi(a_t|x_t) / mu(a_t|x_t))
     c_i   = lambda min(c_bar, pi(a_i|x_i) / mu(a_i|x_i))
 
-with ``lambda = 1`` as in eq. 1; ``lambda < 1`` is IMPALA's (remark in its section 4.1) mix of
+with ``lambda = 1`` as in eq. 1; ``lambda < 1`` is the lambda of Espeholt et al. (2018), a mix of
 n-step targets, which on-policy (``pi = mu``, truncations >= 1) are GAE(lambda)'s value targets.
 Here the per-step discount d_t (gamma times the not-terminated flag) replaces
 gamma, and the sum runs to the end of the trajectory (n = T - s), so the

@@ -7,7 +7,7 @@ rows):
   the last step (the bootstrap); ``log_rhos = log pi - log mu`` with ``mu`` the behaviour policy
   that acted (a policy-lag snapshot);
 * per-step rewards and discounts with truncated steps bootstrapped (:mod:`.truncation`);
-* V-trace (eq. 1) per attacker with ``rho_bar``, ``c_bar`` (``pg_rho_bar = rho_bar``);
+* V-trace (eq. 1) per attacker with ``rho_bar``, ``c_bar`` (``pg_rho_bar = rho_bar``) and ``vtrace_lambda``;
 * ``l_pg`` (eq. 2), ``l_v`` (eq. 5), entropy ``H`` (eq. 6) and, with demonstrations, ``l_D``
   (eq. 4) with ``A = G^D - V(s^D)`` of the same network (stop-gradient), fused by eq. (7);
 * one optimiser step.
