@@ -123,7 +123,7 @@ def vtrace(
     )
 
     # Eq. 1 of the DCDAC paper / Espeholt et al. 2018 (IMPALA), eqs. for
-    # delta_t V, rho_t = min(rho_bar, pi/mu) and c_i = min(c_bar, pi/mu).
+    # delta_t V, rho_t = min(rho_bar, pi/mu) and c_i = lambda min(c_bar, pi/mu).
     ratios = jnp.exp(log_rhos)
     rhos = jnp.minimum(jnp.asarray(rho_bar, dtype), ratios)
     cs = jnp.asarray(lam, dtype) * jnp.minimum(jnp.asarray(c_bar, dtype), ratios)

@@ -29,7 +29,7 @@ from dcdac_jax.vtrace import VTraceOutput, vtrace
 
 sg = jax.lax.stop_gradient
 
-__all__ = ["RLTerms", "demo_loss_of", "loss", "make_step", "rl_terms"]
+__all__ = ["RLTerms", "demo_loss_of", "loss", "make_step", "rl_terms", "vtrace_of"]
 
 
 class RLTerms(NamedTuple):
@@ -42,6 +42,14 @@ class RLTerms(NamedTuple):
     vtrace: VTraceOutput  # eq. 1 targets and policy-gradient advantages, stop-gradient
 
 
+def vtrace_of(cfg, log_rhos, discounts, rewards, values, bootstrap_value) -> VTraceOutput:
+    """:func:`~dcdac_jax.vtrace.vtrace` (eq. 1) with ``cfg``'s truncations (``pg_rho_bar =
+    rho_bar``) and ``vtrace_lambda``: the targets of every V-trace learner."""
+    return vtrace(
+        log_rhos, discounts, rewards, values, bootstrap_value, cfg.rho_bar, cfg.c_bar, cfg.rho_bar, cfg.vtrace_lambda
+    )
+
+
 def rl_terms(cfg, net, params, obs_all, traj, rewards, discounts) -> RLTerms:
     """Forward pass on ``obs_all [T + 1, L, A, D]`` (the trajectory's observations, then the one
     after its last step) and V-trace against the behaviour log-probabilities ``traj.logp``."""
@@ -49,17 +57,7 @@ def rl_terms(cfg, net, params, obs_all, traj, rewards, discounts) -> RLTerms:
     logits, values = logits_all[:-1], values_all[:-1]
     logp, ent = log_prob_entropy(logits, traj.action)
     log_rhos = sg(logp) - traj.logp
-    vt = vtrace(
-        log_rhos,
-        discounts,
-        rewards,
-        sg(values),
-        sg(values_all[-1]),
-        cfg.rho_bar,
-        cfg.c_bar,
-        cfg.rho_bar,
-        cfg.vtrace_lambda,
-    )
+    vt = vtrace_of(cfg, log_rhos, discounts, rewards, sg(values), sg(values_all[-1]))
     return RLTerms(logp, ent, values, log_rhos, vt)
 
 

@@ -27,12 +27,11 @@ import jax
 import jax.numpy as jnp
 
 from dcdac_jax.learn import losses as L
-from dcdac_jax.learn.dcdac import demo_loss_of
+from dcdac_jax.learn.dcdac import demo_loss_of, vtrace_of
 from dcdac_jax.learn.networks import apply_agents, log_prob_entropy
 from dcdac_jax.learn.optim import apply_gradients
 from dcdac_jax.learn.state import LearnBatch
 from dcdac_jax.learn.truncation import bootstrapped_rewards, final_values
-from dcdac_jax.vtrace import vtrace
 
 sg = jax.lax.stop_gradient
 
@@ -52,17 +51,7 @@ def vtrace_targets(cfg, net, params, traj, last_obs, rewards, discounts):
     logp_old, _ = log_prob_entropy(logits_all[:-1], traj.action)
     lag_log_rhos = sg(logp_old - traj.logp)
     log_rhos = lag_log_rhos if cfg.lag_correction else jnp.zeros_like(logp_old)
-    vt = vtrace(
-        log_rhos,
-        discounts,
-        rewards,
-        values_all[:-1],
-        values_all[-1],
-        cfg.rho_bar,
-        cfg.c_bar,
-        cfg.rho_bar,
-        cfg.vtrace_lambda,
-    )
+    vt = vtrace_of(cfg, log_rhos, discounts, rewards, values_all[:-1], values_all[-1])
     lag = dict(
         lag_abs_log_rho=jnp.mean(jnp.abs(lag_log_rhos)),
         lag_clipped_rho=jnp.mean(jnp.minimum(cfg.rho_bar, jnp.exp(lag_log_rhos))),
