@@ -107,7 +107,7 @@ def cmd_demo(args):
         if not pair.startswith("env_overrides"):
             raise ValueError(f"--set {pair!r}: dcdac demo takes only env_overrides (the simulator's parameters)")
     # the training defaults' simulator (their reward included), so that `dcdac train --demos` accepts the file
-    config = apply_overrides(TrainConfig(scenario=args.scenario), sim_pairs(args.sim) + (args.set or [])).validate()
+    config = apply_overrides(TrainConfig.for_scenario(args.scenario), sim_pairs(args.sim) + (args.set or [])).validate()
     writable_output(args.out, "--out", suffixes=(".npz",), overwrite=args.force)
     env = config.make_env()
     path, st = collect_to_file(
@@ -207,7 +207,7 @@ def config_from_args(args):
         return config, out, True
     fields = [(arg, field) for arg, _, field in RUN_FLAGS if field is not None] + [("env_steps", "env_steps")]
     kw = {field: getattr(args, arg) for arg, field in fields if getattr(args, arg, None) is not None}
-    config = TrainConfig(**kw)
+    config = TrainConfig.for_scenario(**kw)
     if args.beta is not None or args.beta0 is not None:
         beta = config.beta
         try:
@@ -291,7 +291,9 @@ def build_parser():
         help="dcdac-appo (default: V-trace on lagged workers, several clipped passes per batch), dcdac (the same "
         "with one gradient step per batch), dcdac-ppo (on-policy PPO update), impala, bc, ippo",
     )
-    t.add_argument("--env-steps", type=int, default=None, help="total environment steps (default 6,000,000)")
+    t.add_argument(
+        "--env-steps", type=int, default=None, help="total environment steps (default 6,000,000; 4v5: 15,000,000)"
+    )
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<algo>-s<seed>)")
     t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its last checkpoint")

@@ -129,7 +129,7 @@ def plan(
     kw: dict[str, Any] = dict(scenario=scenario) | ({} if algo is None else dict(algo=algo))
     if env_steps is not None:
         kw["env_steps"] = env_steps
-    base = apply_overrides(TrainConfig(**kw), list(set_pairs)).validate()
+    base = apply_overrides(TrainConfig.for_scenario(**kw), list(set_pairs)).validate()
     grid = parse_grid(grid_pairs)
     fixed = {p.partition("=")[0] for p in set_pairs}
     for key in grid:

@@ -42,7 +42,7 @@ def main(argv=None) -> dict:
     from dcdac_jax.learn.sharding import jit_update_chunk
     from dcdac_jax.train import steps_per_chunk
 
-    cfg = TrainConfig(scenario=args.scenario)
+    cfg = TrainConfig.for_scenario(args.scenario)
     learner = make_train(cfg, small_demo_buffer(cfg.make_env(), cfg.gamma))
     update_chunk = jit_update_chunk(learner)
     state = learner.init(jax.random.key(0))

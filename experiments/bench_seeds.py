@@ -73,7 +73,7 @@ def main(argv=None):
     from dcdac_jax.bench import write_results
     from dcdac_jax.learn import TrainConfig, make_train
 
-    cfg = TrainConfig(scenario=args.scenario, algo=args.algo)
+    cfg = TrainConfig.for_scenario(args.scenario, algo=args.algo)
     learner = make_train(cfg, small_demo_buffer(cfg.make_env(), cfg.gamma) if cfg.uses_demo else None)
     rows = []
     for s in [0] + args.seeds:

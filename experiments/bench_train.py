@@ -84,7 +84,7 @@ def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "ste
     from dcdac_jax.learn import TrainConfig, make_train
     from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
 
-    cfg = TrainConfig(scenario=scenario, algo=algo)
+    cfg = TrainConfig.for_scenario(scenario, algo=algo)
     env = cfg.make_env()
     demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None

@@ -15,17 +15,18 @@ demonstrations, as ``dcdac train`` does for its seed), ``results.md`` / ``result
 the paper's numbers. Running the command again continues a killed sweep (finished runs are kept);
 runs go seed-major, so a partial sweep already compares every method.
 
-Every method is a set of overrides on the defaults with ``algo=dcdac`` (the V-trace learner,
-one gradient step per batch), beta kept at 0.1 and one learning rate throughout (:data:`BASE`).
-Fig. 5 / 6 methods: ``dcdac-appo-adaptive`` (the ``dcdac train`` defaults, :data:`DEFAULTS`:
-V-trace against lagged workers with several clipped passes per batch, the adaptive beta judged
-above the demonstrator, the learning rate a quarter once beta is 0), ``dcdac-ppo-adaptive`` (the
-same on DCDAC-PPO's on-policy update, :data:`PPO_ADAPTIVE`) and ``dcdac-ppo`` (beta kept at
-0.1); ``dcdac`` (the single-pass V-trace learner, beta kept), ``impala``, ``bc``, ``ippo`` (all on
-the defaults' team goal reward), plus two V-trace variants that locate the gap to the paper:
-``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau patience 10, HFO's reward) and
-``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta on the single-pass V-trace
-learner and has the three DCDAC-APPO / DCDAC-PPO methods beside.
+Every method is a set of overrides on the scenario's defaults with ``algo=dcdac`` (the V-trace
+learner, one gradient step per batch), beta kept at 0.1, one constant learning rate throughout and
+V-trace's lambda 1 (:data:`BASE`). Fig. 5 / 6 methods: ``dcdac-appo-adaptive`` (the ``dcdac
+train`` defaults of the figure's scenario, :func:`defaults`: V-trace (lambda 0.95) against lagged
+workers with several clipped passes per batch, the adaptive beta judged above the demonstrator,
+the scenario's learning rate once beta is 0), ``dcdac-ppo-adaptive`` (DCDAC-PPO's on-policy
+update with the adaptive beta and a quarter of the rate once beta is 0, :data:`PPO_ADAPTIVE`)
+and ``dcdac-ppo`` (beta kept at 0.1); ``dcdac`` (the single-pass V-trace learner, beta kept),
+``impala``, ``bc``, ``ippo`` (all on the defaults' team goal reward), plus two V-trace variants
+that locate the gap to the paper: ``dcdac-paper`` (the paper's lr 6e-4, A = G - V, plateau
+patience 10, HFO's reward) and ``dcdac-adaptive``. Fig. 7 (the paper's beta ablation) varies beta
+on the single-pass V-trace learner and has the three DCDAC-APPO / DCDAC-PPO methods beside.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ import sys
 from pathlib import Path
 
 from dcdac_jax.cli import enable_compilation_cache
+from dcdac_jax.learn.config import TrainConfig
+from dcdac_jax.learn.overrides import apply_overrides
 from dcdac_jax.logs import STEPS_PER_ITERATION
 from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 
@@ -48,23 +51,43 @@ PAPER = {  # what the paper reports (Table 2, Figs. 5-7)
 QUICK_ITERATIONS = {"fig5": 150, "fig6": 150, "fig7": 150}
 FIGURES = Path("experiments/results/figures")
 """Where the figures' sweeps and ``table2.md`` live (relative to the repository root)."""
-PAPER_SETTINGS = ["lr=6e-4", "lr_off=null", "lr_schedule=constant", "demo_advantage=return_minus_value",
-                  "beta.schedule=plateau", "beta.beta0=0.1", "beta.patience=10", "beta.gate=none",
-                  "share_params=false", "c_e=0.01", "env_overrides={}"]  # fmt: skip
+PAPER_SETTINGS = ["lr=6e-4", "lr_off=null", "lr_schedule=constant", "vtrace_lambda=1.0",
+                  "demo_advantage=return_minus_value", "beta.schedule=plateau", "beta.beta0=0.1",
+                  "beta.patience=10", "beta.gate=none", "share_params=false", "c_e=0.01",
+                  "env_overrides={}"]  # fmt: skip
 """DCDAC with the paper's settings where our defaults depart from them (``--set`` pairs): its
-learning rate (one throughout), eq. (4) as written, the plateau rule with patience 10 judged on
-the learner's own curve, one learner per attacker, HFO's reward (the goal pays 5 to the scorer
-and 1 to each teammate); the paper gives no entropy cost (0.01, the common choice)."""
+learning rate (one throughout), V-trace as eq. (1) (lambda 1), eq. (4) as written, the plateau
+rule with patience 10 judged on the learner's own curve, one learner per attacker, HFO's reward
+(the goal pays 5 to the scorer and 1 to each teammate); the paper gives no entropy cost (0.01,
+the common choice)."""
 
 
-BASE = ["beta.schedule=fixed", "lr_off=null"]
-"""The figures' ``--set`` pairs under every method: beta kept at beta0 and one learning rate
-throughout (the methods that adapt beta, or lower the learning rate once it is 0, say so), the
-settings the figures were first run with."""
-DEFAULTS = ["algo=dcdac-appo", "beta.schedule=plateau", "lr_off=5e-4"]
-"""``dcdac-appo-adaptive``, the ``dcdac train`` defaults, as ``--set`` pairs on top of :data:`BASE`."""
+BASE = ["beta.schedule=fixed", "lr_off=null", "lr_schedule=constant", "vtrace_lambda=1.0"]
+"""The figures' ``--set`` pairs under every method: beta kept at beta0, one constant learning rate
+throughout and V-trace as eq. 1 (lambda 1) (the methods that adapt beta, or change the learning
+rate once it is 0, say so), the settings the figures were first run with."""
+
+
+def defaults(scenario: str) -> list[str]:
+    """``dcdac-appo-adaptive``, the ``dcdac train --scenario`` defaults
+    (``TrainConfig.for_scenario``), as the ``--set`` pairs that turn :data:`BASE` back into them."""
+    target = TrainConfig.for_scenario(scenario).to_dict()
+    base = apply_overrides(TrainConfig.for_scenario(scenario, algo="dcdac"), BASE).to_dict()
+    word = lambda v: v if isinstance(v, str) else json.dumps(v)  # noqa: E731
+    pairs = []
+    for key in target:
+        if key == "env_steps":  # the figure sets the budget
+            continue
+        if isinstance(target[key], dict) and key == "beta":
+            pairs += [f"beta.{k}={word(v)}" for k, v in target[key].items() if base[key][k] != v]
+        elif target[key] != base[key]:
+            pairs.append(f"{key}={word(target[key])}")
+    return pairs
+
+
 PPO_ADAPTIVE = ["algo=dcdac-ppo", "beta.schedule=plateau", "lr_off=5e-4"]
-"""``dcdac-ppo-adaptive``: the defaults' settings on DCDAC-PPO's on-policy update."""
+"""``dcdac-ppo-adaptive``: DCDAC-PPO's on-policy update with the adaptive beta and a quarter of the
+learning rate, held, once beta is 0."""
 
 
 def methods(exp: str) -> dict[str, list[str]]:
@@ -79,7 +102,7 @@ def methods(exp: str) -> dict[str, list[str]]:
             "dcdac-adaptive": ["beta.schedule=plateau"],  # the plateau rule, judged above the demonstrator
             "dcdac-ppo": ["algo=dcdac-ppo"],
             "dcdac-ppo-adaptive": PPO_ADAPTIVE,
-            "dcdac-appo-adaptive": DEFAULTS,
+            "dcdac-appo-adaptive": defaults(PAPER[exp]["scenario"]),
         }
     fixed = lambda b: ["beta.schedule=fixed", f"beta.beta0={b}"]  # noqa: E731
     return {
@@ -93,7 +116,7 @@ def methods(exp: str) -> dict[str, list[str]]:
         "plateau-sample": ["beta.schedule=plateau", "beta.beta0=0.1", "beta.gate=none", "demo_mode=sample"],
         "dcdac-ppo": ["algo=dcdac-ppo"] + fixed(0.1),
         "dcdac-ppo-adaptive": PPO_ADAPTIVE,
-        "dcdac-appo-adaptive": DEFAULTS,
+        "dcdac-appo-adaptive": defaults(PAPER[exp]["scenario"]),
     }
 
 

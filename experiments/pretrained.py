@@ -95,11 +95,10 @@ def train_command(config) -> str:
     """The ``dcdac train --sim agent2d`` command line of a run trained in the ``agent2d`` simulator:
     its scenario, seed and budget, and a ``--set`` for every other field that differs from the
     defaults."""
-    import dataclasses
 
     from dcdac_jax.learn.config import TrainConfig
 
-    mine, base = config.to_dict(), dataclasses.replace(TrainConfig(), scenario=config.scenario).to_dict()
+    mine, base = config.to_dict(), TrainConfig.for_scenario(config.scenario).to_dict()
     flags = [f"--scenario {config.scenario} --seed {config.seed} --env-steps {config.env_steps} --sim agent2d"]
     for key in sorted(set(mine) - {"scenario", "seed", "env_steps", "env_overrides", "demos"}):
         sub = mine[key] if isinstance(mine[key], dict) else {None: mine[key]}

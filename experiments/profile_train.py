@@ -156,7 +156,7 @@ def profile(scenario: str, repeats: int, algo: str = "dcdac") -> dict:
     from dcdac_jax.learn.trainer import LEARNERS
     from dcdac_jax.rollout import rollout
 
-    cfg = TrainConfig(scenario=scenario, algo=algo)
+    cfg = TrainConfig.for_scenario(scenario, algo=algo)
     env = cfg.make_env()
     learner = make_train(cfg, small_demo_buffer(env, cfg.gamma))
     state = learner.init(jax.random.key(0))

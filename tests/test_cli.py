@@ -117,6 +117,23 @@ def test_train_set_overrides_reach_the_config():
     }
 
 
+def test_train_starts_from_the_scenarios_defaults():
+    from dcdac_jax.cli import build_parser, config_from_args
+    from dcdac_jax.learn.config import SCENARIO_DEFAULTS
+
+    def config(*argv):
+        return config_from_args(build_parser().parse_args(["train", *argv]))[0]
+
+    assert config() == TrainConfig() == config("--scenario", "2v2")
+    four = config("--scenario", "4v5")
+    assert (four.env_steps, four.lr_schedule, four.lr_off) == (15_000_000, "linear", None)
+    assert four == TrainConfig(scenario="4v5", **SCENARIO_DEFAULTS["4v5"])
+    assert config("--scenario", "2v5").lr_schedule == "constant" and config("--scenario", "2v5").lr_off == 5e-4
+    # flags and --set come after the scenario's defaults
+    assert config("--scenario", "4v5", "--env-steps", "6000000").env_steps == 6_000_000
+    assert config("--scenario", "4v5", "--set", "lr_schedule=constant").lr_schedule == "constant"
+
+
 def test_train_sim_is_its_overrides_and_set_comes_after():
     from dcdac_jax.cli import build_parser, config_from_args
     from dcdac_jax.soccer import AGENT2D
@@ -142,6 +159,7 @@ def test_train_sim_is_its_overrides_and_set_comes_after():
         ("c_e.x=1", "has no sub-fields"),
         ("beta.nope=1", "unknown beta key"),
         ("beta.beta0=1.5", "beta0 must be in [0, 1]"),
+        ("scenario=4v5", "choose the scenario with --scenario"),
     ],
 )
 def test_train_bad_set_gives_message(pair, msg):

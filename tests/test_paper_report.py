@@ -26,10 +26,11 @@ def test_every_figure_is_a_valid_seed_major_sweep(exp, tmp_path):
 
 def test_methods_carry_their_settings(tmp_path):
     cfgs = {n: c for n, s, _, c in paper.paper_sweep("fig5", tmp_path, 1, 10).runs()}
-    kept = ["beta.schedule=fixed", "lr_off=null"]  # beta kept at 0.1, one learning rate
+    kept = ["beta.schedule=fixed", "lr_off=null", "lr_schedule=constant", "vtrace_lambda=1.0"]  # as first run
     assert cfgs["dcdac"] == paper.plan("x", "2v2", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
     assert cfgs["dcdac-ppo"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], kept, 1).base  # beta kept
-    assert cfgs["dcdac-ppo-adaptive"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], [], 1).base
+    ppo_adaptive = ["beta.schedule=plateau", "lr_schedule=constant", "vtrace_lambda=1.0"]  # a quarter, held
+    assert cfgs["dcdac-ppo-adaptive"] == paper.plan("x", "2v2", "dcdac-ppo", 30_000, [], ppo_adaptive, 1).base
     assert cfgs["dcdac-appo-adaptive"] == paper.plan("x", "2v2", None, 30_000, [], [], 1).base  # the defaults
     assert [cfgs[m].algo for m in ("impala", "bc", "ippo")] == ["impala", "bc", "ippo"]
     p = cfgs["dcdac-paper"]
@@ -45,8 +46,12 @@ def test_methods_carry_their_settings(tmp_path):
     assert f7["plateau"].beta.gate == "none" and f7["adaptive"].beta.gate == "demonstrator"  # the paper's rule, ours
     assert f7["beta0.1"] == paper.plan("x", "2v5", "dcdac", 30_000, [], kept, 1).base  # V-trace, beta kept
     assert f7["dcdac-ppo"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], kept, 1).base  # beta kept
-    assert f7["dcdac-ppo-adaptive"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], [], 1).base
+    assert f7["dcdac-ppo-adaptive"] == paper.plan("x", "2v5", "dcdac-ppo", 30_000, [], ppo_adaptive, 1).base
     assert f7["dcdac-appo-adaptive"] == paper.plan("x", "2v5", None, 30_000, [], [], 1).base  # the defaults
+    f6 = {n: c for n, s, _, c in paper.paper_sweep("fig6", tmp_path, 1, 10).runs()}
+    assert f6["dcdac-appo-adaptive"] == paper.plan("x", "4v5", None, 30_000, [], [], 1).base  # 4v5's defaults
+    assert (f6["dcdac-appo-adaptive"].lr_schedule, f6["dcdac-appo-adaptive"].lr_off) == ("linear", None)
+    assert f6["dcdac"] == paper.plan("x", "4v5", "dcdac", 30_000, [], kept, 1).base
     for algo in ("dcdac-appo", "dcdac-ppo"):
         adaptive = cfgs[f"{algo}-adaptive"]
         assert (adaptive.algo, adaptive.beta.schedule, adaptive.beta.gate) == (algo, "plateau", "demonstrator")

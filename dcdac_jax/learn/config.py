@@ -33,15 +33,25 @@ __all__ = [
     "LR_SCHEDULES",
     "VALUE_FIELDS",
     "VALUE_KEYS",
+    "SCENARIO_DEFAULTS",
     "TrainConfig",
 ]
 
-SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None, "vtrace_lambda": 1.0}
+SINCE_V1 = {"beta.gate": "none", "env_overrides": {}, "lr_off": None, "lr_schedule": "constant", "vtrace_lambda": 1.0}
 """Fields added after the first run directories were written, with the value those runs had:
 :meth:`TrainConfig.from_dict` gives it to a dict that lacks the key (not the new default)."""
 TEAM_GOAL_REWARD = {"reward_goal_teammate": 5.0}
 """The defaults' ``env_overrides``: on a goal every attacker is paid HFO's scorer reward (5), not
 only the last holder (HFO pays the teammates 1); the paper's reward is ``env_overrides={}``."""
+SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "2v5": {"lr_schedule": "constant"},
+    "4v5": {"env_steps": 15_000_000, "lr_schedule": "linear", "lr_off": None},
+}
+"""The defaults that depend on the scenario, over the field defaults (2v2's, and every scenario's
+not named here): 4v5's budget is the paper's 15M env steps, and the learning rate once beta is
+0 differs by scenario (2v2: ``lr_off`` decayed linearly; 2v5: ``lr_off`` held; 4v5: one rate,
+``lr``, decayed linearly from the start). :meth:`TrainConfig.for_scenario` applies them; measured
+in docs/training.md."""
 VALUE = {"value": True}
 """Field metadata of a *value*: a number the compiled update reads as an argument, not a constant,
 so configurations that differ only in values (and the seed) share one compiled program and can
@@ -77,7 +87,8 @@ class TrainConfig:
             learner with one gradient step per batch), ``"dcdac-ppo"`` (the demonstration term
             on IPPO's on-policy clipped surrogate and GAE; not in the paper), ``"impala"``,
             ``"bc"`` or ``"ippo"``.
-        env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks).
+        env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks;
+            default 6M, 4v5 15M: :data:`SCENARIO_DEFAULTS`).
         seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
         num_lanes: parallel environment lanes ``L``.
         rollout_len: steps per rollout ``T``.
@@ -89,17 +100,20 @@ class TrainConfig:
         lr_schedule: ``"constant"`` (paper), ``"linear"``: the learning rate in use (``lr``, or
             ``lr_off`` once beta is 0) times ``1 - update / num_updates``, 0 at the end of the
             run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon), or
-            ``"linear_off"``: constant while the beta controller's beta is above 0, the same factor
-            once it is 0 (the algorithms of :data:`BETA_ALGOS`; the others decay from the start).
+            ``"linear_off"`` (default; 2v5 ``"constant"``, 4v5 ``"linear"``: :data:`SCENARIO_DEFAULTS`):
+            constant while the beta controller's beta is above 0, the same factor once it is 0
+            (the algorithms of :data:`BETA_ALGOS`; the others decay from the start).
         gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
             V-trace truncations.
         vtrace_lambda: V-trace's ``lambda`` (trace coefficients ``lambda min(c_bar, rho)``; 1 is
-            eq. 1) for the V-trace learners; on-policy its value targets are GAE(lambda)'s.
+            eq. 1; default 0.95) for the V-trace learners; on-policy its value targets are
+            GAE(lambda)'s.
         c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
             is 0 (the demonstrations switched off), for DCDAC and DCDAC-PPO (:data:`BETA_ALGOS`);
             ``None``: ``c_e`` / ``lr`` throughout (``lr_schedule`` scales either learning rate).
-            Defaults: ``c_e_off=None``, ``lr_off=5e-4`` (a quarter of ``lr``; the paper keeps one
-            learning rate: ``lr_off=null``). Not in the paper; measured in docs/training.md.
+            Defaults: ``c_e_off=None``, ``lr_off=5e-4`` (a quarter of ``lr``; 4v5 ``null``; the
+            paper keeps one learning rate: ``lr_off=null``). Not in the paper; measured in
+            docs/training.md.
         beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
             ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
             1.2M env steps without a gain, counted once the learner is above the demonstrator,
@@ -133,7 +147,7 @@ class TrainConfig:
     hidden: tuple[int, ...] = (128, 128)
     lr: float = value_field(2e-3)
     lr_off: float | None = value_field(5e-4)
-    lr_schedule: str = "constant"
+    lr_schedule: str = "linear_off"
     max_grad_norm: float = value_field(40.0)
     gamma: float = value_field(0.99)
     c_v: float = value_field(0.5)
@@ -141,7 +155,7 @@ class TrainConfig:
     c_e_off: float | None = value_field(None)
     rho_bar: float = value_field(1.0)
     c_bar: float = value_field(1.0)
-    vtrace_lambda: float = value_field(1.0)
+    vtrace_lambda: float = value_field(0.95)
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
     demo_mode: str = "weight"
     demo_batch: int = 256
@@ -165,6 +179,12 @@ class TrainConfig:
             object.__setattr__(self, "env_overrides", {})
         elif isinstance(self.env_overrides, Mapping) and not isinstance(self.env_overrides, dict):
             object.__setattr__(self, "env_overrides", dict(self.env_overrides))
+
+    @classmethod
+    def for_scenario(cls, scenario: str = "2v2", **fields) -> TrainConfig:
+        """The defaults of ``scenario`` (the field defaults with :data:`SCENARIO_DEFAULTS`'s entry
+        for it) with ``fields`` over them: the run ``dcdac train --scenario`` starts from."""
+        return cls(**({"scenario": scenario} | copy.deepcopy(SCENARIO_DEFAULTS.get(scenario, {})) | fields))
 
     # env_overrides is a dict: close over the config, never use it as a static argument
     __hash__ = None  # pyright: ignore[reportAssignmentType]

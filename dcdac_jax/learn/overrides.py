@@ -27,6 +27,11 @@ def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
         except json.JSONDecodeError:
             value = text
         head, _, sub = key.partition(".")
+        if head == "scenario":
+            raise ValueError(
+                f"--set {pair!r}: choose the scenario with --scenario (it also sets the scenario's defaults, "
+                "TrainConfig.for_scenario)"
+            )
         if head not in d:
             raise ValueError(f"--set {pair!r}: TrainConfig has no field {head!r}; fields: {sorted(d)}")
         if sub:

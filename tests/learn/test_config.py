@@ -150,6 +150,31 @@ def test_run_config_written_before_lr_off_loads_with_one_learning_rate():
     assert TrainConfig.from_dict({**d, "lr_off": 1e-3}).lr_off == 1e-3
 
 
+def test_scenario_defaults_sit_over_the_field_defaults():
+    from dcdac_jax.learn.config import SCENARIO_DEFAULTS
+
+    assert TrainConfig.for_scenario() == TrainConfig() == TrainConfig.for_scenario("2v2")
+    assert TrainConfig.for_scenario("1v1") == TrainConfig(scenario="1v1")  # not listed: the field defaults
+    c = TrainConfig.for_scenario("4v5")
+    assert (c.scenario, c.env_steps, c.lr_schedule, c.lr_off) == ("4v5", 15_000_000, "linear", None)
+    assert TrainConfig.for_scenario("2v5").lr_schedule == "constant"
+    assert TrainConfig.for_scenario("4v5", env_steps=40960, lr_off=1e-3).to_dict() == {
+        **c.to_dict(),
+        "env_steps": 40960,
+        "lr_off": 1e-3,
+    }  # the fields given win
+    assert SCENARIO_DEFAULTS["4v5"]["env_steps"] == 15_000_000  # not changed by the call
+    for name in SCENARIO_DEFAULTS:
+        TrainConfig.for_scenario(name).validate()
+
+
+def test_run_config_written_before_lr_schedule_loads_with_a_constant_rate():
+    d = TrainConfig().to_dict()
+    assert d["lr_schedule"] == "linear_off"
+    del d["lr_schedule"]
+    assert TrainConfig.from_dict(d).lr_schedule == "constant"
+
+
 def test_run_config_written_before_vtrace_lambda_loads_with_eq1_traces():
     d = TrainConfig(vtrace_lambda=0.9).to_dict()
     del d["vtrace_lambda"]  # runs written before the field computed eq. 1 (lambda = 1)
@@ -190,7 +215,7 @@ def test_apply_overrides():
 def test_lr_schedule_scales_the_learning_rate_linearly_to_zero():
     import jax.numpy as jnp
 
-    cfg = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16)  # 10 updates
+    cfg = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16, lr_schedule="constant")  # 10 updates
     assert cfg.num_updates == 10 and cfg.lr_scale(jnp.int32(7)) == 1.0
     lin = TrainConfig(env_steps=40960, num_lanes=256, rollout_len=16, lr_schedule="linear")
     got = [float(lin.lr_scale(jnp.int32(u))) for u in (0, 1, 5, 9, 10, 12)]
