@@ -28,6 +28,8 @@ def tiny(**kw) -> TrainConfig:
         ppo_minibatches=2,
         env_overrides=dict(ENV_OVR),
         share_params=False,  # one network per attacker: the layout these tests check ([A, ...] leaves)
+        lr_schedule="constant",  # one rate unless a test names a schedule
+        vtrace_lambda=1.0,  # eq. 1, the float64 references' V-trace, unless a test names a lambda
     )
     base.update(kw)
     return TrainConfig(**base)
