@@ -184,7 +184,8 @@ class TrainConfig:
     def for_scenario(cls, scenario: str = "2v2", **fields) -> TrainConfig:
         """The defaults of ``scenario`` (the field defaults with :data:`SCENARIO_DEFAULTS`'s entry
         for it) with ``fields`` over them: the run ``dcdac train --scenario`` starts from."""
-        return cls(**({"scenario": scenario} | copy.deepcopy(SCENARIO_DEFAULTS.get(scenario, {})) | fields))
+        kw: dict[str, Any] = {"scenario": scenario, **copy.deepcopy(SCENARIO_DEFAULTS.get(scenario, {})), **fields}
+        return cls(**kw)
 
     # env_overrides is a dict: close over the config, never use it as a static argument
     __hash__ = None  # pyright: ignore[reportAssignmentType]
