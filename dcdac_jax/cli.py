@@ -348,7 +348,7 @@ def build_parser():
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")
     w.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
     w.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 of every variant")
-    w.add_argument("--env-steps", type=int, default=None)
+    w.add_argument("--env-steps", type=int, default=None, help="as for train (the scenario's default)")
     w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")
     w.add_argument("--out", required=True, help="sweep directory (runs/, results.*)")
     w.add_argument("--vmap", action="store_true",
