@@ -39,7 +39,7 @@ from pathlib import Path
 
 from dcdac_jax.cli import enable_compilation_cache
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.learn.overrides import apply_overrides
+from dcdac_jax.learn.overrides import apply_overrides, override_pairs
 from dcdac_jax.logs import STEPS_PER_ITERATION
 from dcdac_jax.sweep import Sweep, mean_std, plan, run_sweep
 
@@ -71,18 +71,8 @@ rate once it is 0, say so), the settings the figures were first run with."""
 def defaults(scenario: str) -> list[str]:
     """``dcdac-appo-adaptive``, the ``dcdac train --scenario`` defaults
     (``TrainConfig.for_scenario``), as the ``--set`` pairs that turn :data:`BASE` back into them."""
-    target = TrainConfig.for_scenario(scenario).to_dict()
-    base = apply_overrides(TrainConfig.for_scenario(scenario, algo="dcdac"), BASE).to_dict()
-    word = lambda v: v if isinstance(v, str) else json.dumps(v)  # noqa: E731
-    pairs = []
-    for key in target:
-        if key == "env_steps":  # the figure sets the budget
-            continue
-        if isinstance(target[key], dict) and key == "beta":
-            pairs += [f"beta.{k}={word(v)}" for k, v in target[key].items() if base[key][k] != v]
-        elif target[key] != base[key]:
-            pairs.append(f"{key}={word(target[key])}")
-    return pairs
+    base = apply_overrides(TrainConfig.for_scenario(scenario, algo="dcdac"), BASE)
+    return override_pairs(TrainConfig.for_scenario(scenario), base, skip=("env_steps",))  # the figure sets the budget
 
 
 PPO_ADAPTIVE = ["algo=dcdac-ppo", "beta.schedule=plateau", "lr_off=5e-4"]

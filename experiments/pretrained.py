@@ -95,17 +95,14 @@ def train_command(config) -> str:
     """The ``dcdac train --sim agent2d`` command line of a run trained in the ``agent2d`` simulator:
     its scenario, seed and budget, and a ``--set`` for every other field that differs from the
     defaults."""
-
     from dcdac_jax.learn.config import TrainConfig
+    from dcdac_jax.learn.overrides import override_pairs
 
-    mine, base = config.to_dict(), TrainConfig.for_scenario(config.scenario).to_dict()
+    pairs = override_pairs(
+        config, TrainConfig.for_scenario(config.scenario), skip=("scenario", "seed", "env_steps", "env_overrides")
+    )
     flags = [f"--scenario {config.scenario} --seed {config.seed} --env-steps {config.env_steps} --sim agent2d"]
-    for key in sorted(set(mine) - {"scenario", "seed", "env_steps", "env_overrides", "demos"}):
-        sub = mine[key] if isinstance(mine[key], dict) else {None: mine[key]}
-        for field, value in sub.items():
-            if (base[key] if field is None else base[key].get(field)) != value:
-                name = key if field is None else f"{key}.{field}"
-                flags.append(f"--set {name}={value if isinstance(value, str) else json.dumps(value)}")
+    flags += [f"--set {p}" for p in sorted(pairs, key=lambda p: p.partition("=")[0].partition(".")[0])]
     return "dcdac train " + " ".join(flags)
 
 

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["apply_overrides"]
+__all__ = ["apply_overrides", "override_pairs"]
 
 
 def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
@@ -41,6 +41,27 @@ def apply_overrides(config: TrainConfig, pairs: Sequence[str]) -> TrainConfig:
         else:
             d[head] = value
     return TrainConfig.from_dict(d)
+
+
+def override_pairs(config: TrainConfig, base: TrainConfig, skip: Sequence[str] = ()) -> list[str]:
+    """The ``--set`` pairs that turn ``base`` into ``config`` (``apply_overrides(base, pairs) ==
+    config``), in field order, leaving out the fields in ``skip``: a differing field of a dict
+    field (``beta``, ``env_overrides``) as ``KEY.FIELD=VALUE``, or the whole dict where ``base``
+    has a field ``config`` lacks; values as JSON, strings bare."""
+
+    def word(value) -> str:
+        return value if isinstance(value, str) else json.dumps(value)
+
+    mine, theirs = config.to_dict(), base.to_dict()
+    pairs = []
+    for key, value in mine.items():
+        if key in skip or value == theirs[key]:
+            continue
+        if isinstance(value, dict) and not set(theirs[key]) - set(value):
+            pairs += [f"{key}.{k}={word(v)}" for k, v in value.items() if theirs[key].get(k) != v]
+        else:
+            pairs.append(f"{key}={word(value)}")
+    return pairs
 
 
 def env_overrides(pairs: Sequence[str], command: str) -> dict:

@@ -9,7 +9,7 @@ from learnhelpers import tiny
 
 from dcdac_jax.learn.beta import DEFAULT_PATIENCE, BetaConfig
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.learn.overrides import apply_overrides
+from dcdac_jax.learn.overrides import apply_overrides, override_pairs
 from dcdac_jax.learn.trainer import make_train
 
 BAD = [
@@ -189,6 +189,21 @@ def test_old_run_config_with_per_worker_false_still_loads():
     d["beta"]["per_worker"] = True
     with pytest.raises(ValueError, match="per_worker"):
         TrainConfig.from_dict(d)
+
+
+def test_override_pairs_turn_the_base_into_the_config():
+    base = TrainConfig.for_scenario("4v5")
+    cfg = apply_overrides(base, ["lr_off=5e-4", "beta.patience=7", "hidden=[64,32]", "algo=dcdac", "c_e=0.01"])
+    pairs = override_pairs(cfg, base)
+    assert pairs == ["algo=dcdac", "hidden=[64, 32]", "lr_off=0.0005", "c_e=0.01", "beta.patience=7"]  # field order
+    assert apply_overrides(base, pairs) == cfg
+    assert override_pairs(cfg, base, skip=("hidden", "beta")) == ["algo=dcdac", "lr_off=0.0005", "c_e=0.01"]
+    assert override_pairs(base, base) == []
+    # a dict field the base has more of than the config is written whole
+    hfo = apply_overrides(base, ["env_overrides={}"])
+    assert override_pairs(hfo, base) == ["env_overrides={}"] and apply_overrides(base, ["env_overrides={}"]) == hfo
+    more = apply_overrides(base, ["env_overrides.max_trial_time=200"])
+    assert override_pairs(more, base) == ["env_overrides.max_trial_time=200"]
 
 
 def test_apply_overrides():
