@@ -2,11 +2,13 @@
 
     python experiments/switch_off.py [--out experiments/results/figures/switch-off]
 
-For DCDAC-PPO's runs with the adaptive rule (the defaults, Figs. 5-7's ``dcdac-ppo-adaptive``)
+For DCDAC-PPO's runs with the adaptive rule (Figs. 5-7's ``dcdac-ppo-adaptive``, ``lr_off=5e-4``)
 and the variants measured against them (one learning rate throughout, ``lr_off=null``,
-a smaller ``lr_off``, ``c_e_off=0`` and the smooth schedule, both with one learning rate; same seeds and datasets),
-aligns every run at the update where beta reached 0 and draws, per scenario, the training goal
-rate and the policy entropy (0.5M-step windows) against env steps since then.
+a smaller ``lr_off``, ``c_e_off=0`` and the smooth schedule, both with one learning rate; the same
+seeds; the variants' runs are of the code before the simulator's speed work, so their datasets
+and float rounding differ from the figures' runs on the final code), aligns every run at the
+update where beta reached 0 and draws, per scenario, the training goal rate and the policy
+entropy (0.5M-step windows) against env steps since then.
 Writes ``OUT/switch_off.png`` and ``OUT/switch_off.md`` (per run: where beta reached 0, the
 training goal rate over the 1M steps before and after, the lowest 0.5M-step window after, the
 evaluated goal rate). Reads ``metrics.csv`` and ``eval.json`` of committed run directories.
@@ -26,7 +28,7 @@ from dcdac_jax.logs import trailing_mean, window_chunks
 RESULTS = Path(__file__).resolve().parent / "results"
 SCENARIOS = {"2v2": "fig5", "2v5": "fig7", "4v5": "fig6"}
 GROUPS = {  # label -> run directories per scenario, relative to RESULTS ({fig}, {s}: scenario)
-    "defaults (lr_off=5e-4)": "figures/{fig}/runs/dcdac-ppo-adaptive-s{seed}",
+    "dcdac-ppo-adaptive (lr_off=5e-4)": "figures/{fig}/runs/dcdac-ppo-adaptive-s{seed}",
     "lr_off=null (lr 2e-3 after)": "ablations/{s}-ppo-lr_off-null/runs/base-s{seed}",
     "lr_off=2.5e-4": "ablations/{s}-ppo-lr_off-2.5e-4/runs/base-s{seed}",
     "c_e_off=0 (lr 2e-3 after)": "ablations/{s}-ppo-lr_off-null-c_e_off-0/runs/base-s{seed}",
@@ -104,7 +106,9 @@ def main(argv=None) -> None:
     (args.out / "switch_off.md").write_text(
         "# The adaptive rule's switch on DCDAC-PPO\n\nWritten by `python experiments/switch_off.py`. "
         "Training goal rates: the mean of the chunks' rates over each span (`logs.trailing_mean`); "
-        "evaluated over the sweep's episodes.\n\n" + "\n".join(lines) + "\n"
+        "evaluated over the sweep's episodes. The `dcdac-ppo-adaptive` rows are the figures' runs on "
+        "the final code; the other rows' runs were trained before the simulator's speed work changed "
+        "float rounding (the same seeds, datasets of that code).\n\n" + "\n".join(lines) + "\n"
     )
     print("\n".join(lines))
     print(f"wrote {args.out / 'switch_off.png'}, {args.out / 'switch_off.md'}")
