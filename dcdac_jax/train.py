@@ -143,6 +143,32 @@ def run_group(
     log = log or (lambda *a: print(*a, file=sys.stderr, flush=True))
     if not lead:
         log, progress = (lambda *a: None), False
+    mesh = _group_mesh(configs, devices)
+
+    runs = _open_runs(configs, out_dirs, resume, lead)
+    _prepare_demos(runs, demo_paths, log)
+    learner = make_train(configs[0], runs[0].demos)  # a group: the shapes; the values come from the inputs
+    fresh = _fresh_states(learner, configs, mesh, log)
+    start, fresh = _restore(runs, fresh, log)
+    _start_runs(runs, start, lead, tensorboard=tensorboard, wandb=wandb, wandb_group=wandb_group)
+    program = _Program.of(learner, runs, fresh, mesh)
+    t_start = time.perf_counter()
+    try:
+        state, compile_s = _train_chunks(program, runs, start, lead, checkpoint_every, progress, log)
+    finally:
+        for run in runs:
+            run.ckpt.wait()  # saves in flight complete, also on an error or Ctrl-C
+    if progress:
+        sys.stderr.write("\n")
+    _finish_runs(runs, lead)
+    where = runs[0].out_dir if n == 1 else f"{n} vmapped runs"
+    log(f"done: {where} ({time.perf_counter() - t_start:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
+    return [program.run_state(state, i) for i in range(n)], [run.rows for run in runs]
+
+
+def _group_mesh(configs, devices):
+    """The device mesh of a group (None: one device), checked before any collection or compile."""
+    n = len(configs)
     if devices is not None and not (isinstance(devices, int) and devices >= 1):
         raise ValueError(f"--devices must be an integer >= 1, got {devices!r}")
     n_dev = 1 if n > 1 else len(jax.devices()) if devices is None else devices
@@ -150,8 +176,13 @@ def run_group(
         raise ValueError(f"--devices {devices}: a group of {n} runs is one program on one device")
     mesh = make_mesh(n_dev) if n_dev > 1 else None
     if mesh is not None:
-        check_fits_devices(configs[0], n_dev)  # before any demonstration collection or compile
+        check_fits_devices(configs[0], n_dev)
+    return mesh
 
+
+def _open_runs(configs, out_dirs, resume, lead) -> list[_Run]:
+    """One :class:`_Run` per directory: a run to continue (its ``config.json`` must be the
+    configuration's apart from ``env_steps``) or a new one (the directory checked)."""
     runs = []
     for cfg, d in zip(configs, out_dirs, strict=True):
         resumed = (d / RUN_FILE).exists() if resume is None else resume
@@ -165,29 +196,39 @@ def run_group(
         else:
             d.mkdir(parents=True, exist_ok=True)
         runs.append(run)
-    uses_demo = configs[0].uses_demo
+    return runs
+
+
+def _prepare_demos(runs, demo_paths, log) -> None:
+    """Each run's demonstration buffer and its record (collected, read or checked), when the
+    algorithm uses demonstrations."""
     for run, demo_path in zip(runs, demo_paths, strict=True):
-        if uses_demo:
+        if run.config.uses_demo:
             run.demos, run.record = prepare_demos(run.config, run.out_dir, demo_path, run.record, log,
                                                   resume=run.resumed)  # fmt: skip
         elif demo_path is not None:
             log(f"note: --demos is not used by algo={run.config.algo}")
 
-    learner = make_train(configs[0], runs[0].demos)  # a group: the shapes; the values come from the inputs
-    if n == 1 and mesh is not None:
+
+def _fresh_states(learner, configs, mesh, log) -> list:
+    """The initial ``TrainState`` of every run (placed on the mesh when there is one)."""
+    if len(configs) == 1 and mesh is not None:
+        n_dev = mesh.size
         log(
             f"data parallel over {n_dev} devices ({jax.process_count()} process(es)): "
             f"{configs[0].num_lanes // n_dev} lanes per device"
         )
-        fresh = [init_on_mesh(learner, jax.random.key(configs[0].seed), mesh)]
-    elif n == 1:
-        fresh = [learner.init(jax.random.key(configs[0].seed))]
-    else:
-        fresh = [learner.init(jax.random.key(c.seed)).replace(beta=beta_init(c.controller)) for c in configs]
+        return [init_on_mesh(learner, jax.random.key(configs[0].seed), mesh)]
+    if len(configs) == 1:
+        return [learner.init(jax.random.key(configs[0].seed))]
+    return [learner.init(jax.random.key(c.seed)).replace(beta=beta_init(c.controller)) for c in configs]
+
+
+def _restore(runs, fresh, log) -> tuple[int, list]:
+    """``(start chunk, states)``: every run's checkpoints opened, and a resumed group restored at
+    the newest checkpoint all of its runs have (0 and the fresh states for a new group)."""
     for run in runs:
         run.ckpt = Checkpoints(run.out_dir / "checkpoints", background=True)
-
-    start = 0
     newest = []
     for run, state in zip(runs, fresh, strict=True):
         if not run.resumed and run.ckpt.steps():
@@ -196,12 +237,18 @@ def run_group(
         step, restored = run.ckpt.restore_newest_good(state, log) if run.resumed else (None, None)
         newest.append((step or 0, restored))
     start = min(step for step, _ in newest)
-    if start:  # every run continues from the newest checkpoint all of them have
+    if start:
         fresh = [restored if step == start else run.ckpt.restore(start, state)
                  for run, state, (step, restored) in zip(runs, fresh, newest, strict=True)]  # fmt: skip
-        where = runs[0].out_dir if n == 1 else f"{n} vmapped runs"
-        log(f"resumed {where} at chunk {start} ({start * steps_per_chunk(configs[0]):,} env steps)")
-    total = configs[0].num_chunks
+        where = runs[0].out_dir if len(runs) == 1 else f"{len(runs)} vmapped runs"
+        log(f"resumed {where} at chunk {start} ({start * steps_per_chunk(runs[0].config):,} env steps)")
+    return start, fresh
+
+
+def _start_runs(runs, start, lead, **log_kw) -> None:
+    """Each run's metrics so far (a resumed CSV cut at ``start``), its loggers and, start-up having
+    succeeded, its ``config.json``."""
+    total = runs[0].config.num_chunks
     for run in runs:
         if run.resumed:
             run.rows, run.fields = read_csv(run.csv_path)
@@ -213,75 +260,94 @@ def run_group(
                 f"--env-steps {run.config.env_steps:,}"
             )
         if lead:
-            run.logs = open_logs(run.out_dir, run.config, start * steps_per_chunk(run.config), tensorboard=tensorboard,
-                                 wandb=wandb, wandb_group=wandb_group)  # fmt: skip
-        if lead:
-            write_run(run.out_dir, run.config, run.record if uses_demo else None)  # start-up succeeded: now a run
+            run.logs = open_logs(run.out_dir, run.config, start * steps_per_chunk(run.config), **log_kw)
+            write_run(run.out_dir, run.config, run.record if run.config.uses_demo else None)
 
-    if n == 1:
-        state, inputs = fresh[0], learner.inputs
-        update_chunk = jit_update_chunk(learner, mesh, state)
-        run_state = lambda s, i: s
-        run_metrics = lambda m, i: m
-    else:
-        state = stack(fresh)
+
+@dataclasses.dataclass
+class _Program:
+    """The compiled chunk of a group: its state and inputs, and how to read one run out of them."""
+
+    state: Any
+    inputs: Any
+    update_chunk: Any
+    run_state: Any  # (group state or metrics, run index) -> that run's
+
+    @classmethod
+    def of(cls, learner, runs, fresh, mesh) -> _Program:
+        """One run jitted as it is (sharded over the mesh, if any); several runs ``jit(vmap)``-ed
+        over a leading run axis, their demonstration buffers padded to one shape."""
+        if len(runs) == 1:
+            state = fresh[0]
+            return cls(state, learner.inputs, jit_update_chunk(learner, mesh, state), lambda s, i: s)
+        uses_demo = runs[0].config.uses_demo
         inputs = ChunkInputs(
             env_params=learner.inputs.env_params,
             demo=pad_demo_buffers([r.demos for r in runs]) if uses_demo else None,
-            values=stack([c.values() for c in configs]),
+            values=stack([r.config.values() for r in runs]),
         )
         in_axes = (0, ChunkInputs(env_params=None, demo=0 if uses_demo else None, values=0))  # pyright: ignore[reportArgumentType]
         update_chunk = jax.jit(jax.vmap(learner.update_chunk, in_axes=in_axes))
-        run_state = lambda s, i: jax.tree.map(lambda x: x[i], s)
-        run_metrics = run_state
+        return cls(stack(fresh), inputs, update_chunk, lambda s, i: jax.tree.map(lambda x: x[i], s))
 
-    per_chunk = steps_per_chunk(configs[0])
+
+def _train_chunks(program: _Program, runs, start, lead, checkpoint_every, progress, log):
+    """Chunks ``start..num_chunks`` -> (final group state, seconds of the first chunk, compile
+    included): each run's metrics row written and logged, non-finite runs stopped, checkpoints
+    saved as due."""
+    n, cfg = len(runs), runs[0].config
+    total, per_chunk = cfg.num_chunks, steps_per_chunk(cfg)
+    state = program.state
     t_start = t0 = time.perf_counter()
     compile_s = None
-    try:
-        for chunk in range(start, total):
-            state, metrics = update_chunk(state, inputs)
-            metrics = jax.device_get(metrics)
-            now = time.perf_counter()
-            dt, t0 = now - t0, now
-            compile_s = dt if compile_s is None else compile_s  # the first call includes compilation
-            for i, run in enumerate(runs):
-                if run.stopped is not None:
-                    continue
-                m = run_metrics(metrics, i)
-                bad = first_nonfinite(m.pop("finite"))
-                row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
-                run.rows.append(row)
-                run.fields = csv_fields(run.fields, row)
-                if lead:
-                    write_csv(run.csv_path, run.rows, run.fields)
-                for lg in run.logs:
-                    lg.row(row)
-                if bad is not None:
-                    run.stopped = _stop_message(run, chunk, row["env_steps"], bad)
-                    if n > 1:
-                        log(f"\nstopped {run.out_dir}: {run.stopped}")
-                elif checkpoint_due(chunk + 1, total, checkpoint_every):
-                    run.ckpt.save(chunk + 1, run_state(state, i))
-                    run.saved_at = chunk + 1
-            if all(run.stopped is not None for run in runs):
-                break
-            if progress:
-                if n == 1:
-                    row = runs[0].rows[-1]
-                    g, b = row.get("goal_rate", float("nan")), row.get("beta", 0)
-                    done = f"{row['env_steps']:>11,d}/{configs[0].env_steps:,} steps"
-                    text = f"{done}  {row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {b:.3f}  "
-                else:
-                    g = [float(metrics["goal_rate"][i]) for i in range(n)]
-                    done = f"{(chunk + 1) * per_chunk:>11,d}/{configs[0].env_steps:,} steps x {n} runs"
-                    text = f"{done}  {n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
-                write_progress((chunk + 1) / total, text)
-    finally:
-        for run in runs:
-            run.ckpt.wait()  # saves in flight complete, also on an error or Ctrl-C
-    if progress:
-        sys.stderr.write("\n")
+    for chunk in range(start, total):
+        state, metrics = program.update_chunk(state, program.inputs)
+        metrics = jax.device_get(metrics)
+        now = time.perf_counter()
+        dt, t0 = now - t0, now
+        compile_s = dt if compile_s is None else compile_s  # the first call includes compilation
+        for i, run in enumerate(runs):
+            if run.stopped is not None:
+                continue
+            m = program.run_state(metrics, i)
+            bad = first_nonfinite(m.pop("finite"))
+            row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
+            run.rows.append(row)
+            run.fields = csv_fields(run.fields, row)
+            if lead:
+                write_csv(run.csv_path, run.rows, run.fields)
+            for lg in run.logs:
+                lg.row(row)
+            if bad is not None:
+                run.stopped = _stop_message(run, chunk, row["env_steps"], bad)
+                if n > 1:
+                    log(f"\nstopped {run.out_dir}: {run.stopped}")
+            elif checkpoint_due(chunk + 1, total, checkpoint_every):
+                run.ckpt.save(chunk + 1, program.run_state(state, i))
+                run.saved_at = chunk + 1
+        if all(run.stopped is not None for run in runs):
+            break
+        if progress:
+            write_progress((chunk + 1) / total, _progress_text(runs, metrics, chunk, dt))
+    return state, compile_s
+
+
+def _progress_text(runs, metrics, chunk, dt) -> str:
+    """The progress line after ``chunk``: steps done, throughput, goal rate (and beta for one run)."""
+    n, cfg = len(runs), runs[0].config
+    if n == 1:
+        row = runs[0].rows[-1]
+        g, b = row.get("goal_rate", float("nan")), row.get("beta", 0)
+        done = f"{row['env_steps']:>11,d}/{cfg.env_steps:,} steps"
+        return f"{done}  {row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {b:.3f}  "
+    per_chunk = steps_per_chunk(cfg)
+    g = [float(metrics["goal_rate"][i]) for i in range(n)]
+    done = f"{(chunk + 1) * per_chunk:>11,d}/{cfg.env_steps:,} steps x {n} runs"
+    return f"{done}  {n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
+
+
+def _finish_runs(runs, lead) -> None:
+    """Each run's ``curves.png`` and loggers closed; :class:`TrainingStopped` naming the stopped runs."""
     for run in runs:
         if lead:
             plot_curves(run.csv_path, run.out_dir / "curves.png", run_title(run.config))
@@ -290,7 +356,5 @@ def run_group(
             lg.close()
     stopped = [r for r in runs if r.stopped is not None]
     if stopped:
+        n = len(runs)
         raise TrainingStopped(stopped[0].stopped if n == 1 else "; ".join(f"{r.out_dir}: {r.stopped}" for r in stopped))
-    where = runs[0].out_dir if n == 1 else f"{n} vmapped runs"
-    log(f"done: {where} ({time.perf_counter() - t_start:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
-    return [run_state(state, i) for i in range(n)], [run.rows for run in runs]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -18,10 +17,9 @@ import numpy as np
 
 from dcdac_jax.learn.algos import ALGOS, BETA_ALGOS, DEMO_ALGOS, DEMO_MODES, LR_SCHEDULES, ON_POLICY_ALGOS, PPO_ALGOS
 from dcdac_jax.learn.beta import BetaConfig, value_fields
-from dcdac_jax.learn.losses import DEMO_ADVANTAGES
-from dcdac_jax.soccer import make_env, parse_scenario
+from dcdac_jax.learn.config_checks import check_train_config
+from dcdac_jax.soccer import make_env
 from dcdac_jax.soccer.env import Env
-from dcdac_jax.soccer.params import check_env_overrides
 
 __all__ = [
     "ALGOS",
@@ -50,8 +48,7 @@ SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {
 """The defaults that depend on the scenario, over the field defaults (2v2's, and every scenario's
 not named here): 4v5's budget is the paper's 15M env steps, and the learning rate once beta is
 0 differs by scenario (2v2: ``lr_off`` decayed linearly; 2v5: ``lr_off`` held; 4v5: one rate,
-``lr``, decayed linearly from the start). :meth:`TrainConfig.for_scenario` applies them; measured
-in docs/training.md."""
+``lr``, decayed linearly from the start). :meth:`TrainConfig.for_scenario` applies them."""
 VALUE = {"value": True}
 """Field metadata of a *value*: a number the compiled update reads as an argument, not a constant,
 so configurations that differ only in values (and the seed) share one compiled program and can
@@ -63,111 +60,91 @@ def value_field(default):
     return dataclasses.field(default=default, metadata=VALUE)
 
 
-MAX_ENV_STEPS = 2**31
-"""The step counters on device are int32: a run's budget, in whole chunks, stays below this."""
-
-
-def _is_int(x) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
-
-
-def _is_num(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
-
-
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Static configuration of a training run (JSON round-trip: :meth:`to_dict` / :meth:`from_dict`).
-
-    Attributes:
-        scenario: ``"<offense>v<defense>"``, e.g. ``"2v2"``.
-        algo: ``"dcdac-appo"`` (default: DCDAC's fused loss, eq. 7, with V-trace against
-            workers acting on lagged snapshots, eqs. 1-3, and ``ppo_epochs x ppo_minibatches``
-            clipped passes per batch: :mod:`dcdac_jax.learn.ppo`), ``"dcdac"`` (the same V-trace
-            learner with one gradient step per batch), ``"dcdac-ppo"`` (the demonstration term
-            on IPPO's on-policy clipped surrogate and GAE; not in the paper), ``"impala"``,
-            ``"bc"`` or ``"ippo"``.
-        env_steps: total lane-steps budget (the host loop runs :attr:`num_chunks` chunks;
-            default 6M, 4v5 15M: :data:`SCENARIO_DEFAULTS`).
-        seed: run seed (the host loop's ``init(jax.random.PRNGKey(seed))``).
-        num_lanes: parallel environment lanes ``L``.
-        rollout_len: steps per rollout ``T``.
-        num_workers: ``W``; lanes are split into ``W`` contiguous blocks of ``L / W``.
-        policy_lag: ``K`` snapshots; worker ``w`` acts with the snapshot ``w % K`` updates old.
-        hidden: torso widths.
-        lr, max_grad_norm: Adam learning rate (default 2e-3; the paper's 6e-4 is ``lr=6e-4``),
-            global-norm gradient clipping.
-        lr_schedule: ``"constant"`` (paper), ``"linear"``: the learning rate in use (``lr``, or
-            ``lr_off`` once beta is 0) times ``1 - update / num_updates``, 0 at the end of the
-            run's :attr:`num_updates` (a run extended with ``--resume`` recomputes the horizon), or
-            ``"linear_off"`` (default; 2v5 ``"constant"``, 4v5 ``"linear"``: :data:`SCENARIO_DEFAULTS`):
-            constant while the beta controller's beta is above 0, the same factor once it is 0
-            (the algorithms of :data:`BETA_ALGOS`; the others decay from the start).
-        gamma, c_v, c_e, rho_bar, c_bar: discount, value / entropy costs (default c_e 0.003),
-            V-trace truncations.
-        vtrace_lambda: V-trace's ``lambda`` (trace coefficients ``lambda min(c_bar, rho)``; 1 is
-            eq. 1; default 0.95) for the V-trace learners; on-policy its value targets are
-            GAE(lambda)'s.
-        c_e_off, lr_off: the entropy cost and the learning rate once the beta controller's beta
-            is 0 (the demonstrations switched off), for DCDAC and DCDAC-PPO (:data:`BETA_ALGOS`);
-            ``None``: ``c_e`` / ``lr`` throughout (``lr_schedule`` scales either learning rate).
-            Defaults: ``c_e_off=None``, ``lr_off=5e-4`` (a quarter of ``lr``; 4v5 ``null``; the
-            paper keeps one learning rate: ``lr_off=null``). Not in the paper; measured in
-            docs/training.md.
-        beta: the beta controller's :class:`BetaConfig` (default: the adaptive rule,
-            ``schedule="plateau"`` from beta0 = 0.1: beta drops to 0 after patience 30 chunks =
-            1.2M env steps without a gain, counted once the learner is above the demonstrator,
-            ``gate="demonstrator"``; ``beta.schedule=fixed`` keeps beta0; measured in
-            docs/training.md).
-        demo_mode: ``"weight"`` (eq. 7) or ``"sample"`` (Bernoulli(beta) per update).
-        demo_batch: demonstration rows per update.
-        demo_advantage: ``"clipped_positive"`` (default, ``max(G - V, 0)``),
-            ``"normalised_positive"`` (the same divided by its batch mean; docs/training.md) or
-            ``"return_minus_value"`` (paper, eq. 4 as written).
-        share_params: one network shared by all attackers (default) instead of one learner per
-            attacker (the paper's, ``share_params=false``).
-        updates_per_chunk: updates fused in one ``update_chunk`` call (one compiled program).
-        ppo_epochs, ppo_minibatches, ppo_clip: the passes of :data:`PPO_ALGOS` (minibatches split
-            lanes; DCDAC-PPO and DCDAC-APPO draw a fresh ``demo_batch`` for every minibatch step).
-        gae_lambda: IPPO and DCDAC-PPO's GAE.
-        lag_correction: DCDAC-APPO's V-trace importance ratios ``pi_old / mu`` against the
-            lagged behaviour (default); ``False`` sets them to 1 (the ablation without correction).
-        env_overrides: ``EnvParams`` field overrides passed to ``make_env`` (default
-            :data:`TEAM_GOAL_REWARD`, the team goal reward; HFO's own reward is ``{}``).
-    """
+    """Static configuration of a training run: every field below, each documented where it is
+    declared. JSON round trip through :meth:`to_dict` / :meth:`from_dict`; :meth:`validate`
+    checks every field; :meth:`for_scenario` gives ``dcdac train --scenario``'s defaults."""
 
     scenario: str = "2v2"
+    """``"<offense>v<defense>"``, e.g. ``"2v2"`` (the defense counts the goalie)."""
     algo: str = "dcdac-appo"
+    """The learner (:data:`ALGOS`): ``"dcdac-appo"``, eq. 7's fused loss with V-trace (eqs. 1-3)
+    against workers acting on lagged snapshots, ``ppo_epochs x ppo_minibatches`` clipped passes
+    per batch; ``"dcdac"``, the same with one gradient step per batch; ``"dcdac-ppo"``, the
+    demonstration term on IPPO's on-policy clipped surrogate and GAE; ``"impala"`` (beta = 0),
+    ``"bc"`` (demonstrations only), ``"ippo"``."""
     env_steps: int = 6_000_000
+    """Budget in lane-steps; the host loop runs :attr:`num_chunks` whole chunks (4v5's default is
+    15M: :data:`SCENARIO_DEFAULTS`)."""
     seed: int = 0
+    """The run's seed: ``init(jax.random.key(seed))`` and its demonstration dataset's."""
     num_lanes: int = 256
+    """Parallel environment lanes ``L``."""
     rollout_len: int = 16
+    """Steps per rollout ``T``."""
     num_workers: int = 4
+    """Workers ``W``; the lanes are split into ``W`` contiguous blocks of ``L / W``."""
     policy_lag: int = 2
+    """Snapshots ``K``; worker ``w`` acts with the parameters ``w % K`` updates old."""
     hidden: tuple[int, ...] = (128, 128)
+    """Widths of the network's hidden layers."""
     lr: float = value_field(2e-3)
+    """Adam's learning rate (the paper's is 6e-4)."""
     lr_off: float | None = value_field(5e-4)
+    """The learning rate once the beta controller's beta is 0 (:data:`BETA_ALGOS`); ``None``:
+    ``lr`` throughout (4v5's default)."""
     lr_schedule: str = "linear_off"
+    """:data:`LR_SCHEDULES`: ``"constant"`` (the paper); ``"linear"``, the rate in use times
+    ``1 - update / num_updates``, 0 at the end of the budget (a run extended by ``--resume``
+    recomputes it); ``"linear_off"``, constant while beta > 0 and that factor once beta is 0
+    (algorithms without beta decay from the start). 2v5 uses ``"constant"``, 4v5 ``"linear"``."""
     max_grad_norm: float = value_field(40.0)
+    """Global-norm gradient clipping."""
     gamma: float = value_field(0.99)
+    """The discount factor."""
     c_v: float = value_field(0.5)
+    """Value-loss cost (eq. 7)."""
     c_e: float = value_field(0.003)
+    """Entropy cost (eq. 7)."""
     c_e_off: float | None = value_field(None)
+    """The entropy cost once beta is 0; ``None``: ``c_e`` throughout."""
     rho_bar: float = value_field(1.0)
+    """V-trace's truncation of the importance ratio in the targets (eq. 1)."""
     c_bar: float = value_field(1.0)
+    """V-trace's truncation of the trace coefficients (eq. 1)."""
     vtrace_lambda: float = value_field(0.95)
+    """V-trace's ``lambda`` (trace coefficients ``lambda min(c_bar, rho)``; 1 is eq. 1 as written)."""
     beta: BetaConfig = dataclasses.field(default_factory=BetaConfig)
+    """The beta controller (:class:`~dcdac_jax.learn.beta.BetaConfig`): by default the adaptive
+    plateau rule from beta0 = 0.1, gated on the demonstrator's goal rate."""
     demo_mode: str = "weight"
+    """``"weight"`` (eq. 7's weight beta) or ``"sample"`` (the demonstration term on with
+    probability beta per update, Algorithm 1)."""
     demo_batch: int = 256
+    """Demonstration rows per learner step."""
     demo_advantage: str = "clipped_positive"
+    """The demonstration advantage: ``"clipped_positive"``, ``max(G - V, 0)``;
+    ``"normalised_positive"``, that over its batch mean; ``"return_minus_value"``, eq. 4 as written."""
     share_params: bool = True
+    """One network shared by all attackers; ``False``: one learner per attacker (the paper's)."""
     updates_per_chunk: int = 10
+    """Updates fused in one compiled ``update_chunk`` call."""
     ppo_epochs: int = 4
+    """Passes over each batch (:data:`PPO_ALGOS`)."""
     ppo_minibatches: int = 4
+    """Minibatches of lanes per pass; DCDAC-PPO and DCDAC-APPO draw ``demo_batch`` fresh
+    demonstration rows for each."""
     ppo_clip: float = value_field(0.2)
+    """The clipping range of the clipped surrogate."""
     gae_lambda: float = value_field(0.95)
+    """GAE's ``lambda`` (IPPO, DCDAC-PPO)."""
     lag_correction: bool = True
+    """V-trace's importance ratios ``pi_old / mu`` against the lagged behaviour; ``False`` sets
+    them to 1."""
     env_overrides: Mapping[str, Any] = dataclasses.field(default_factory=lambda: dict(TEAM_GOAL_REWARD))
+    """``EnvParams`` fields given to ``make_env`` (default :data:`TEAM_GOAL_REWARD`; HFO's own
+    reward is ``{}``)."""
 
     def __post_init__(self):
         # Normalise JSON-ish inputs so that from_dict(to_dict(c)) == c.
@@ -269,93 +246,8 @@ class TrainConfig:
 
     # --- validation ----------------------------------------------------------------------------
     def validate(self) -> TrainConfig:
-        """Raise ``ValueError`` with a clear message on any bad field (cheap: no compile)."""
-
-        def bad(field, msg):
-            raise ValueError(f"TrainConfig.{field}: {msg}")
-
-        if not isinstance(self.scenario, str):
-            bad("scenario", f"must be a string like '2v2', got {self.scenario!r}")
-        try:
-            parse_scenario(self.scenario)
-        except (ValueError, TypeError) as e:
-            bad("scenario", str(e))
-        if self.algo not in ALGOS:
-            bad("algo", f"unknown algorithm {self.algo!r}; expected one of {ALGOS}")
-        for name in (
-            "env_steps",
-            "num_lanes",
-            "rollout_len",
-            "num_workers",
-            "policy_lag",
-            "demo_batch",
-            "updates_per_chunk",
-            "ppo_epochs",
-            "ppo_minibatches",
-        ):
-            v = getattr(self, name)
-            if not _is_int(v) or v < 1:
-                bad(name, f"must be an integer >= 1, got {v!r}")
-        if not _is_int(self.seed):
-            bad("seed", f"must be an integer, got {self.seed!r}")
-        if self.num_lanes % self.num_workers:
-            bad(
-                "num_lanes",
-                f"{self.num_lanes} lanes cannot be split evenly into "
-                f"num_workers={self.num_workers} workers (num_lanes % num_workers must be 0)",
-            )
-        if self.algo in PPO_ALGOS and self.num_lanes % self.ppo_minibatches:
-            bad(
-                "ppo_minibatches",
-                f"num_lanes={self.num_lanes} must be divisible by "
-                f"ppo_minibatches={self.ppo_minibatches} (minibatches split the lanes)",
-            )
-        if not isinstance(self.hidden, tuple) or not self.hidden or not all(_is_int(h) and h >= 1 for h in self.hidden):
-            bad("hidden", f"must be a non-empty tuple of positive integers, got {self.hidden!r}")
-        for name in ("lr", "max_grad_norm", "rho_bar", "c_bar", "ppo_clip"):
-            v = getattr(self, name)
-            if not _is_num(v) or not math.isfinite(v) or v <= 0:
-                bad(name, f"must be a finite number > 0, got {v!r}")
-        for name in ("c_v", "c_e"):
-            v = getattr(self, name)
-            if not _is_num(v) or not math.isfinite(v) or v < 0:
-                bad(name, f"must be a finite number >= 0, got {v!r}")
-        for name, low, op in (("c_e_off", "c_e", ">= 0"), ("lr_off", "lr", "> 0")):
-            v = getattr(self, name)
-            if v is not None and (not _is_num(v) or not math.isfinite(v) or v < 0 or (op == "> 0" and v == 0)):
-                bad(name, f"must be null ({low} throughout) or a finite number {op}, got {v!r}")
-        for name in ("gamma", "gae_lambda", "vtrace_lambda"):
-            v = getattr(self, name)
-            if not _is_num(v) or not 0.0 <= v <= 1.0:
-                bad(name, f"must be in [0, 1], got {v!r}")
-        if not isinstance(self.beta, BetaConfig):
-            bad("beta", f"must be a BetaConfig, got {type(self.beta).__name__}")
-        if not 0.0 <= float(self.beta.beta0) <= 1.0:
-            bad("beta", f"beta0 must be in [0, 1], got {self.beta.beta0}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            bad("lr_schedule", f"unknown schedule {self.lr_schedule!r}; expected one of {LR_SCHEDULES}")
-        if self.demo_mode not in DEMO_MODES:
-            bad("demo_mode", f"unknown demo mode {self.demo_mode!r}; expected one of {DEMO_MODES}")
-        if self.demo_advantage not in DEMO_ADVANTAGES:
-            bad("demo_advantage", f"unknown demo advantage {self.demo_advantage!r}; expected one of {DEMO_ADVANTAGES}")
-        for name in ("share_params", "lag_correction"):
-            if not isinstance(getattr(self, name), bool):
-                bad(name, f"must be a bool, got {getattr(self, name)!r}")
-        if not isinstance(self.env_overrides, dict) or not all(isinstance(k, str) for k in self.env_overrides):
-            bad("env_overrides", f"must be a dict of EnvParams field names, got {self.env_overrides!r}")
-        try:
-            check_env_overrides(self.env_overrides)
-        except (TypeError, ValueError) as e:
-            bad("env_overrides", str(e))
-        if not -(2**63) <= self.seed < 2**63:
-            bad("seed", f"must fit a signed 64-bit integer (the PRNG seed), got {self.seed}")
-        last = self.num_chunks * self.updates_per_chunk * self.steps_per_update
-        if last >= MAX_ENV_STEPS:
-            bad(
-                "env_steps",
-                f"{self.env_steps:,} rounds up to {last:,} env steps in whole chunks; the on-device "
-                f"counter (int32) holds at most {MAX_ENV_STEPS - 1:,}",
-            )
+        """Raise ``ValueError`` naming the field on any bad value (cheap: no compile) -> self."""
+        check_train_config(self)
         return self
 
     def make_env(self) -> Env:

@@ -241,3 +241,27 @@ def test_lr_schedule_scales_the_learning_rate_linearly_to_zero():
     assert got == pytest.approx([1.0, 0.5, 0.1])  # once the demonstrations are off: the linear factor
     with pytest.raises(ValueError, match="TrainConfig.lr_schedule: unknown schedule 'cosine'"):
         TrainConfig(lr_schedule="cosine").validate()
+
+
+def _field_docstrings(cls) -> dict[str, str | None]:
+    """Each annotated field of ``cls``'s body and the string literal right after it (or None)."""
+    import ast
+    import inspect
+    import textwrap
+
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body  # pyright: ignore[reportAttributeAccessIssue]
+    out: dict[str, str | None] = {}
+    for node, nxt in zip(body, [*body[1:], None]):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            doc = nxt.value.value if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) else None
+            out[node.target.id] = doc if isinstance(doc, str) else None
+    return out
+
+
+def test_every_field_is_documented_where_it_is_declared():
+    import dataclasses
+
+    docs = _field_docstrings(TrainConfig)
+    assert set(docs) == {f.name for f in dataclasses.fields(TrainConfig)}
+    assert not [name for name, doc in docs.items() if not doc or len(doc.split()) < 2], docs
+    assert len((TrainConfig.__doc__ or "").splitlines()) <= 6  # the class docstring stays short
