@@ -21,7 +21,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from dcdac_jax.soccer import perception, skills
+from dcdac_jax.soccer import dribble, perception, skills
 from dcdac_jax.soccer.params import EnvParams, Scenario, unit
 from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, length
 
@@ -127,11 +127,11 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     attacker nearest the ball (``agent2d_dribble``; the one that can kick) -> (active [A]: that
     attacker, kind [A], power [A], kick velocity [A, 2]).
 
-    Turned away from a defender in its way (:func:`skills.dodge_direction`), a dribbler not
+    Turned away from a defender in its way (:func:`dribble.dodge_direction`), a dribbler not
     facing its direction turns, or kicks the ball to keep it while it turns
-    (:func:`skills.dribble_turn`); facing it, it dashes when the ball stays kickable after the
-    dash (:func:`skills.dash_keeps_ball`), else kicks the ball to stay at its feet for the most
-    dashes (:func:`skills.keep_dribble`), else (none found) kicks it ahead along its body
+    (:func:`dribble.dribble_turn`); facing it, it dashes when the ball stays kickable after the
+    dash (:func:`dribble.dash_keeps_ball`), else kicks the ball to stay at its feet for the most
+    dashes (:func:`dribble.keep_dribble`), else (none found) kicks it ahead along its body
     (:func:`skills.dribble_velocity`). ``power`` is the TURN's moment or the DASH's power.
     """
     a = sc.num_offense
@@ -141,16 +141,16 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     direction = one(direction)
     ball, ball_vel = state.ball_pos, state.ball_vel
     opp_pos, opp_vel, opp_valid = ctx["opp_pos"], ctx["opp_vel"], ctx["opp_valid"]
-    dodge = skills.dodge_situation(pos, direction, opp_pos, opp_valid, params)
-    drib_dir = jnp.where(dodge, skills.dodge_direction(pos, body, direction, opp_pos, opp_valid, params), direction)
+    dodge = dribble.dodge_situation(pos, direction, opp_pos, opp_valid, params)
+    drib_dir = jnp.where(dodge, dribble.dodge_direction(pos, body, direction, opp_pos, opp_valid, params), direction)
     opp_reach = jnp.min(icpt_cyc[a:], initial=jnp.inf)
-    turn, turn_only, moment, hold_vel = skills.dribble_turn(
+    turn, turn_only, moment, hold_vel = dribble.dribble_turn(
         pos, vel, body, ball, ball_vel, drib_dir, opp_pos, opp_vel, state.player_body[a:], opp_reach, params
     )
-    dash = ~turn & skills.dash_keeps_ball(
+    dash = ~turn & dribble.dash_keeps_ball(
         pos, vel, body, effort, ball, ball_vel, opp_pos, opp_vel, opp_valid, opp_reach, params
     )
-    found, keep_vel = skills.keep_dribble(pos, vel, body, effort, ball, ball_vel, opp_pos, opp_valid, params)
+    found, keep_vel = dribble.keep_dribble(pos, vel, body, effort, ball, ball_vel, opp_pos, opp_valid, params)
     ahead = skills.dribble_velocity(pos, vel, ball, body, params, speed=params.dribble_speed)
     want = jnp.where(turn[:, None], hold_vel, jnp.where(found[:, None], keep_vel, ahead))
     kind = jnp.where(turn_only, TURN, jnp.where(dash, DASH, KICK)).astype(jnp.int32)

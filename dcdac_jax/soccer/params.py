@@ -113,8 +113,8 @@ class EnvParams(struct.PyTreeNode):
     # the dribble kick's ball speed along the dribble direction (m/cycle; skills.dribble_velocity)
     dribble_speed: float = 1.0
     # a dribble as librcsc's Body_Dribble2008 (HFO's DRIBBLE_TO): it turns away from a defender
-    # in its way (skills.dodge_situation / dodge_direction) and turns to its direction before it
-    # kicks (skills.dribble_turn); False: one kick along the action's direction. Static (a
+    # in its way (dribble.dodge_situation / dodge_direction) and turns to its direction before it
+    # kicks (dribble.dribble_turn); False: one kick along the action's direction. Static (a
     # Python bool in the pytree's structure): changing it compiles another program
     agent2d_dribble: bool = struct.field(pytree_node=False, default=False)
     # the attackers see the other players as rcssserver's sight reports them without HFO's

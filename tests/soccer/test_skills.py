@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from simtools import RESET
 
-from dcdac_jax.soccer import deterministic, make_env
+from dcdac_jax.soccer import deterministic, dribble, make_env
 from dcdac_jax.soccer import physics as ph
 from dcdac_jax.soccer import skills as sk
 
@@ -195,7 +195,7 @@ def test_dodge_situation_hand_worked():
     # player at the origin dribbling along +x; two dashes reach 2 x min(1.05, 0.006 x 100 / 0.6) = 2.0 m
     opp = jnp.array([[1.8, 0.0], [2.5, 2.5], [2.0, 1.5], [-1.2, 0.0], [-0.9, 0.0]])
     one = lambda i, valid=True: bool(
-        sk.dodge_situation(f(0.0, 0.0)[None], f(0.0)[None], opp[i : i + 1], jnp.array([valid]), P)[0]
+        dribble.dodge_situation(f(0.0, 0.0)[None], f(0.0)[None], opp[i : i + 1], jnp.array([valid]), P)[0]
     )
     assert one(0)  # in the 40-degree sector 0.6-2.0 m ahead
     assert not one(1)  # 3.54 m > 1.5 x 2 x 1.05 = 3.15 m
@@ -206,7 +206,7 @@ def test_dodge_situation_hand_worked():
 
 
 def _dodge(pos, body, direction, opp):
-    out = sk.dodge_direction(f(*pos)[None], f(body)[None], f(direction)[None], jnp.asarray(opp, jnp.float32),
+    out = dribble.dodge_direction(f(*pos)[None], f(body)[None], f(direction)[None], jnp.asarray(opp, jnp.float32),
                              jnp.ones((len(opp),), bool), P)  # fmt: skip
     return float(out[0])
 
