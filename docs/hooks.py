@@ -10,6 +10,11 @@ relative paths, so that every link also works on GitHub. Two hooks make mkdocs c
   the linked file's place in the site. mkdocs then validates it as any other link: a link to a
   file that does not exist is a warning (an error with --strict). A link that leaves the two
   trees, or names a folder instead of a file, is a warning here.
+
+Two small helpers of the API reference: on_page_markdown also expands docs/api/modules.md's
+marker into one mkdocstrings block per module of dcdac_jax that has no page of its own (read
+from the package on disk), and on_page_content drops the Sphinx role names (``:func:``) that
+the docstrings write before a name.
 """
 
 from __future__ import annotations
@@ -109,5 +114,4 @@ ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|data|attr|exc|obj|const):(?=
 
 
 def on_page_content(html, page, config, files):
-    """Drop the Sphinx role names (``:func:``) that the API docstrings write before a name."""
     return ROLE.sub("", html)
