@@ -66,11 +66,11 @@ def on_files(files, config):
             seen.add(path)
             uri = site_uri(path, docs_dir)
             assert uri is not None, path
-            files.append(File(uri, src_dir=str(ROOT), dest_dir=config.site_dir,
-                              use_directory_urls=config.use_directory_urls))
+            files.append(
+                File(uri, src_dir=str(ROOT), dest_dir=config.site_dir, use_directory_urls=config.use_directory_urls)
+            )
         if path.suffix == ".md":
-            todo += [t for t in link_targets(path)
-                     if t not in seen and t.is_file() and t.is_relative_to(NOTEBOOK)]
+            todo += [t for t in link_targets(path) if t not in seen and t.is_file() and t.is_relative_to(NOTEBOOK)]
     return files
 
 
@@ -81,8 +81,11 @@ NOT_IN_API = ("cli",)  # the console script: its reference is `dcdac <command> -
 def api_modules(docs_dir: Path) -> str:
     """One mkdocstrings block per module or subpackage of dcdac_jax without an api/<name>.md page
     of its own, found on disk, so that a module added or split appears without editing a page."""
-    names = sorted(m.name for m in pkgutil.iter_modules([str(ROOT / "dcdac_jax")])
-                   if m.name not in NOT_IN_API and not (docs_dir / "api" / f"{m.name}.md").exists())
+    names = sorted(
+        m.name
+        for m in pkgutil.iter_modules([str(ROOT / "dcdac_jax")])
+        if m.name not in NOT_IN_API and not (docs_dir / "api" / f"{m.name}.md").exists()
+    )
     return "\n\n".join(f"::: dcdac_jax.{name}" for name in names)
 
 

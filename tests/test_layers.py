@@ -27,6 +27,7 @@ LAYERS = {
     "run_dir": 4,
     "policies": 4,
     "adapters": 4,
+    "hfo": 5,
     "sweep": 5,
     "cli": 6,
 }

@@ -14,8 +14,8 @@ direction, AUTOPASS as ``PASS`` to the teammate this simulator's pass search pic
 ``KICK_TO`` the goal-mouth point of this simulator's shot search at 3.0 m/cycle (HFO's own SHOOT
 dereferences the best of an empty list of shot courses when it finds none, and the agent crashes),
 MOVE and GO_TO_BALL as HFO's actions of those names, and a kick action without the ball as ``NOOP``
-(the simulator's kick fault). Nothing here imports HFO; the server and its client are
-``experiments/hfo/``'s.
+(the simulator's kick fault). Nothing here imports HFO; :mod:`dcdac_jax.hfo` starts the server
+and plays through its client.
 """
 
 from __future__ import annotations

@@ -1,0 +1,220 @@
+"""A policy, or HFO's own agent2d offense, played for a number of trials against agent2d's defense.
+
+:func:`run_policy` starts ``bin/HFO`` with ``--offense-agents A`` and one
+:mod:`dcdac_jax.hfo.agent` process per attacker; :func:`run_npc_offense` lets HFO's agent2d
+NPCs attack instead (the yardstick). Both return one result row: the goal rate with its 95%
+Wilson interval, the outcome counts, the mean trial length in cycles, HFO's end-of-run
+statistics and the command line. :func:`simulated` is the same policy's rate in this simulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from dcdac_jax.hfo.agent import SCRIPTED
+from dcdac_jax.hfo.server import OUTCOMES, parse_stats, recorded_command, server_command, wait_for
+
+__all__ = [
+    "HFOSettings",
+    "outcome_cells",
+    "policy_scenario",
+    "record_path",
+    "run_npc_offense",
+    "run_policy",
+    "simulated",
+    "transfer_markdown",
+    "yardstick_markdown",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class HFOSettings:
+    """How a policy is played in HFO."""
+
+    hfo: Path
+    """The build (``bin/HFO``, ``hfo/hfo.py``)."""
+    python: str = "python"
+    """The Python ``bin/HFO`` runs under (the one with HFO's client installed)."""
+    trials: int = 1000
+    """Trials of the run."""
+    seed: int = 1
+    """HFO's ``--seed`` and the agents' action sampling."""
+    port: int = 6000
+    """The server's port."""
+    greedy: bool = False
+    """Agents take the most likely action instead of a sample."""
+    actions: str = "hfo"
+    """``"hfo"``: HFO's agent2d behaviours for the 12 actions; ``"simulator"``: this simulator's
+    skill commands sent as DASH / TURN / KICK."""
+    verbose: bool = False
+    """Agents log every command (in their logs)."""
+    record: int = 0
+    """Cycles each agent keeps as a fixture (``record_out``)."""
+    record_out: Path | None = None
+    """Where agent 0 writes its recording (:func:`record_path` for the others)."""
+    log_dir: Path | None = None
+    """Keep HFO's game logs (``.rcg`` / ``.rcl``) here, a folder per run; None: none."""
+
+
+def policy_scenario(spec: str) -> str:
+    """The scenario a policy spec plays (``scripted:<scenario>`` or a trained policy's own)."""
+    if spec.startswith(SCRIPTED):
+        return spec[len(SCRIPTED) :]
+    from dcdac_jax.policies import load_policy
+
+    return load_policy(spec).scenario
+
+
+def record_path(record_out: Path, agent: int) -> Path:
+    """Where agent ``agent`` (0-based launch order) writes its recording of ``record_out``."""
+    return record_out if agent == 0 else record_out.with_name(f"{record_out.stem}-agent{agent}{record_out.suffix}")
+
+
+def _rate(goals: int, n: int) -> dict:
+    """``episodes``, ``goal_rate`` and its 95% Wilson interval ``ci95`` of ``goals`` in ``n`` trials."""
+    from dcdac_jax.evaluate import wilson_interval
+
+    lo, hi = wilson_interval(goals, n)
+    return {"episodes": n, "goal_rate": goals / n if n else math.nan, "ci95": [lo, hi]}
+
+
+def run_policy(settings: HFOSettings, spec: str, scenario: str, fullstate: bool) -> dict:
+    """One HFO run of ``spec``: the server, its agent2d defense, one agent process per attacker ->
+    the result row. Outcomes and lengths are HFO's, as each agent sees them (they must agree)."""
+    from dcdac_jax.soccer import parse_scenario
+
+    s = settings
+    sc = parse_scenario(scenario)
+    a, d = sc.num_offense, sc.num_defense
+    log_dir = s.log_dir and s.log_dir / f"{scenario}-{'fullstate' if fullstate else 'noisy'}"
+    cmd, env = server_command(s.hfo, s.python, f"--offense-agents={a}", d, s.trials, s.seed, s.port, fullstate,
+                              log_dir)  # fmt: skip
+    tmp = Path(tempfile.mkdtemp(prefix="hfo-play-"))
+    t0 = time.perf_counter()
+    log = open(tmp / "server.log", "w")
+    server = subprocess.Popen(cmd, cwd=s.hfo, env=env, stdout=log, stderr=subprocess.STDOUT)
+    agents = []
+    agent_env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false", "JAX_PLATFORMS": "cpu"}
+    for i in range(a):
+        acmd = [sys.executable, "-m", "dcdac_jax.hfo.agent", "--hfo", str(s.hfo), "--policy", spec,
+                "--port", str(s.port), "--seed", str(s.seed), "--agent-out", str(tmp / f"agent{i}.jsonl"),
+                "--actions", s.actions, "--fullstate", "yes" if fullstate else "no"]  # fmt: skip
+        acmd += ["--greedy"] * s.greedy + ["--verbose"] * s.verbose
+        if s.record and s.record_out:
+            acmd += ["--record", str(s.record), "--record-out", str(record_path(s.record_out, i))]
+        wait_for(tmp / "server.log", "Waiting for player-controlled agent", i + 1, server)
+        agents.append(subprocess.Popen(acmd, env=agent_env, stdout=open(tmp / f"agent{i}.log", "w"),
+                                       stderr=subprocess.STDOUT))  # fmt: skip
+    codes = [p.wait(timeout=6 * 3600) for p in agents]
+    server.wait(timeout=600)
+    wall = time.perf_counter() - t0
+    if any(codes):
+        logs = "\n".join((tmp / f"agent{i}.log").read_text()[-2000:] for i in range(a))
+        raise RuntimeError(f"an agent failed (exit codes {codes}); logs in {tmp}:\n{logs}")
+    seen = [[json.loads(x) for x in (tmp / f"agent{i}.jsonl").read_text().splitlines()] for i in range(a)]
+    trials = seen[0]
+    if any([t["outcome"] for t in t_] != [t["outcome"] for t in trials] for t_ in seen):
+        raise RuntimeError(f"the agents saw different trial outcomes; logs in {tmp}")
+    summaries = [json.loads((tmp / f"agent{i}.summary.json").read_text()) for i in range(a)]
+    n = len(trials)
+    return {
+        "policy": spec,
+        "scenario": scenario,
+        "fullstate": fullstate,
+        "greedy": s.greedy,
+        "actions": s.actions,
+        **_rate(sum(t["outcome"] == "GOAL" for t in trials), n),
+        "outcomes": {k: sum(t["outcome"] == k for t in trials) for k in OUTCOMES},
+        "mean_length": sum(t["cycles"] for t in trials) / n if n else math.nan,
+        "hfo_stats": parse_stats((tmp / "server.log").read_text()),
+        "action_counts": [x["action_counts"] for x in summaries],
+        "unums": [x["unum"] for x in summaries],
+        "agents_busy_s": [x["busy_s"] for x in summaries],
+        "seed": s.seed,
+        "wall_s": round(wall, 1),
+        "command": recorded_command(cmd),
+    }
+
+
+def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate: bool) -> dict:
+    """HFO's agent2d offense (``--offense-npcs``) against its agent2d defense -> the result row,
+    from HFO's end-of-run statistics."""
+    s = settings
+    log_dir = s.log_dir and Path(s.log_dir) / f"{offense}v{defense}"
+    cmd, env = server_command(s.hfo, s.python, f"--offense-npcs={offense}", defense, s.trials, s.seed, s.port,
+                              fullstate, log_dir)  # fmt: skip
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=s.hfo, capture_output=True, text=True, env=env, timeout=6 * 3600)
+    wall = time.perf_counter() - t0
+    stats = parse_stats(proc.stdout + proc.stderr)
+    n = stats["trials"]
+    return {
+        "scenario": f"{offense}v{defense}",
+        "offense": "agent2d (HFO --offense-npcs)",
+        "defense": "agent2d (HFO --defense-npcs)",
+        "fullstate": fullstate,
+        **_rate(stats["GOAL"], n),
+        "outcomes": {k: stats[k] for k in OUTCOMES},
+        "mean_length": stats["total_frames"] / n if n else math.nan,
+        "seed": s.seed,
+        "wall_s": round(wall, 1),
+        "command": recorded_command(cmd),
+    }
+
+
+def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None) -> dict:
+    """The policy's rate in this simulator (``dcdac eval --seed SEED``'s evaluation), with
+    ``EnvParams`` ``overrides``."""
+    import jax
+
+    from dcdac_jax import evaluate as ev
+    from dcdac_jax.soccer import make_env
+
+    env = make_env(policy_scenario(spec), **(overrides or {}))
+    if spec.startswith(SCRIPTED):
+        r = ev.evaluate_scripted(env, episodes).as_row()
+    else:
+        policy, _ = ev.policy_from_spec(env, spec)
+        r = ev.evaluate(env, policy, episodes, jax.random.key(seed)).as_row()
+    out = {k: r[k] for k in r if k.startswith(("goal_rate", "ci95", "n_", "mean_length", "episodes"))}
+    return {**out, "env_overrides": overrides or {}}
+
+
+def outcome_cells(r: dict) -> str:
+    """A run's Markdown cells: episodes, goal rate (95% CI), captured, out of bounds, out of time,
+    mean length."""
+    o = r["outcomes"]
+    return (
+        f"{r['episodes']} | {r['goal_rate']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) | "
+        f"{o['CAPTURED_BY_DEFENSE']} | {o['OUT_OF_BOUNDS']} | {o['OUT_OF_TIME']} | {r['mean_length']:.1f} |"
+    )
+
+
+def transfer_markdown(doc: dict) -> str:
+    """The table of policies played in HFO beside their simulated rates."""
+    lines = ["| policy | scenario | simulator goal rate (95% CI) | actions | HFO fullstate | HFO episodes "
+             "| HFO goal rate (95% CI) | captured | out of bounds | out of time | mean length (cycles) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for r in doc["runs"]:
+        sim_row = doc["simulated"].get(r["policy"], {})
+        sim = f"{sim_row['goal_rate']:.3f} ({sim_row['ci95_low']:.3f}-{sim_row['ci95_high']:.3f})" if sim_row else "-"
+        lines.append(f"| {r['policy']} | {r['scenario']} | {sim} | {r.get('actions', 'hfo')} | "
+                     f"{'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def yardstick_markdown(rows: list[dict]) -> str:
+    """The table of agent2d's offense in HFO, one row per scenario and mode."""
+    lines = ["| scenario | fullstate | episodes | goal rate (95% CI) | captured | out of bounds | out of time | "
+             "mean length (cycles) |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")
+    return "\n".join(lines) + "\n"
