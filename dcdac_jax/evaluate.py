@@ -28,6 +28,9 @@ from dcdac_jax.run_dir import read_run
 from dcdac_jax.soccer import GOAL, NUM_OUTCOMES, OUTCOME_NAMES, Env
 from dcdac_jax.soccer.actions import random_policy
 
+RUN_ITSELF = "trained:."
+"""The policy name a run's own ``eval.json`` gives its trained team (the run directory it is in)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class EvalResult:
@@ -220,7 +223,7 @@ def final_evaluation(
     env = config.make_env()
     demo = evaluate_scripted(env, episodes)
     row = evaluate_run(
-        run_dir, episodes, policy_eval_key(config.seed), f"trained:{run_dir}", {"demonstrator": demo.as_row()}
+        run_dir, episodes, policy_eval_key(config.seed), RUN_ITSELF, {"demonstrator": demo.as_row()}
     )
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip

@@ -1,9 +1,11 @@
-"""Files written whole or not at all, and the CSV tables of runs and sweeps.
+"""Files written whole or not at all, the CSV tables of runs and sweeps, and the paths they record.
 
 Every file the package writes goes through :func:`atomic_file`: the content is written to a
 hidden temporary file beside the target (``.<name>.<random>.tmp``), flushed to disk, then renamed
 over the target, so a crash leaves the old file or the new one, never a torn one. The temporary
-file is removed when writing fails.
+file is removed when writing fails. A path that a file records (a run's dataset, say) is
+relative to the directory that holds the file (:func:`recorded_path`, :func:`resolve_recorded`),
+so a directory can be moved or copied with what it records.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ __all__ = [
     "atomic_file",
     "make_writable_dir",
     "read_csv",
+    "recorded_path",
+    "resolve_recorded",
     "temporary_name",
     "writable_output",
     "write_csv",
@@ -105,3 +109,16 @@ def writable_output(path, flag: str, *, suffixes: tuple[str, ...] = (), overwrit
     except OSError as e:
         raise ValueError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
     return out
+
+
+def recorded_path(path, base) -> str:
+    """``path`` as a file in directory ``base`` records it: relative to ``base`` (``"demos.npz"``,
+    ``"../data/demos.npz"``), POSIX separators."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(base).resolve())).as_posix()
+
+
+def resolve_recorded(recorded, base) -> Path:
+    """The path a file in directory ``base`` records as ``recorded`` (:func:`recorded_path`; an
+    absolute path, as older files record, stays as it is)."""
+    p = Path(recorded)
+    return p if p.is_absolute() else Path(base) / p

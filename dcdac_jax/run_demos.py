@@ -1,8 +1,9 @@
 """The demonstration dataset of a run: collected or read, checked against the run and its record.
 
 A new run collects :data:`DEMO_EPISODES` scripted episodes into its directory (or trains on a
-given file); ``config.json`` records the dataset's path and the sha256 of its arrays, so a resumed
-run trains on the same data or refuses.
+given file); ``config.json`` records the dataset's path, relative to the run directory, and the
+sha256 of its arrays, so a resumed run trains on the same data or refuses, wherever the run
+directory has moved.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import jax
 
+from dcdac_jax.files import recorded_path, resolve_recorded
 from dcdac_jax.learn.demo_buffer import make_demo_buffer
 from dcdac_jax.run_dir import RUN_FILE
 from dcdac_jax.soccer.params import EnvParams
@@ -53,7 +55,8 @@ def check_dataset_reward(path, meta, env) -> None:
 
 
 def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print, resume: bool = False):
-    """The demonstration buffer and its record ``{"path", "sha256"}`` for ``config.json``.
+    """The demonstration buffer and its record ``{"path", "sha256"}`` for ``config.json`` (the path
+    relative to ``out_dir``).
 
     ``demo_path`` given: that file. Otherwise a resumed run (``record`` given) reads the dataset it
     recorded, and a new run collects :data:`DEMO_EPISODES` episodes into ``out_dir/demos.npz``. A
@@ -68,7 +71,7 @@ def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print,
     if demo_path is None and record is None and resume and own_copy.exists():
         demo_path = own_copy  # a run from before config.json recorded its dataset
     if demo_path is None and record is not None:
-        demo_path = Path(record["path"]) if i == 0 else own_copy
+        demo_path = resolve_recorded(record["path"], out_dir) if i == 0 else own_copy
         if not demo_path.exists():
             raise ValueError(
                 f"--resume {out_dir}: the run's demonstration dataset {demo_path} is gone; pass the same data "
@@ -92,4 +95,4 @@ def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print,
             f"--resume {out_dir}: the demonstration dataset {demo_path} is not the one the run trained on "
             f"(sha256 {digest[:12]}... against {str(record['sha256'])[:12]}... in {out_dir / RUN_FILE})"
         )
-    return make_demo_buffer(ds.transitions, config.gamma), {"path": str(Path(demo_path).resolve()), "sha256": digest}
+    return make_demo_buffer(ds.transitions, config.gamma), {"path": recorded_path(demo_path, out_dir), "sha256": digest}

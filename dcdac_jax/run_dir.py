@@ -1,8 +1,9 @@
 """The run directory of ``dcdac train``: what makes a directory a run, and its ``config.json``.
 
 A directory is a run of this project when it holds ``config.json``: the :class:`TrainConfig`
-fields plus ``demos``, the demonstration dataset the run trains on (its absolute path and the
-sha256 of its arrays), so that ``--resume`` trains on the same data or refuses. ``config.json``
+fields plus ``demos``, the demonstration dataset the run trains on (its path relative to the
+run directory and the sha256 of its arrays), so that ``--resume`` trains on the same data or
+refuses; nothing in a run directory names where it is, so it can be moved or copied. ``config.json``
 is written last, once start-up has succeeded (data loaded, state built); until then a directory
 holds at most the start-up's own files (a collected ``demos*.npz``) and may be used again.
 A directory that holds anything else is not a run and is refused before any work.

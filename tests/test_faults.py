@@ -165,7 +165,7 @@ def test_resume_uses_the_recorded_dataset_and_refuses_another(tmp_path, demos_1v
     out = tmp_path / "dc"
     assert train(out, "--demos", str(path), algo="dcdac", steps=CHUNK) == 0
     rec = json.loads((out / "config.json").read_text())["demos"]
-    assert rec["path"] == str(path.resolve()) and len(rec["sha256"]) == 64
+    assert (out / rec["path"]).resolve() == path.resolve() and len(rec["sha256"]) == 64
     # plain --resume with a larger budget reads the recorded file and saves the new budget
     assert main(["train", "--resume", str(out), "--env-steps", str(2 * CHUNK), "--quiet", "--eval-episodes", "0"]) == 0
     assert json.loads((out / "config.json").read_text())["env_steps"] == 2 * CHUNK

@@ -219,7 +219,7 @@ def main(argv=None) -> int:
         if not args.scenario:
             p.error("--hfo-log needs --scenario")
         a, d = (int(x) for x in args.scenario.lower().split("v"))
-        name, trials = f"HFO {args.hfo_log}", hfo_trials(args.hfo_log, a, d)
+        name, trials = f"HFO LOG_DIR/{Path(args.hfo_log).name}", hfo_trials(args.hfo_log, a, d)
     else:
         from dcdac_jax.learn.overrides import env_overrides
 

@@ -113,7 +113,7 @@ def main(argv=None) -> int:
                     (int(unum) == 1, np.linalg.norm(true - true_self[k]), np.linalg.norm(pos - true), near_goal)
                 )
     median = lambda x: float(np.median(x)) if x else float("nan")
-    doc = {"recording": str(args.recording), "fullstate": bool(rec["fullstate"]), "cycles": len(worlds),
+    doc = {"recording": args.recording.name, "fullstate": bool(rec["fullstate"]), "cycles": len(worlds),
            "matched": int((idx >= 0).sum()), "self_error_median_m": median(self_err),
            "ball_error_median_m": median(ball_err), "defenders": summarise(rows)}  # fmt: skip
     print(f"{args.recording} (fullstate {doc['fullstate']}): {doc['matched']} of {doc['cycles']} cycles matched; "

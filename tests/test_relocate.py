@@ -1,0 +1,95 @@
+"""A run directory records no path of the machine it was made on: moved elsewhere, it evaluates and
+resumes there, and the committed results record no absolute path either."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import shutil
+from pathlib import Path
+
+import jax
+import pytest
+
+from dcdac_jax.cli import main
+from dcdac_jax.demo.collect import collect_demos
+from dcdac_jax.demo.dataset import save_dataset
+from dcdac_jax.files import recorded_path, resolve_recorded
+from dcdac_jax.learn.config import TrainConfig
+
+ROOT = Path(__file__).parents[1]
+TINY = ["--scenario", "1v1", "--lanes", "8", "--workers", "2", "--quiet", "--algo", "dcdac",
+        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2"]  # fmt: skip
+CHUNK = 8 * 4 * 2
+TIMINGS = {"sps", "wall_s", "train_wall_s"}
+ABSOLUTE = re.compile(r"(?<![\w.])/(tmp|root|home|work|Users|var|opt)/")
+
+
+def test_recorded_paths_are_relative_to_the_directory_that_holds_them(tmp_path):
+    run = tmp_path / "runs" / "a"
+    assert recorded_path(run / "demos.npz", run) == "demos.npz"
+    assert recorded_path(tmp_path / "data" / "d.npz", run) == "../../data/d.npz"
+    assert resolve_recorded("../../data/d.npz", run) == run / "../../data/d.npz"
+    assert resolve_recorded("/abs/d.npz", run) == Path("/abs/d.npz")  # what older runs recorded
+
+
+def _metrics(run: Path) -> list[dict]:
+    with (run / "metrics.csv").open() as f:
+        return [{k: v for k, v in r.items() if k not in TIMINGS} for r in csv.DictReader(f)]
+
+
+def test_a_moved_run_evaluates_and_resumes_where_it_is_now(tmp_path, capsys):
+    tr, meta, _ = collect_demos(TrainConfig(scenario="1v1").make_env(), 30, jax.random.key(5), lanes=16)
+    made = tmp_path / "made-here" / "run"
+    made.mkdir(parents=True)
+    save_dataset(made / "demos.npz", tr, meta)
+    train = ["train", *TINY, "--eval-episodes", "8"]
+    assert main([*train, "--env-steps", str(2 * CHUNK), "--demos", str(made / "demos.npz"), "--out", str(made)]) == 0
+    cfg = json.loads((made / "config.json").read_text())
+    assert cfg["demos"]["path"] == "demos.npz"
+    assert json.loads((made / "eval.json").read_text())["policy"] == "trained:."
+    for f in made.rglob("*"):  # nothing the project writes names where it was made (orbax's own
+        # commit notes in checkpoints/ do, and are never read back: the resume below shows it)
+        if f.is_file() and f.suffix not in (".npz", ".png") and "checkpoints" not in f.parts:
+            assert str(tmp_path) not in f.read_text(errors="replace"), f
+    moved = tmp_path / "somewhere" / "else"
+    moved.parent.mkdir()
+    shutil.move(made, moved)
+    assert not made.exists()
+
+    capsys.readouterr()
+    assert main(["eval", "--policy", str(moved), "--episodes", "8", "--lanes", "8"]) == 0
+    assert "goal rate" in capsys.readouterr().out
+    assert main(["train", "--resume", str(moved), "--env-steps", str(3 * CHUNK), "--quiet",
+                 "--eval-episodes", "0"]) == 0  # fmt: skip
+    # the resumed run is the run that never moved: the same dataset, the same three chunks
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    save_dataset(ref / "demos.npz", tr, meta)
+    assert main([*train[:-2], "--eval-episodes", "0", "--env-steps", str(3 * CHUNK), "--demos",
+                 str(ref / "demos.npz"), "--out", str(ref)]) == 0  # fmt: skip
+    assert _metrics(moved) == _metrics(ref) and len(_metrics(ref)) == 3
+
+
+def _absolute_paths(value, where: str):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _absolute_paths(v, f"{where}.{k}")
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _absolute_paths(v, f"{where}[{i}]")
+    elif isinstance(value, str) and ABSOLUTE.search(value):
+        yield f"{where}: {value[:120]}"
+
+
+@pytest.mark.parametrize("tree", ["experiments/results", "dcdac_jax/pretrained"])
+def test_committed_results_record_no_absolute_path(tree):
+    bad = []
+    for f in sorted((ROOT / tree).rglob("*")):
+        rel = f.relative_to(ROOT)
+        if f.suffix == ".json":
+            bad += list(_absolute_paths(json.loads(f.read_text()), str(rel)))
+        elif f.suffix in (".csv", ".txt", ".md") and ABSOLUTE.search(f.read_text(errors="replace")):
+            bad.append(f"{rel}: {ABSOLUTE.search(f.read_text(errors='replace'))}")
+    assert not bad, "\n".join(bad[:20]) + f"\n({len(bad)} in all)"
