@@ -5,7 +5,7 @@ lane count, beside JaxMARL's MPE simple_spread timed the same way in the same ru
 follows each row), and writes them to JSON. Lanes are sharded over all local devices with a
 ``jax.sharding.Mesh`` (data axis over lanes). On CPU, XLA runs one program on one core, so by
 default the CPU is split into one host device per core (``--host-devices``, set before JAX
-starts); docs/benchmarks.md has the figures.
+starts).
 
     python experiments/bench_env.py                       # 2v2 and 4v5 at 1, 64, 1024, 4096 lanes
     python experiments/bench_env.py --scenarios 2v2 --lanes 4096 --steps 200 --host-devices 1

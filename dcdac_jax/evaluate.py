@@ -222,9 +222,7 @@ def final_evaluation(
     config, _ = read_run(run_dir)
     env = config.make_env()
     demo = evaluate_scripted(env, episodes)
-    row = evaluate_run(
-        run_dir, episodes, policy_eval_key(config.seed), RUN_ITSELF, {"demonstrator": demo.as_row()}
-    )
+    row = evaluate_run(run_dir, episodes, policy_eval_key(config.seed), RUN_ITSELF, {"demonstrator": demo.as_row()})
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
     rows, _ = read_csv(run_dir / "metrics.csv")

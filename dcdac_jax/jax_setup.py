@@ -21,7 +21,7 @@ __all__ = ["CPU_FLAGS", "enable_compilation_cache", "start_jax", "use_compilatio
 CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=-reduce",)
 """XLA flags for the CPU backend: YNNPACK's reduce fusions off. XLA hands reductions to YNNPACK
 by default; for the simulator's many reductions over a few players or x / y pairs per lane,
-XLA's own fused loops are several times faster (``docs/benchmarks.md``)."""
+XLA's own fused loops are several times faster."""
 
 CPU_FLAGS_JAXLIB = ((0, 9), (0, 11))
 """jaxlib versions [low, high) whose XLA knows :data:`CPU_FLAGS` (an unknown flag in

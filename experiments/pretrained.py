@@ -13,7 +13,7 @@ fresh episodes beside the scripted demonstrator (the keys of ``dcdac_jax.evaluat
 ``tests/test_pretrained.py`` re-evaluates each file with the recorded key and episode count and
 checks that it lands inside the recorded 95% interval.
 
-    python experiments/pretrained.py --agent2d    # the teams of the agent2d simulator (docs/hfo.md)
+    python experiments/pretrained.py --agent2d    # the teams of the agent2d simulator
 
 ``--agent2d`` indexes the teams trained in the ``agent2d`` simulator and measured in real HFO
 (:data:`AGENT2D_SOURCES`) as ``<scenario>-agent2d``: the run's exported final policy (kept as

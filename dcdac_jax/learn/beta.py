@@ -52,8 +52,7 @@ from flax import struct
 SCHEDULES = ("fixed", "plateau", "smooth", "linear")
 GATES = ("none", "demonstrator")
 DEFAULT_PATIENCE = 30
-"""Reporting windows without improvement before the plateau switch (the paper's 10 switched
-demonstrations off too early in 2v2; docs/training.md has the measurements)."""
+"""Reporting windows without improvement before the plateau switch (the paper's is 10)."""
 
 
 def value_fields(cls) -> tuple[str, ...]:

@@ -72,8 +72,7 @@ class EnvParams(struct.PyTreeNode):
     effort_inc_thr: float = 0.6
     effort_inc: float = 0.01
     # --- goalie: the HFO referee captures at kickable_area (1.085); agent2d's catch would reach
-    # 1.3 - 0.05 = 1.25 inside the box. 1.085 (HFO rule only) is the calibrated default
-    # (docs/simulator.md, Demonstrator calibration).
+    # 1.3 - 0.05 = 1.25 inside the box. 1.085 (HFO rule only) is the calibrated default.
     catch_dist: float = 1.085
     # --- HFO referee (HFO:bin/HFO, dqn-hfo uses --frames-per-trial 500) ---
     max_untouched_time: int = 100
@@ -92,7 +91,7 @@ class EnvParams(struct.PyTreeNode):
     reward_goal_scorer: float = 5.0
     reward_goal_teammate: float = 1.0
     # --- scripted defense (agent2d-like). Calibrated so the scripted demonstrator scores near the
-    # paper's Table 2 (52% 2v2, 20.5% 4v5); see README "Calibration". ---
+    # paper's Table 2 (52% 2v2, 20.5% 4v5). ---
     defense_dash_power: float = 100.0
     intercept_slack: float = 0.0  # the fastest defender chases if not more than this many cycles slower
     mark_radius: float = 12.0  # a defender marks an attacker this close to its formation point

@@ -102,7 +102,7 @@ def dot(u, v):
     """u . v over the last axis of size 2 [..., 2] -> [...].
 
     Written with explicit components: XLA on CPU handles a reduction over a trailing axis of
-    size 2 far more slowly than two slices (docs/benchmarks.md).
+    size 2 far more slowly than two slices.
     """
     return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1]
 
@@ -116,7 +116,7 @@ def _slices(x, axis: int):
 def sum_axis(x, axis: int):
     """``jnp.sum(x, axis)`` for a small ``axis`` (players, ball-path samples), written out as
     slice additions in index order: XLA on CPU reduces a short axis of a batched array far more
-    slowly than it adds the slices (docs/benchmarks.md)."""
+    slowly than it adds the slices."""
     return functools.reduce(operator.add, _slices(x, axis))
 
 
