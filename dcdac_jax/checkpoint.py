@@ -42,6 +42,15 @@ def state_checksum(state) -> str | None:
     return h.hexdigest()
 
 
+def _placed_like(restored, like):
+    """``restored`` placed as ``like`` is: an array ``like`` that is not committed to a device
+    (a fresh state, say) gives an uncommitted copy, so a resumed run's compiled program is the
+    fresh run's (a committed argument fixes its sharding in the program, and so its cache key)."""
+    if isinstance(like, jax.Array) and not like.committed and isinstance(restored, jax.Array):
+        return jax.device_put(np.asarray(restored))
+    return restored
+
+
 class Checkpoints:
     """orbax ``CheckpointManager`` over ``directory`` keeping the ``keep`` newest steps.
 
@@ -92,8 +101,9 @@ class Checkpoints:
 
     def restore(self, step: int, like) -> Any:
         """The checkpoint of ``step`` in the shapes, dtypes and shardings of ``like`` (arrays or
-        ``ShapeDtypeStruct``; no sharding means the first local device); ``CorruptCheckpoint``
-        when it cannot be read or fails its checksum."""
+        ``ShapeDtypeStruct``; no sharding means the first local device; an uncommitted array of
+        ``like`` gives an uncommitted one); ``CorruptCheckpoint`` when it cannot be read or fails
+        its checksum."""
         device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
 
         def target(x):
@@ -110,7 +120,7 @@ class Checkpoints:
             got = state_checksum(state)
             if got is not None and got != want:
                 raise CorruptCheckpoint(f"checkpoint {step} in {self.directory} does not match its checksum")
-        return state
+        return jax.tree.map(_placed_like, state, like)
 
     def restore_newest_good(self, like, log: Callable[[str], None] = print) -> tuple[int | None, Any]:
         """``(step, state)`` of the newest checkpoint that restores and verifies, ``(None, None)``

@@ -10,7 +10,7 @@ level 0 (the same HLO, LLVM's optimisation passes off) compiles them a quarter f
 them slower, a good trade for tests; so does XLA's older CPU fusion code generator
 (``--xla_cpu_use_fusion_emitters=false``: the same fused computations, emitted loop by loop), which
 halves the compile of a training chunk. ``DCDAC_TEST_XLA_OPT=1`` compiles as a user's run does; so
-do the ``users_codegen`` tests, each in a child process.
+do the ``users_codegen`` tests, those of one file together in a child process.
 """
 
 from __future__ import annotations
@@ -52,16 +52,50 @@ if TEST_CODEGEN:
     ).strip()
 
 
+_CHILD_OUTCOMES: dict[str, str | None] = {}  # a users_codegen test's node id -> None (passed) or its report
+
+
+def _run_file_in_users_codegen(item) -> None:
+    """Every ``users_codegen`` test of ``item``'s file in one child pytest compiled as users' runs
+    are (one start-up, programs they share compiled once); their outcomes in :data:`_CHILD_OUTCOMES`."""
+    import tempfile
+    import xml.etree.ElementTree as ET
+
+    items = [i for i in item.session.items if i.path == item.path and i.get_closest_marker("users_codegen")]
+    env = {**os.environ, "DCDAC_TEST_XLA_OPT": "1", "XLA_FLAGS": USERS_XLA_FLAGS}
+    with tempfile.TemporaryDirectory() as tmp:
+        junit = Path(tmp) / "junit.xml"
+        cmd = [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", f"--junitxml={junit}",
+               *(i.nodeid for i in items)]  # fmt: skip
+        proc = subprocess.run(cmd, cwd=item.config.rootpath, env=env, capture_output=True, text=True)
+        output = f"{proc.stdout[-6000:]}{proc.stderr[-2000:]}"
+        cases = {c.get("name"): c for c in ET.parse(junit).iter("testcase")} if junit.exists() else {}
+    for i in items:
+        case = cases.get(i.name)
+        bad = None if case is None else next((e for e in case if e.tag in ("failure", "error")), None)
+        if case is None:
+            _CHILD_OUTCOMES[i.nodeid] = f"the child pytest did not report it:\n{output}"
+        elif bad is not None:
+            _CHILD_OUTCOMES[i.nodeid] = f"{bad.get('message', '')}\n{bad.text or ''}"[-6000:]
+        elif any(e.tag == "skipped" for e in case):
+            _CHILD_OUTCOMES[i.nodeid] = "skipped"
+        else:
+            _CHILD_OUTCOMES[i.nodeid] = None
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_pyfunc_call(pyfuncitem):
     """A ``users_codegen`` test (two programs that must agree bit for bit, which holds with the
     code generation of users' runs, not with the tests' faster-compiling one) runs in a child
-    pytest compiled as users' runs are; its failure is this test's."""
+    pytest compiled as users' runs are, with the other such tests of its file; its failure there
+    is this test's."""
     if pyfuncitem.get_closest_marker("users_codegen") is None or not TEST_CODEGEN:
         return None
-    env = {**os.environ, "DCDAC_TEST_XLA_OPT": "1", "XLA_FLAGS": USERS_XLA_FLAGS}
-    cmd = [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", pyfuncitem.nodeid]
-    proc = subprocess.run(cmd, cwd=pyfuncitem.config.rootpath, env=env, capture_output=True, text=True)
-    if proc.returncode != 0:
-        pytest.fail(f"{pyfuncitem.nodeid} compiled as users' runs are:\n{proc.stdout[-6000:]}{proc.stderr[-2000:]}")
+    if pyfuncitem.nodeid not in _CHILD_OUTCOMES:
+        _run_file_in_users_codegen(pyfuncitem)
+    outcome = _CHILD_OUTCOMES[pyfuncitem.nodeid]
+    if outcome == "skipped":
+        pytest.skip("skipped in the child pytest compiled as users' runs are")
+    if outcome is not None:
+        pytest.fail(f"{pyfuncitem.nodeid} compiled as users' runs are:\n{outcome}")
     return True

@@ -15,18 +15,13 @@ import time
 import jax
 import numpy as np
 import pytest
+from runhelpers import CHUNK, TINY
 
 from dcdac_jax.cli import main
 from dcdac_jax.demo.collect import collect_demos
 from dcdac_jax.demo.dataset import save_dataset
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.soccer import make_env
-
-# one tiny run shape for every training case: 64 env steps per chunk
-TINY = ["--scenario", "1v1", "--lanes", "8", "--workers", "2", "--quiet",
-        "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
-        "--eval-episodes", "0"]  # fmt: skip
-CHUNK = 8 * 4 * 2
 
 
 def train(out, *extra, algo="impala", steps=2 * CHUNK):

@@ -10,16 +10,17 @@ import pytest
 from dcdac_jax.learn.config import TrainConfig
 from dcdac_jax.train import run_training
 
-CFG = TrainConfig(
+CFG = TrainConfig(  # runhelpers.TINY's run (the command-line tests share its program)
     scenario="1v1",
     algo="impala",
-    env_steps=3 * 2 * 16 * 4,
-    num_lanes=16,
+    env_steps=3 * 2 * 8 * 4,
+    num_lanes=8,
     rollout_len=4,
     num_workers=2,
     policy_lag=2,
     hidden=(16,),
     updates_per_chunk=2,
+    lr_schedule="constant",
 )
 VOLATILE = {"sps", "wall_s"}  # timing columns
 
@@ -42,8 +43,8 @@ def test_run_directory(full_run):
     assert len(r) == 3
     for col in ("env_steps", "iteration", "goal_rate", "beta", "episodes"):
         assert col in r[0]
-    assert [int(x["env_steps"]) for x in r] == [128, 256, 384]
-    assert float(r[-1]["iteration"]) == pytest.approx(384 / 3000)
+    assert [int(x["env_steps"]) for x in r] == [64, 128, 192]
+    assert float(r[-1]["iteration"]) == pytest.approx(192 / 3000)
     assert (full_run / "curves.png").stat().st_size > 0
     assert sorted(p.name for p in (full_run / "checkpoints").iterdir() if p.name.isdigit()) == ["2", "3"]
 
@@ -99,7 +100,7 @@ def test_tensorboard_events_read_back_equal_the_csv(tmp_path):
     from tbparse import SummaryReader
 
     out = tmp_path / "tb"
-    cfg = TrainConfig(**{**CFG.to_dict(), "env_steps": 2 * 2 * 16 * 4})
+    cfg = TrainConfig(**{**CFG.to_dict(), "env_steps": 2 * 2 * 8 * 4})
     run_training(cfg, out, progress=False, log=lambda *a: None, tensorboard=True)
     csv_rows = rows(out / "metrics.csv")
     scalars = SummaryReader(str(out / "tensorboard")).scalars

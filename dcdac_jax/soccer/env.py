@@ -181,7 +181,7 @@ class Env:
         if agent is not None and agent not in self.agents:
             raise ValueError(f"{self.name}: unknown agent {agent!r}; agents are {list(self.agents)}")
 
-    @compiled_when_eager()
+    @compiled_when_eager(reuse_trace=True)
     def reset(self, key, params: EnvParams | None = None):
         """-> (obs [A, obs_dim] float32, state)."""
         params = self.default_params if params is None else params
@@ -208,7 +208,7 @@ class Env:
             )
         return actions
 
-    @compiled_when_eager(host_prepare=_clip_action_argument)
+    @compiled_when_eager(host_prepare=_clip_action_argument, reuse_trace=True)
     def step_env(self, key, state: EnvState, actions, params: EnvParams | None = None):
         """One rcssserver cycle without auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
 
@@ -245,7 +245,7 @@ class Env:
         }
         return obs, nxt, reward, terminated, truncated, info
 
-    @compiled_when_eager(host_prepare=_clip_action_argument)
+    @compiled_when_eager(host_prepare=_clip_action_argument, reuse_trace=True)
     def step(self, key, state: EnvState, actions, params: EnvParams | None = None):
         """:meth:`step_env` plus auto-reset -> (obs, state, reward [A], terminated [], truncated [], info).
 
@@ -268,7 +268,7 @@ class Env:
         fresh = reset_state(key, params, self.scenario, body=body, episode=episode + 1)
         return fresh, observe(fresh, params, self.scenario)
 
-    @compiled_when_eager(host_prepare=_clip_action_argument)
+    @compiled_when_eager(host_prepare=_clip_action_argument, reuse_trace=True)
     def step_lanes(self, keys, states, actions, params: EnvParams | None = None):
         """:meth:`step` of ``L`` lanes at once: ``vmap(step, in_axes=(0, 0, 0, None))``.
 

@@ -1,5 +1,6 @@
 """``compiled_when_eager`` (dcdac_jax/soccer/eager.py): an eager call is one compiled program; a
-traced call is traced as it is."""
+traced call is traced as it is, or with ``reuse_trace`` traced once and reused, computing what
+the inline trace computes."""
 
 from __future__ import annotations
 
@@ -76,3 +77,44 @@ def test_traced_calls_are_traced_as_written_and_unhashable_statics_run_eagerly()
     out = scale(np.array([1.0, 2.0]), jnp.float32(2.0))  # an array cannot be a static: runs as is
     np.testing.assert_allclose(out, [2.0, 4.0])
     assert calls[n:] == ["ArrayImpl"]  # called eagerly with the concrete array, not traced
+
+
+def test_a_reused_trace_runs_the_python_once_and_computes_what_the_inline_trace_does():
+    calls = []
+
+    def body(env, x, a, b):
+        calls.append(1)
+        return x * (a * b)  # Python-valued a, b: multiplied in double precision, as inline
+
+    inline = compiled_when_eager(static_argnums=(0,))(body)
+    reused = compiled_when_eager(static_argnums=(0,), reuse_trace=True)(body)
+    x = jnp.float32(3.0)
+    # 0.1 * 0.3 in double, rounded once, is not float32(0.1) * float32(0.3): a nested call that
+    # took them as float32 arguments would round differently
+    assert np.float32(0.1 * 0.3) != np.float32(0.1) * np.float32(0.3)
+    want = jax.jit(lambda x: inline("env", x, 0.1, 0.3))(x)
+    calls.clear()
+    got = [jax.jit(lambda x: reused("env", x, 0.1, 0.3))(x), jax.jit(lambda x: 2 * reused("env", x, 0.1, 0.3))(x)]
+    assert len(calls) == 1  # two programs, one trace of the body
+    assert np.asarray(got[0]).tobytes() == np.asarray(want).tobytes()
+    np.testing.assert_array_equal(got[1], 2 * want)
+    jax.jit(lambda x: reused("env", x, 0.2, 0.3))(x)  # another Python value: another trace
+    assert len(calls) == 2
+    eqns = jax.make_jaxpr(lambda x: reused("env", x, 0.1, 0.3))(x).jaxpr.eqns
+    assert [e.primitive.name for e in eqns] == ["jit"]  # one nested call
+
+
+def test_an_environment_step_is_traced_once_for_every_program_of_its_shapes(monkeypatch):
+    from dcdac_jax.soccer.env import Env
+
+    traced = []
+    advance = Env._advance
+    monkeypatch.setattr(Env, "_advance", lambda self, *a, **k: traced.append(1) or advance(self, *a, **k))
+    env = make_env("1v1", max_trial_time=41)  # a clock no other test uses: nothing traced before
+    lanes = 3
+    obs, st = reset_lanes(env, jax.random.key(0), lanes)
+    keys = jax.random.split(jax.random.key(1), lanes)
+    acts = jnp.zeros((lanes, 1), jnp.int32)
+    one = jax.jit(lambda k, s, a: env.step_lanes(k, s, a)[2])(keys, st, acts)
+    two = jax.jit(lambda k, s, a: env.step_lanes(k, s, a)[0])(keys, st, acts)  # another program
+    assert len(traced) == 1 and one.shape == (lanes, 1) and two.shape == (lanes, 1, env.obs_dim)

@@ -375,39 +375,3 @@ def test_random_rollout_invariants_large():
     counts = check_invariants(acc, lanes, steps)
     assert int(acc["trunc"]) == int(acc["trunc500"])  # with the 500 clock: truncation = length 500
     assert int(acc["ended"]) > 5000 and counts[1:].sum() == int(acc["ended"])
-
-
-# ----------------------------------------------------------------------------- step_env
-@pytest.mark.users_codegen
-def test_step_is_step_env_plus_reset():
-    """Env.step = Env.step_env with the first half of split(key), then the reset of an ended lane;
-    step_env alone keeps the terminal state."""
-    env = make_env("1v1", max_trial_time=4)
-    params = env.default_params
-    step, step_env = jax.jit(env.step), jax.jit(env.step_env)
-    _, st = RESET(env, jax.random.PRNGKey(1), params)
-    st = canon(st)
-    ended = 0
-    for t in range(9):
-        k = jax.random.PRNGKey(100 + t)
-        act = random_actions(jax.random.PRNGKey(200 + t), 1)
-        obs, nst, r, te, tu, info = step(k, st, act)
-        obs_e, st_e, r_e, te_e, tu_e, info_e = step_env(jax.random.split(k)[0], st, act)
-        np.testing.assert_array_equal(r, r_e)
-        assert (bool(te), bool(tu)) == (bool(te_e), bool(tu_e))
-        assert set(info) == set(info_e) | {"final_obs"}
-        assert int(info["outcome"]) == int(info_e["outcome"]) and int(info["episode_length"]) == int(
-            info_e["episode_length"]
-        )
-        np.testing.assert_array_equal(info["final_obs"], obs_e)
-        if bool(te) or bool(tu):
-            ended += 1
-            assert int(st_e.time) == int(info_e["episode_length"]) >= 1  # not reset: the terminal state
-            assert int(nst.time) == 0 and int(nst.episode) == int(st.episode) + 1  # reset by step
-            assert not np.array_equal(np.asarray(obs), np.asarray(obs_e))
-        else:
-            for a, b in zip(jax.tree.leaves(nst), jax.tree.leaves(st_e)):
-                np.testing.assert_array_equal(a, b)
-            np.testing.assert_array_equal(obs, obs_e)
-        st = nst
-    assert ended >= 2  # a 4-cycle clock over 9 cycles

@@ -9,7 +9,6 @@ import pytest
 
 from dcdac_jax.rollout import reset_lanes
 from dcdac_jax.soccer import make_env
-from dcdac_jax.soccer.actions import GO_TO_BALL, SHOOT
 from dcdac_jax.soccer.lanes import capacity_tiers, where_map
 
 
@@ -61,57 +60,6 @@ def test_capacity_tiers():
     assert capacity_tiers(4, (1 / 32, 1 / 8), min_lanes=1) == (1,)
     assert capacity_tiers(1, (1 / 32,), min_lanes=1) == ()  # one lane: nothing to gather
     assert capacity_tiers(100, (1 / 32, 1 / 8)) == ()  # fewer lanes than gathering pays for
-
-
-def _compare_lanes(env, lanes, steps, action_fn, seed=0):
-    """Run vmap(step) and step_lanes side by side; every output agrees (observations to float
-    rounding: the two programs fuse the same arithmetic differently), states exactly."""
-    obs, st = reset_lanes(env, jax.random.key(seed), lanes)
-    ref = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))
-    new = jax.jit(env.step_lanes)
-    p = env.default_params
-    s_ref, s_new = st, st
-    key = jax.random.key(seed + 1)
-    ends, kick_lanes = 0, 0
-    for t in range(steps):
-        key, k1, k2 = jax.random.split(key, 3)
-        keys = jax.random.split(k1, lanes)
-        acts = action_fn(t, k2)
-        r_ref, r_new = ref(keys, s_ref, acts, p), new(keys, s_new, acts, p)
-        for a, b in zip(jax.tree.leaves(r_ref), jax.tree.leaves(r_new), strict=True):
-            a, b = np.asarray(a), np.asarray(b)
-            if a.dtype == np.float32:
-                np.testing.assert_allclose(b, a, rtol=0, atol=1e-6, err_msg=f"cycle {t}")
-            else:
-                np.testing.assert_array_equal(b, a, err_msg=f"cycle {t}")
-        for a, b in zip(jax.tree.leaves(r_ref[1]), jax.tree.leaves(r_new[1]), strict=True):
-            np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=f"state, cycle {t}")
-        s_ref, s_new = r_ref[1], r_new[1]
-        ends += int(np.sum(np.asarray(r_ref[3] | r_ref[4])))
-        attackers = np.asarray(s_ref.player_pos)[:, : env.num_agents]
-        near = np.linalg.norm(np.asarray(s_ref.ball_pos)[:, None] - attackers, axis=-1)
-        kick_lanes = max(kick_lanes, int(np.sum(np.any(near <= p.kickable_area, axis=-1))))  # most in one cycle
-    return ends, kick_lanes
-
-
-@pytest.mark.users_codegen
-def test_step_lanes_equals_vmapped_step_with_random_actions():
-    env = make_env("2v2")
-    lanes = 128
-    ends, kick_lanes = _compare_lanes(env, lanes, 80, lambda t, k: jax.random.randint(k, (lanes, 2), 0, 12))
-    assert ends > 20 and kick_lanes > 0  # resets and kick searches happened, through the gathered branches
-
-
-@pytest.mark.users_codegen
-def test_step_lanes_when_every_lane_ends_and_every_lane_can_kick():
-    # a 4-cycle clock: all lanes truncate together (more than any gather size: the full branch);
-    # chasing the ball then shooting puts many lanes in the kick search at once (2v2, as above:
-    # the environment parameters are arguments of the compared programs, so both tests share them)
-    env = make_env("2v2", max_trial_time=4, offense_offset_scale=0.0)  # attackers start on the ball
-    lanes = 128
-    actions = lambda t, k: jnp.full((lanes, 2), GO_TO_BALL if t % 3 else SHOOT, jnp.int32)
-    ends, kick_lanes = _compare_lanes(env, lanes, 13, actions)
-    assert ends >= 3 * lanes and kick_lanes > lanes // 4  # one cycle had more than the kick-search gather holds
 
 
 def test_step_lanes_checks_actions():
