@@ -42,11 +42,10 @@ def test_a_moved_run_evaluates_and_resumes_where_it_is_now(tmp_path, capsys):
     made = tmp_path / "made-here" / "run"
     made.mkdir(parents=True)
     save_dataset(made / "demos.npz", tr, meta)
-    train = ["train", *TINY[:-2], "--algo", "dcdac", "--eval-episodes", "8"]
+    train = ["train", *TINY, "--algo", "dcdac"]
     assert main([*train, "--env-steps", str(2 * CHUNK), "--demos", str(made / "demos.npz"), "--out", str(made)]) == 0
     cfg = json.loads((made / "config.json").read_text())
     assert cfg["demos"]["path"] == "demos.npz"
-    assert json.loads((made / "eval.json").read_text())["policy"] == "trained:."
     for f in made.rglob("*"):  # nothing the project writes names where it was made (orbax's own
         # commit notes in checkpoints/ do, and are never read back: the resume below shows it)
         if f.is_file() and f.suffix not in (".npz", ".png") and "checkpoints" not in f.parts:

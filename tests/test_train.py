@@ -120,6 +120,7 @@ def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
     res = final_evaluation(run, episodes=16, log=lambda *a: None)
     saved = json.loads((run / "eval.json").read_text())
     assert saved == res and saved["episodes"] == saved["demonstrator"]["episodes"] == 16
+    assert saved["policy"] == "trained:."  # the run the file is in, wherever it is now
     assert saved["demonstrator"]["policy"] == "scripted" and 0 <= saved["goal_rate"] <= 1
     line = format_comparison(res)
     assert "trained team goal rate" in line and "demonstrator" in line and "over 16 episodes" in line

@@ -23,6 +23,7 @@ from jaxmarl.environments.spaces import Box, Discrete  # noqa: E402
 from jaxmarl.wrappers.baselines import LogWrapper  # noqa: E402
 
 from dcdac_jax.adapters.jaxmarl import HFOJaxMARL  # noqa: E402
+from dcdac_jax.soccer import make_env  # noqa: E402
 
 
 def test_is_a_multi_agent_env_with_dict_api():
@@ -61,6 +62,23 @@ def test_actions_of_shape_scalar_or_one_are_the_same_step():
     np.testing.assert_array_equal(column[2]["agent_1"], ref[2][1])
     with pytest.raises(ValueError, match=r"agent_0 must have shape \(\) or \(1,\).*got \(2,\)"):
         env.step_env(jax.random.key(1), state, {"agent_0": jnp.array([3, 4]), "agent_1": 10})
+
+
+def test_step_env_is_the_simulators_step_and_auto_reset_is_jaxmarls():
+    env = HFOJaxMARL("1v1", max_trial_time=3)
+    hfo = make_env("1v1", max_trial_time=3)
+    obs, state = env.reset(jax.random.key(0))
+    o2, s2, r2, d2, i2 = jax.jit(env.step_env)(jax.random.key(1), state, {"agent_0": jnp.int32(5)})
+    o_ref, s_ref, r_ref, te, tr, _ = jax.jit(hfo.step_env)(jax.random.key(1), state, jnp.array([5], jnp.int32))
+    np.testing.assert_array_equal(o2["agent_0"], o_ref[0])
+    np.testing.assert_array_equal(r2["agent_0"], r_ref[0])
+    # JaxMARL's step: after the 3-cycle clock ends the episode, the state is a fresh reset
+    step = jax.jit(env.step)
+    for t in range(3):
+        obs, state, rew, dones, infos = step(jax.random.key(10 + t), state, {"agent_0": jnp.int32(11)})
+    assert bool(dones["__all__"]) and bool(jnp.all(infos["truncated"]))
+    np.testing.assert_array_equal(infos["episode_length"], [3])
+    assert int(state.time) == 0  # reset by JaxMARL's auto-reset
 
 
 def test_log_wrapper_jitted_and_vmapped():

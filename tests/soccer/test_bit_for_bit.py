@@ -1,10 +1,10 @@
 """Programs that must agree bit for bit, compiled as users' runs compile them.
 
 Each pair here is two compiled programs of the same arithmetic: ``Env.step_lanes`` (gathered
-branches) against ``vmap(Env.step)``, ``Env.step`` against ``Env.step_env`` plus the reset, and
-the JaxMARL adapter's step against the simulator's. They agree exactly with the code generation
-of users' runs, not with the tests' faster-compiling one, so the ``users_codegen`` tests of this
-file run together in one child process compiled as users' runs are (``tests/conftest.py``).
+branches) against ``vmap(Env.step)``, and ``Env.step`` against ``Env.step_env`` plus the reset.
+They agree exactly with the code generation of users' runs, not with the tests'
+faster-compiling one, so the ``users_codegen`` tests of this file run together in one child
+process compiled as users' runs are (``tests/conftest.py``).
 """
 
 from __future__ import annotations
@@ -109,24 +109,3 @@ def test_step_is_step_env_plus_reset():
             np.testing.assert_array_equal(obs, obs_e)
         st = nst
     assert ended >= 2  # a 4-cycle clock over 9 cycles
-
-
-# ----------------------------------------------------------------------------- JaxMARL's step
-def test_step_env_is_the_simulators_step_and_auto_reset_is_jaxmarls():
-    pytest.importorskip("jaxmarl")
-    from dcdac_jax.adapters.jaxmarl import HFOJaxMARL
-
-    env = HFOJaxMARL("1v1", max_trial_time=3)
-    hfo = make_env("1v1", max_trial_time=3)
-    obs, state = env.reset(jax.random.key(0))
-    o2, s2, r2, d2, i2 = jax.jit(env.step_env)(jax.random.key(1), state, {"agent_0": jnp.int32(5)})
-    o_ref, s_ref, r_ref, te, tr, _ = jax.jit(hfo.step_env)(jax.random.key(1), state, jnp.array([5], jnp.int32))
-    np.testing.assert_array_equal(o2["agent_0"], o_ref[0])
-    np.testing.assert_array_equal(r2["agent_0"], r_ref[0])
-    # JaxMARL's step: after the 3-cycle clock ends the episode, the state is a fresh reset
-    step = jax.jit(env.step)
-    for t in range(3):
-        obs, state, rew, dones, infos = step(jax.random.key(10 + t), state, {"agent_0": jnp.int32(11)})
-    assert bool(dones["__all__"]) and bool(jnp.all(infos["truncated"]))
-    np.testing.assert_array_equal(infos["episode_length"], [3])
-    assert int(state.time) == 0  # reset by JaxMARL's auto-reset

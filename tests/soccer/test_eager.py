@@ -112,9 +112,10 @@ def test_an_environment_step_is_traced_once_for_every_program_of_its_shapes(monk
     monkeypatch.setattr(Env, "_advance", lambda self, *a, **k: traced.append(1) or advance(self, *a, **k))
     env = make_env("1v1", max_trial_time=41)  # a clock no other test uses: nothing traced before
     lanes = 3
-    obs, st = reset_lanes(env, jax.random.key(0), lanes)
+    st = jax.eval_shape(lambda k: reset_lanes(env, k, lanes), jax.random.key(0))[1]  # traced, not compiled
     keys = jax.random.split(jax.random.key(1), lanes)
     acts = jnp.zeros((lanes, 1), jnp.int32)
-    one = jax.jit(lambda k, s, a: env.step_lanes(k, s, a)[2])(keys, st, acts)
-    two = jax.jit(lambda k, s, a: env.step_lanes(k, s, a)[0])(keys, st, acts)  # another program
-    assert len(traced) == 1 and one.shape == (lanes, 1) and two.shape == (lanes, 1, env.obs_dim)
+    one = jax.make_jaxpr(lambda k, s, a: env.step_lanes(k, s, a)[2])(keys, st, acts)
+    two = jax.make_jaxpr(lambda k, s, a: env.step_lanes(k, s, a)[0])(keys, st, acts)  # another program
+    assert len(traced) == 1
+    assert one.out_avals[0].shape == (lanes, 1) and two.out_avals[0].shape == (lanes, 1, env.obs_dim)
