@@ -12,6 +12,7 @@ team and the demonstrator side by side, ``curves.png`` redrawn with the demonstr
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Callable
@@ -62,15 +63,40 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 
 def scripted_policy(env: Env, params):
-    """The scripted demonstrator as a one-lane policy."""
+    """The scripted demonstrator as a one-lane policy (the same function for equal ``env`` and
+    ``params``, so its evaluation program is built once per process)."""
+    try:
+        return _scripted_policy(env, params)  # pyright: ignore[reportArgumentType]  (hashable at run time)
+    except TypeError:  # parameters that cannot be hashed (arrays): a policy of their own
+        return _scripted_policy.__wrapped__(env, params)
+
+
+@functools.lru_cache(maxsize=32)
+def _scripted_policy(env: Env, params):
     return lambda key, state, obs: scripted_actions(key, state, params, env)
 
 
 def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, params=None):
     """jit: ``key -> (outcome, episode_length, kick_fault)`` ``[T, L(, A)]`` of ``steps`` cycles of
     ``lanes`` freshly reset lanes (the environment parameters are compile-time constants; a
-    policy that is a ``jax.tree_util.Partial``, as a trained one is, is an argument)."""
+    policy that is a ``jax.tree_util.Partial``, as a trained one is, is an argument). The jitted
+    program is kept per environment, parameters, sizes (and policy, unless it is an argument),
+    so evaluations of one process trace and lower it once."""
     params = env.default_params if params is None else params
+    partial = isinstance(policy, jax.tree_util.Partial)
+    try:
+        jitted = _rounds_program(env, lanes, steps, params, None if partial else policy)  # pyright: ignore[reportArgumentType]
+    except TypeError:  # unhashable parameters or policy: a program of their own
+        jitted = _rounds_program.__wrapped__(env, lanes, steps, params, None if partial else policy)
+    if partial:
+        return lambda key: jitted(key, policy)
+    return jitted
+
+
+@functools.lru_cache(maxsize=32)
+def _rounds_program(env: Env, lanes: int, steps: int, params, policy: Callable | None):
+    """``jax.jit`` of the rounds: ``(key, policy)`` when ``policy`` is None (an argument), else
+    ``key`` with ``policy`` closed over."""
 
     def run(key, pol):
         k0, k1 = jax.random.split(key)
@@ -78,9 +104,8 @@ def make_episode_rounds(env: Env, policy: Callable, lanes: int, steps: int, para
         _, tr = rollout(env, lane_policy(pol, lanes), params, state, obs, k1, steps)
         return tr.outcome, tr.episode_length, tr.kick_fault
 
-    if isinstance(policy, jax.tree_util.Partial):
-        jitted = jax.jit(run)
-        return lambda key: jitted(key, policy)
+    if policy is None:
+        return jax.jit(run)
     return jax.jit(lambda key: run(key, policy))
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).parents[1]
 _spec = importlib.util.spec_from_file_location("endings", ROOT / "experiments" / "hfo" / "endings.py")
@@ -81,6 +82,7 @@ def test_hfo_logs_are_read(tmp_path):
     np.testing.assert_allclose(dfn[0], [[50.0, 0.0], [30.0, 10.0]])  # the goalie first; player 7 (state 0) left out
 
 
+@pytest.mark.slow  # the endings tool's batched program (HFO analysis, an experiment); its classifier is tested above
 def test_batched_episodes_are_the_one_by_one_episodes():
     from dcdac_jax.soccer import make_env
     from dcdac_jax.soccer.episode import episodes_program, go_to_ball_and_shoot_policy, rollout_episode

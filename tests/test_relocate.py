@@ -66,24 +66,11 @@ def test_a_moved_run_evaluates_and_resumes_where_it_is_now(tmp_path, capsys):
     assert len(_metrics(moved)) == 3 and json.loads((moved / "config.json").read_text())["demos"] == cfg["demos"]
 
 
-def _absolute_paths(value, where: str):
-    if isinstance(value, dict):
-        for k, v in value.items():
-            yield from _absolute_paths(v, f"{where}.{k}")
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            yield from _absolute_paths(v, f"{where}[{i}]")
-    elif isinstance(value, str) and ABSOLUTE.search(value):
-        yield f"{where}: {value[:120]}"
-
-
 @pytest.mark.parametrize("tree", ["experiments/results", "dcdac_jax/pretrained"])
 def test_committed_results_record_no_absolute_path(tree):
     bad = []
     for f in sorted((ROOT / tree).rglob("*")):
-        rel = f.relative_to(ROOT)
-        if f.suffix == ".json":
-            bad += list(_absolute_paths(json.loads(f.read_text()), str(rel)))
-        elif f.suffix in (".csv", ".txt", ".md") and ABSOLUTE.search(f.read_text(errors="replace")):
-            bad.append(f"{rel}: {ABSOLUTE.search(f.read_text(errors='replace'))}")
+        if f.suffix in (".json", ".csv", ".txt", ".md"):
+            text = f.read_text(errors="replace")
+            bad += [f"{f.relative_to(ROOT)}: {text[m.start() : m.start() + 80]}" for m in ABSOLUTE.finditer(text)]
     assert not bad, "\n".join(bad[:20]) + f"\n({len(bad)} in all)"

@@ -53,7 +53,7 @@ def test_feature_size_and_observation_take_the_last_flag_off():
         bridge.observation(f[:-3], sc)
 
 
-@pytest.mark.parametrize("name", ["2v2", "4v5"])
+@pytest.mark.parametrize("name", ["2v2", pytest.param("4v5", marks=pytest.mark.slow)])  # 2v2 by default
 def test_decoding_inverts_the_observation(name):
     env, states = _played_states(name, 12)
     sc, params = env.scenario, env.default_params
@@ -163,6 +163,7 @@ def test_real_hfo_features_are_this_simulators_observation_of_the_world_they_des
             assert bridge.hfo_command(int(a), bridge.decode(f, sc, params), None, params)[0] == int(c)
 
 
+@pytest.mark.slow  # transfer.py --actions simulator, an experiment mode; the default --actions hfo is tested above
 def test_simulator_commands_are_the_skills_low_level_commands_in_hfo_units():
     env, states = _played_states("2v2", 16, seed=5)
     sc, params = env.scenario, env.default_params

@@ -194,6 +194,9 @@ def make_baseline_style_ippo(scenario, num_envs, num_steps, updates, epochs=2, m
     return env, train
 
 
+# slow: the example script below trains the same way in the default suite, and the per-agent infos
+# are test_is_a_multi_agent_env_with_dict_api's
+@pytest.mark.slow
 def test_baseline_style_ippo_trains_with_per_agent_infos():
     num_envs, num_steps, updates, epochs, minibatches, clock = 4, 16, 3, 2, 2, 8
     env, train = make_baseline_style_ippo("HFO-2v2-v0", num_envs, num_steps, updates, epochs, minibatches,
