@@ -15,13 +15,16 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["CPU_FLAGS", "enable_compilation_cache", "start_jax", "use_compilation_cache", "use_cpu_flags"]
+__all__ = ["CPU_FLAGS", "CPU_ISAS", "enable_compilation_cache", "start_jax", "use_compilation_cache", "use_cpu_flags"]
 
 
 CPU_FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=-reduce",)
 """XLA flags for the CPU backend: YNNPACK's reduce fusions off. XLA hands reductions to YNNPACK
 by default; for the simulator's many reductions over a few players or x / y pairs per lane,
 XLA's own fused loops are several times faster."""
+
+CPU_ISAS = ("SSE4_2", "AVX", "AVX2", "AVX512", "AVX512_VNNI", "AVX512_BF16", "AMX", "AMX_FP16")
+"""The instruction sets ``DCDAC_CPU_ISA`` may pin XLA's CPU code to (``--xla_cpu_max_isa``)."""
 
 CPU_FLAGS_JAXLIB = ((0, 9), (0, 11))
 """jaxlib versions [low, high) whose XLA knows :data:`CPU_FLAGS` (an unknown flag in
@@ -39,12 +42,18 @@ def _jaxlib_version() -> tuple[int, int] | None:
 def use_cpu_flags(environ=os.environ, jaxlib_version: tuple[int, int] | None = None) -> tuple[str, ...]:
     """Add :data:`CPU_FLAGS` to ``XLA_FLAGS`` in ``environ`` (changed in place) -> the flags added.
 
-    Nothing is added when ``DCDAC_CPU_FLAGS=0``, when ``XLA_FLAGS`` already sets a flag of the
-    same name (the user's choice wins), or when jaxlib (``jaxlib_version``, default the
-    installed one) is outside :data:`CPU_FLAGS_JAXLIB`. Takes effect if JAX has not started its
-    backend yet; the flags change how XLA compiles for the CPU, not what it computes, beyond
-    float rounding. Accelerator backends ignore them.
+    ``DCDAC_CPU_ISA=AVX2`` (one of :data:`CPU_ISAS`) also pins the vector instructions XLA may
+    use (``--xla_cpu_max_isa``): CPUs with more (AVX-512) then compile the narrower code of
+    CPUs without; an unknown name is a ``ValueError``. Nothing is added when
+    ``DCDAC_CPU_FLAGS=0``, when ``XLA_FLAGS`` already sets a flag of the same name (the user's
+    choice wins), or when jaxlib (``jaxlib_version``, default the installed one) is outside
+    :data:`CPU_FLAGS_JAXLIB`. Takes effect if JAX has not started its backend yet; the flags
+    change how XLA compiles for the CPU, not what it computes, beyond float rounding.
+    Accelerator backends ignore them.
     """
+    isa = environ.get("DCDAC_CPU_ISA", "").strip().upper()
+    if isa and isa not in CPU_ISAS:
+        raise ValueError(f"DCDAC_CPU_ISA={environ['DCDAC_CPU_ISA']!r}: must be one of {', '.join(CPU_ISAS)}")
     if environ.get("DCDAC_CPU_FLAGS", "1") == "0":
         return ()
     version = _jaxlib_version() if jaxlib_version is None else jaxlib_version
@@ -52,7 +61,8 @@ def use_cpu_flags(environ=os.environ, jaxlib_version: tuple[int, int] | None = N
     if version is None or not low <= version < high:
         return ()
     flags = environ.get("XLA_FLAGS", "")
-    added = tuple(f for f in CPU_FLAGS if f.split("=", 1)[0] not in flags)
+    wanted = CPU_FLAGS + ((f"--xla_cpu_max_isa={isa}",) if isa else ())
+    added = tuple(f for f in wanted if f.split("=", 1)[0] not in flags)
     if added:
         environ["XLA_FLAGS"] = " ".join([flags, *added]).strip()
     return added

@@ -19,9 +19,11 @@ from typing import Any
 from dcdac_jax.files import make_writable_dir, write_json
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["RUN_FILE", "check_new_run_dir", "continues_run", "read_run", "write_run"]
+__all__ = ["MACHINES_FILE", "RUN_FILE", "check_new_run_dir", "continues_run", "read_run", "record_machine", "write_run"]
 
 RUN_FILE = "config.json"
+MACHINES_FILE = "machines.json"
+"""Where a run lists the machines that trained it, one entry per start or resume."""
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
 
 
@@ -59,6 +61,29 @@ def write_run(run_dir, config: TrainConfig, demos: dict[str, Any] | None) -> Non
     if demos is not None:
         d["demos"] = demos
     write_json(path, d)
+
+
+def record_machine(run_dir, chunk: int) -> list[dict]:
+    """Append this machine to the run's :data:`MACHINES_FILE` -> its entries: from which ``chunk``
+    it trained, the CPU (:func:`dcdac_jax.bench.cpu_identity`), JAX's and jaxlib's versions and
+    ``XLA_FLAGS``. Runs are bit for bit the same only on the same CPU model and versions."""
+    import os
+
+    import jax
+    import jaxlib
+
+    from dcdac_jax.bench import cpu_identity
+
+    path = Path(run_dir) / MACHINES_FILE
+    try:
+        entries = json.loads(path.read_text()) if path.exists() else []
+    except (OSError, json.JSONDecodeError):
+        entries = []
+    entries = [e for e in entries if isinstance(e, dict) and e.get("from_chunk", -1) < chunk]
+    entries.append({"from_chunk": chunk, **cpu_identity(), "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+                    "xla_flags": os.environ.get("XLA_FLAGS", "")})  # fmt: skip
+    write_json(path, entries)
+    return entries
 
 
 def check_new_run_dir(out_dir) -> Path:

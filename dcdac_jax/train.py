@@ -31,7 +31,7 @@ from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_updat
 from dcdac_jax.learn.trainer import ChunkInputs, first_nonfinite, make_train
 from dcdac_jax.logs import chunk_row, csv_fields, open_logs, plot_curves, run_title, write_progress
 from dcdac_jax.run_demos import prepare_demos
-from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, write_run
+from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, record_machine, write_run
 
 __all__ = ["TrainingStopped", "check_vmappable", "run_group", "run_training", "steps_per_chunk"]
 
@@ -262,6 +262,7 @@ def _start_runs(runs, start, lead, **log_kw) -> None:
         if lead:
             run.logs = open_logs(run.out_dir, run.config, start * steps_per_chunk(run.config), **log_kw)
             write_run(run.out_dir, run.config, run.record if run.config.uses_demo else None)
+            record_machine(run.out_dir, start)
 
 
 @dataclasses.dataclass

@@ -5,6 +5,9 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 from dcdac_jax.jax_setup import CPU_FLAGS, CPU_FLAGS_JAXLIB, use_cpu_flags
 
@@ -55,3 +58,37 @@ def test_importing_the_package_sets_the_flags_xla_compiles_with():
         return
     assert FLAG in flags.split()
     assert has_ynn == "False"
+
+
+def test_the_instruction_set_pin_is_added_and_checked():
+    env = {"DCDAC_CPU_ISA": "avx2"}
+    assert use_cpu_flags(env, (0, 10)) == (*CPU_FLAGS, "--xla_cpu_max_isa=AVX2")
+    mine = {"DCDAC_CPU_ISA": "AVX2", "XLA_FLAGS": "--xla_cpu_max_isa=AVX"}
+    assert use_cpu_flags(mine, (0, 10)) == CPU_FLAGS and "--xla_cpu_max_isa=AVX " in mine["XLA_FLAGS"] + " "
+    with pytest.raises(ValueError, match="AVX3"):
+        use_cpu_flags({"DCDAC_CPU_ISA": "AVX3"}, (0, 10))
+
+
+def _digest(isa: str | None) -> str:
+    """A fresh process's bits of ``a * b + c`` and ``sin(a)``: with FMA, XLA contracts the first
+    and evaluates the second's polynomial with it; without, each product is rounded."""
+    code = (
+        "import dcdac_jax, jax, jax.numpy as jnp, numpy as np\n"
+        "a, b, c = (jax.random.normal(jax.random.key(i), (4096,)) for i in range(3))\n"
+        "f = jax.jit(lambda a, b, c: (a * b + c, jnp.sin(a)))\n"
+        "print(*(int(np.asarray(x).view(np.uint32).sum(dtype=np.uint64)) for x in f(a, b, c)))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "DCDAC_CPU_ISA")}
+    env |= {"DCDAC_CPU_ISA": isa} if isa else {}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+
+
+def test_pinning_the_instruction_set_reaches_xla():
+    """On a CPU whose widest vector extension is AVX2 with FMA (the machines of the committed
+    results), pinning AVX2 computes what the default does, and pinning AVX (no FMA) does not."""
+    flags = set(Path("/proc/cpuinfo").read_text().split()) if Path("/proc/cpuinfo").exists() else set()
+    if use_cpu_flags({}) == () or not {"avx2", "fma"} <= flags or "avx512f" in flags:
+        pytest.skip("needs an AVX2 + FMA CPU without AVX-512 and a jaxlib that knows the flags")
+    default = _digest(None)
+    assert _digest("AVX2") == default
+    assert _digest("AVX") != default

@@ -55,6 +55,10 @@ def test_resume_after_a_kill_equals_uninterrupted(full_run, tmp_path):
     shutil.rmtree(killed / "checkpoints" / "3")  # the process died before chunk 3 was saved
     run_training(CFG, killed, resume=True, progress=False, log=lambda *a: None)
     assert rows(killed / "metrics.csv") == rows(full_run / "metrics.csv")
+    # machines.json: the machine of the first start, then this one from the resumed chunk
+    machines = json.loads((killed / "machines.json").read_text())
+    assert [m["from_chunk"] for m in machines] == [0, 2]
+    assert all(m["jax"] and m["cpu"] and isinstance(m["isa"], list) for m in machines)
 
 
 def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupted(full_run, tmp_path, monkeypatch):

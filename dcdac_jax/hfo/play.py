@@ -13,14 +13,15 @@ import dataclasses
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
-import time
+from collections.abc import Callable
 from pathlib import Path
 
 from dcdac_jax.hfo.agent import SCRIPTED
-from dcdac_jax.hfo.server import OUTCOMES, parse_stats, recorded_command, server_command, wait_for
+from dcdac_jax.hfo.match import Match, Trial, supervise
+from dcdac_jax.hfo.server import OUTCOMES, parse_stats, recorded_command, server_command
+from dcdac_jax.progress import Progress
 
 __all__ = [
     "HFOSettings",
@@ -31,6 +32,7 @@ __all__ = [
     "run_policy",
     "simulated",
     "transfer_markdown",
+    "trial_row",
     "yardstick_markdown",
 ]
 
@@ -41,8 +43,8 @@ class HFOSettings:
 
     hfo: Path
     """The build (``bin/HFO``, ``hfo/hfo.py``)."""
-    python: str = "python"
-    """The Python ``bin/HFO`` runs under (the one with HFO's client installed)."""
+    python: str = sys.executable
+    """The Python ``bin/HFO`` runs under (it needs numpy)."""
     trials: int = 1000
     """Trials of the run."""
     seed: int = 1
@@ -62,6 +64,8 @@ class HFOSettings:
     """Where agent 0 writes its recording (:func:`record_path` for the others)."""
     log_dir: Path | None = None
     """Keep HFO's game logs (``.rcg`` / ``.rcl``) here, a folder per run; None: none."""
+    stall_s: float = 60.0
+    """Stop the run (keeping the trials finished) when no trial ends for this many seconds."""
 
 
 def policy_scenario(spec: str) -> str:
@@ -86,9 +90,52 @@ def _rate(goals: int, n: int) -> dict:
     return {"episodes": n, "goal_rate": goals / n if n else math.nan, "ci95": [lo, hi]}
 
 
-def run_policy(settings: HFOSettings, spec: str, scenario: str, fullstate: bool) -> dict:
+def trial_row(trials: list[Trial]) -> dict:
+    """The result cells of ``trials``: ``episodes``, ``goal_rate``, ``ci95``, ``outcomes`` (counts),
+    ``outcome_shares`` and ``mean_length`` (HFO's frames per trial)."""
+    n = len(trials)
+    counts = {k: sum(t.outcome == k for t in trials) for k in OUTCOMES}
+    return {
+        **_rate(counts["GOAL"], n),
+        "outcomes": counts,
+        "outcome_shares": {k: v / n if n else math.nan for k, v in counts.items()},
+        "mean_length": sum(t.cycles for t in trials) / n if n else math.nan,
+    }
+
+
+def _finish(match: Match, requested: int) -> dict:
+    """A supervised run's common cells: the trials' row, why it stopped early (or None), HFO's
+    end-of-run statistics when it printed them, the wall time."""
+    stopped = match.stopped
+    if stopped is None and len(match.trials) < requested:
+        stopped = f"the server ended after {len(match.trials)} of {requested} trials"
+    try:
+        stats = parse_stats(match.server_log)
+    except ValueError:
+        stats = None
+    return {**trial_row(match.trials), "trials_requested": requested, "stopped": stopped, "hfo_stats": stats,
+            "wall_s": round(match.wall_s, 1)}  # fmt: skip
+
+
+def _progress(progress: Progress | None) -> Callable[[list[Trial]], None]:
+    """The ``on_trial`` callback that counts trials and shows the running goal rate."""
+    seen: list[Trial] = []
+
+    def on_trial(new: list[Trial]) -> None:
+        seen.extend(new)
+        if progress is not None:
+            r = trial_row(seen)
+            progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f})")
+
+    return on_trial
+
+
+def run_policy(settings: HFOSettings, spec: str, scenario: str, fullstate: bool,
+               progress: Progress | None = None) -> dict:  # fmt: skip
     """One HFO run of ``spec``: the server, its agent2d defense, one agent process per attacker ->
-    the result row. Outcomes and lengths are HFO's, as each agent sees them (they must agree)."""
+    the result row (outcomes and lengths as the server reports them; when the run finished, each
+    agent's own record of the outcomes must agree). ``RuntimeError`` with the agents' logs when
+    an agent fails before any trial ends."""
     from dcdac_jax.soccer import parse_scenario
 
     s = settings
@@ -98,11 +145,7 @@ def run_policy(settings: HFOSettings, spec: str, scenario: str, fullstate: bool)
     cmd, env = server_command(s.hfo, s.python, f"--offense-agents={a}", d, s.trials, s.seed, s.port, fullstate,
                               log_dir)  # fmt: skip
     tmp = Path(tempfile.mkdtemp(prefix="hfo-play-"))
-    t0 = time.perf_counter()
-    log = open(tmp / "server.log", "w")
-    server = subprocess.Popen(cmd, cwd=s.hfo, env=env, stdout=log, stderr=subprocess.STDOUT)
-    agents = []
-    agent_env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false", "JAX_PLATFORMS": "cpu"}
+    agent_cmds = []
     for i in range(a):
         acmd = [sys.executable, "-m", "dcdac_jax.hfo.agent", "--hfo", str(s.hfo), "--policy", spec,
                 "--port", str(s.port), "--seed", str(s.seed), "--agent-out", str(tmp / f"agent{i}.jsonl"),
@@ -110,62 +153,51 @@ def run_policy(settings: HFOSettings, spec: str, scenario: str, fullstate: bool)
         acmd += ["--greedy"] * s.greedy + ["--verbose"] * s.verbose
         if s.record and s.record_out:
             acmd += ["--record", str(s.record), "--record-out", str(record_path(s.record_out, i))]
-        wait_for(tmp / "server.log", "Waiting for player-controlled agent", i + 1, server)
-        agents.append(subprocess.Popen(acmd, env=agent_env, stdout=open(tmp / f"agent{i}.log", "w"),
-                                       stderr=subprocess.STDOUT))  # fmt: skip
-    codes = [p.wait(timeout=6 * 3600) for p in agents]
-    server.wait(timeout=600)
-    wall = time.perf_counter() - t0
-    if any(codes):
-        logs = "\n".join((tmp / f"agent{i}.log").read_text()[-2000:] for i in range(a))
-        raise RuntimeError(f"an agent failed (exit codes {codes}); logs in {tmp}:\n{logs}")
-    seen = [[json.loads(x) for x in (tmp / f"agent{i}.jsonl").read_text().splitlines()] for i in range(a)]
-    trials = seen[0]
-    if any([t["outcome"] for t in t_] != [t["outcome"] for t in trials] for t_ in seen):
-        raise RuntimeError(f"the agents saw different trial outcomes; logs in {tmp}")
-    summaries = [json.loads((tmp / f"agent{i}.summary.json").read_text()) for i in range(a)]
-    n = len(trials)
+        agent_cmds.append(acmd)
+    agent_env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=false", "JAX_PLATFORMS": "cpu"}
+    match = supervise(cmd, env, s.hfo, agent_cmds, tmp, _progress(progress), stall_s=s.stall_s, agent_env=agent_env)
+    row = _finish(match, s.trials)
+    if not match.trials and match.stopped:
+        logs = "\n".join(f"agent {i}: " + (tmp / f"agent{i}.log").read_text(errors="replace")[-1500:]
+                         for i in range(a) if (tmp / f"agent{i}.log").exists())  # fmt: skip
+        raise RuntimeError(f"no HFO trial finished: {match.stopped}; logs in {tmp}\n{logs}")
+    if row["stopped"] is None:
+        seen = [[json.loads(x)["outcome"] for x in (tmp / f"agent{i}.jsonl").read_text().splitlines()]
+                for i in range(a)]  # fmt: skip
+        if any(o != [t.outcome for t in match.trials] for o in seen):
+            raise RuntimeError(f"the agents and the server saw different trial outcomes; logs in {tmp}")
+    summaries = [json.loads(p.read_text()) for i in range(a) if (p := tmp / f"agent{i}.summary.json").exists()]
     return {
         "policy": spec,
         "scenario": scenario,
         "fullstate": fullstate,
         "greedy": s.greedy,
         "actions": s.actions,
-        **_rate(sum(t["outcome"] == "GOAL" for t in trials), n),
-        "outcomes": {k: sum(t["outcome"] == k for t in trials) for k in OUTCOMES},
-        "mean_length": sum(t["cycles"] for t in trials) / n if n else math.nan,
-        "hfo_stats": parse_stats((tmp / "server.log").read_text()),
+        **row,
         "action_counts": [x["action_counts"] for x in summaries],
         "unums": [x["unum"] for x in summaries],
         "agents_busy_s": [x["busy_s"] for x in summaries],
         "seed": s.seed,
-        "wall_s": round(wall, 1),
         "command": recorded_command(cmd),
     }
 
 
-def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate: bool) -> dict:
-    """HFO's agent2d offense (``--offense-npcs``) against its agent2d defense -> the result row,
-    from HFO's end-of-run statistics."""
+def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate: bool,
+                    progress: Progress | None = None) -> dict:  # fmt: skip
+    """HFO's agent2d offense (``--offense-npcs``) against its agent2d defense -> the result row."""
     s = settings
     log_dir = s.log_dir and Path(s.log_dir) / f"{offense}v{defense}"
     cmd, env = server_command(s.hfo, s.python, f"--offense-npcs={offense}", defense, s.trials, s.seed, s.port,
                               fullstate, log_dir)  # fmt: skip
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=s.hfo, capture_output=True, text=True, env=env, timeout=6 * 3600)
-    wall = time.perf_counter() - t0
-    stats = parse_stats(proc.stdout + proc.stderr)
-    n = stats["trials"]
+    match = supervise(cmd, env, s.hfo, [], Path(tempfile.mkdtemp(prefix="hfo-npc-")), _progress(progress),
+                      stall_s=s.stall_s)  # fmt: skip
     return {
         "scenario": f"{offense}v{defense}",
         "offense": "agent2d (HFO --offense-npcs)",
         "defense": "agent2d (HFO --defense-npcs)",
         "fullstate": fullstate,
-        **_rate(stats["GOAL"], n),
-        "outcomes": {k: stats[k] for k in OUTCOMES},
-        "mean_length": stats["total_frames"] / n if n else math.nan,
+        **_finish(match, s.trials),
         "seed": s.seed,
-        "wall_s": round(wall, 1),
         "command": recorded_command(cmd),
     }
 

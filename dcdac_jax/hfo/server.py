@@ -18,7 +18,6 @@ __all__ = [
     "OUTCOMES",
     "STATS",
     "build_versions",
-    "check_build",
     "parse_stats",
     "recorded_command",
     "server_command",
@@ -48,15 +47,6 @@ def parse_stats(text: str) -> dict:
             raise ValueError(f"HFO printed no {name!r} line ({pattern}); last output:\n{text[-2000:]}")
         out[name] = int(m[-1])
     return out
-
-
-def check_build(hfo: Path) -> Path:
-    """The resolved build directory; ``FileNotFoundError`` saying how to build one when ``bin/HFO``
-    is not there."""
-    hfo = Path(hfo).expanduser().resolve()
-    if not (hfo / "bin" / "HFO").exists():
-        raise FileNotFoundError(f"{hfo}/bin/HFO not found: build HFO first (experiments/hfo/build_hfo.sh)")
-    return hfo
 
 
 def build_versions(hfo: Path) -> dict | None:

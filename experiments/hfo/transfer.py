@@ -1,7 +1,7 @@
 """Trained teams of this simulator in the real HFO server, against HFO's agent2d defense.
 
-    python experiments/hfo/transfer.py --hfo ~/.cache/dcdac-jax/hfo/src \
-        --hfo-python ~/.cache/dcdac-jax/hfo/venv/bin/python --policy pretrained:2v2 --trials 1000 \
+    python experiments/hfo/transfer.py \
+        --policy pretrained:2v2 --trials 1000 \
         --out experiments/results/hfo/transfer.json
 
 For each policy: ``bin/HFO --headless --offense-agents A --defense-npcs D`` with the simulator's
@@ -24,16 +24,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
+from dcdac_jax.hfo.build import find_build
 from dcdac_jax.hfo.play import HFOSettings, policy_scenario, run_policy, simulated, transfer_markdown
-from dcdac_jax.hfo.server import build_versions, check_build
+from dcdac_jax.hfo.server import build_versions
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description="trained policies as HFO offense agents against agent2d")
-    p.add_argument("--hfo", type=Path, required=True, help="the built HFO source tree (bin/HFO, hfo/hfo.py)")
-    p.add_argument("--hfo-python", default="python", help="the Python bin/HFO runs under (HFO's venv)")
+    p.add_argument("--hfo", type=Path, default=None, help="the HFO build (default: dcdac hfo build's)")
+    p.add_argument("--hfo-python", default=sys.executable, help="the Python bin/HFO runs under (needs numpy)")
     p.add_argument("--policy", nargs="+", default=["pretrained:2v2"],
                    help="pretrained:<scenario>, a run, a .npz, or scripted:<scenario> (the demonstrator)")  # fmt: skip
     p.add_argument("--trials", type=int, default=1000)
@@ -61,7 +63,7 @@ def main(argv=None) -> int:
     p = parser()
     args = p.parse_args(argv)
     try:
-        hfo = check_build(args.hfo)
+        hfo = find_build(args.hfo)
     except FileNotFoundError as e:
         p.error(str(e))
     if args.record and not args.record_out:

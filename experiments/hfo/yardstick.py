@@ -1,8 +1,7 @@
 """HFO's own agent2d offense against its agent2d defense, in the real server: the yardstick that
 trained teams playing in HFO are compared with.
 
-    python experiments/hfo/yardstick.py --hfo ~/.cache/dcdac-jax/hfo/src \
-        --python ~/.cache/dcdac-jax/hfo/venv/bin/python --trials 1000 \
+    python experiments/hfo/yardstick.py --trials 1000 \
         --out experiments/results/hfo/agent2d_yardstick.json
 
 Runs ``bin/HFO --headless --offense-npcs A --defense-npcs D`` per scenario with the trial clock
@@ -15,17 +14,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from dcdac_jax.bench import cpu_model
+from dcdac_jax.hfo.build import find_build
 from dcdac_jax.hfo.play import HFOSettings, run_npc_offense, yardstick_markdown
-from dcdac_jax.hfo.server import build_versions, check_build
+from dcdac_jax.hfo.server import build_versions
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="agent2d offense against agent2d defense in the real HFO server")
-    p.add_argument("--hfo", type=Path, required=True, help="the built HFO source tree (its bin/HFO)")
-    p.add_argument("--python", default="python", help="the Python that has HFO's client and numpy")
+    p.add_argument("--hfo", type=Path, default=None, help="the HFO build (default: dcdac hfo build's)")
+    p.add_argument("--python", default=sys.executable, help="the Python bin/HFO runs under (needs numpy)")
     p.add_argument("--scenarios", default="2v2,2v5,4v5", help="comma-separated <offense>v<defense>")
     p.add_argument("--trials", type=int, default=1000)
     p.add_argument("--seed", type=int, default=1)
@@ -35,7 +36,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     try:
-        hfo = check_build(args.hfo)
+        hfo = find_build(args.hfo)
     except FileNotFoundError as e:
         p.error(str(e))
     settings = HFOSettings(hfo=hfo, python=args.python, trials=args.trials, seed=args.seed, port=args.port,

@@ -1,5 +1,5 @@
 """dcdac_jax.hfo.server and the report helpers of dcdac_jax.hfo.play, without a server: HFO's
-statistics read from a recorded real run, the command line, the build check, the tables."""
+statistics read from a recorded real run, the command line, the tables."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from dcdac_jax.hfo.play import outcome_cells, record_path, transfer_markdown, yardstick_markdown
-from dcdac_jax.hfo.server import OUTCOMES, check_build, parse_stats, recorded_command, server_command
+from dcdac_jax.hfo.server import OUTCOMES, parse_stats, recorded_command, server_command
 
 ROOT = Path(__file__).parents[2]
 # bin/HFO --headless --no-logging --offense-npcs=1 --defense-npcs=1 --trials=5 --seed=3 (HFO b8b2a1d)
@@ -40,14 +40,6 @@ def test_the_server_command_has_the_simulators_trial_clock_and_records_no_machin
     rec = recorded_command(cmd)
     assert rec.startswith("bin/HFO --headless --log-dir=DIR/ ") and str(tmp_path) not in rec
     assert "--no-logging" in server_command(tmp_path, "python", "--offense-npcs=1", 1, 5, 1, 6000, False)[0]
-
-
-def test_a_missing_build_says_how_to_build_one(tmp_path):
-    with pytest.raises(FileNotFoundError, match="build HFO first"):
-        check_build(tmp_path)
-    (tmp_path / "bin").mkdir()
-    (tmp_path / "bin" / "HFO").write_text("")
-    assert check_build(tmp_path) == tmp_path.resolve()
 
 
 def test_recordings_of_later_agents_sit_beside_agent_0s():

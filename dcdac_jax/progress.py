@@ -1,0 +1,79 @@
+"""Progress of long work on stderr: a tqdm bar on a terminal, plain dated lines elsewhere.
+
+A log file or a CI job gets one readable line every ``every_s`` seconds (and a last one at the
+end) instead of a bar redrawn with carriage returns.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+__all__ = ["Progress"]
+
+
+class Progress:
+    """``total`` units of work (trials, env steps) with a one-line status beside the count.
+
+    >>> with Progress(100, "trials") as p:
+    ...     p.update(10, "goal rate 0.60")
+    """
+
+    def __init__(self, total: int, unit: str, desc: str = "", every_s: float = 30.0, file: TextIO | None = None,
+                 enabled: bool = True):  # fmt: skip
+        self.total, self.unit, self.desc, self.every_s = total, unit, desc, every_s
+        self.file = file or sys.stderr
+        self.enabled = enabled
+        self.done = 0
+        self.status = ""
+        self._t0 = time.perf_counter()
+        self._last_line = self._t0
+        self._bar = None
+        self._closed = False
+        if enabled and getattr(self.file, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit=f" {unit}", desc=desc or None, file=self.file, dynamic_ncols=True,
+                             smoothing=0.1)  # fmt: skip
+
+    def update(self, n: int, status: str = "") -> None:
+        """``n`` more units done; ``status``: what to show beside the count (a running rate)."""
+        self.done += n
+        self.status = status or self.status
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.update(n)
+            if status:
+                self._bar.set_postfix_str(status, refresh=False)
+        elif time.perf_counter() - self._last_line >= self.every_s:
+            self._line()
+
+    def _line(self) -> None:
+        now = time.perf_counter()
+        self._last_line = now
+        elapsed = now - self._t0
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        left_text = f", {left:.0f} s left" if left == left else ""
+        head = f"{self.desc}: " if self.desc else ""
+        status = f"  {self.status}" if self.status else ""
+        print(f"{head}{self.done}/{self.total} {self.unit} in {elapsed:.0f} s ({rate:.3g} {self.unit}/s{left_text})"
+              f"{status}", file=self.file, flush=True)  # fmt: skip
+
+    def close(self) -> None:
+        """The last line (or the bar closed)."""
+        if not self.enabled or self._closed:
+            return
+        self._closed = True
+        if self._bar is not None:
+            self._bar.close()
+        else:
+            self._line()
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
