@@ -42,8 +42,9 @@ def cpu_model() -> str:
 
 
 def cpu_identity() -> dict:
-    """What decides whether two CPUs compute the same floats here: model name, family and model
-    numbers, and the vector extensions XLA's CPU code may use (from /proc/cpuinfo)."""
+    """What decides whether two machines compute the same floats here: the CPU's model name, family
+    and model numbers, the vector extensions XLA's CPU code may use (/proc/cpuinfo), the cores this
+    process may run on and the cache sizes (the products' blocking follows both)."""
     fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -56,12 +57,22 @@ def cpu_identity() -> dict:
     except OSError:
         pass
     flags = set(fields.get("flags", "").split())
+    caches = {}
+    for index in sorted(Path("/sys/devices/system/cpu/cpu0/cache").glob("index*")):
+        try:
+            level, kind = (index / "level").read_text().strip(), (index / "type").read_text().strip()
+            caches[f"L{level}{'d' if kind == 'Data' else 'i' if kind == 'Instruction' else ''}"] = (
+                index / "size").read_text().strip()  # fmt: skip
+        except OSError:
+            continue
     return {
         "cpu": cpu_model(),
         "vendor": fields.get("vendor_id"),
         "family": fields.get("cpu family"),
         "model": fields.get("model"),
         "isa": sorted(flags & {"sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_bf16", "amx_tile"}),
+        "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "caches": caches,
     }
 
 

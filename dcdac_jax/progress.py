@@ -1,7 +1,8 @@
 """Progress of long work on stderr: a tqdm bar on a terminal, plain dated lines elsewhere.
 
 A log file or a CI job gets one readable line every ``every_s`` seconds (and a last one at the
-end) instead of a bar redrawn with carriage returns.
+end) instead of a bar redrawn with carriage returns. The rate and the time left are measured
+from the first update on, so a start-up (compilation, a server starting) does not skew them.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ class Progress:
         self._last_line = self._t0
         self._bar = None
         self._closed = False
+        self._first: tuple[float, int] | None = None
         if enabled and getattr(self.file, "isatty", lambda: False)():
             from tqdm import tqdm
 
@@ -39,6 +41,8 @@ class Progress:
 
     def update(self, n: int, status: str = "") -> None:
         """``n`` more units done; ``status``: what to show beside the count (a running rate)."""
+        if self._first is None:  # the rate is measured from the first update on (start-up apart)
+            self._first = (time.perf_counter(), self.done + n)
         self.done += n
         self.status = status or self.status
         if not self.enabled:
@@ -54,7 +58,8 @@ class Progress:
         now = time.perf_counter()
         self._last_line = now
         elapsed = now - self._t0
-        rate = self.done / elapsed if elapsed > 0 else 0.0
+        t1, n1 = self._first or (self._t0, 0)
+        rate = (self.done - n1) / (now - t1) if now > t1 and self.done > n1 else 0.0
         left = (self.total - self.done) / rate if rate > 0 else float("nan")
         left_text = f", {left:.0f} s left" if left == left else ""
         head = f"{self.desc}: " if self.desc else ""
