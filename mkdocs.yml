@@ -86,6 +86,7 @@ nav:
       - Examples: experiments/results/examples/README.md
       - Replays: experiments/results/replays/README.md
       - Reference runs: experiments/results/reference-runs/README.md
+      - Reproducibility across machines: experiments/results/reproducibility/README.md
   - API reference:
       - api/index.md
       - dcdac_jax.soccer: api/soccer.md
