@@ -65,7 +65,7 @@ nav:
       - Evaluate and compare: evaluate.md
       - Sweeps and ablations: sweeps.md
       - The simulator and its API: simulator.md
-      - The real HFO server: hfo.md
+      - Play in the real server: hfo.md
       - Replays and plots: replays.md
       - Reproducibility: reproducibility.md
   - Develop:

@@ -79,7 +79,7 @@ def cmd_hfo_eval(args) -> dict:
     tree = find_build(args.hfo)
     port = free_port(args.port)
     settings = HFOSettings(hfo=tree, trials=args.trials, seed=args.seed, port=port, greedy=args.greedy,
-                           stall_s=args.stall_s)  # fmt: skip
+                           stall_s=args.stall_s, log_dir=Path(args.log_dir) if args.log_dir else None)  # fmt: skip
     mode = "with fullstate" if args.fullstate else "without fullstate (noisy perception)"
     print(f"HFO {scenario}: {args.policy} against agent2d's defense, {args.trials} trials {mode}, seed {args.seed}, "
           f"port {port}", file=sys.stderr)  # fmt: skip
@@ -159,6 +159,8 @@ def add_hfo(sub) -> None:
     e.add_argument("--greedy", action="store_true", help="a trained policy's most likely actions")
     e.add_argument("--hfo", default=None, help=f"the build (default {DEFAULT_PREFIX}; `dcdac hfo build` makes one)")
     e.add_argument("--out", default=None, help="the result JSON (default: hfo-eval-...json, in a run directory's own)")
+    e.add_argument("--log-dir", default=None,
+                   help="keep the server's game logs (.rcg replay, .rcl commands) here, a folder per run")  # fmt: skip
     e.add_argument("--port", type=int, default=6000, help="first port to try (the next free ones are taken)")
     e.add_argument("--sim-episodes", type=int, default=2000, help="episodes of the simulated rate beside it")
     e.add_argument("--stall-s", type=float, default=60.0, help="stop when no trial ends for this long (s)")
