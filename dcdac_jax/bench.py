@@ -201,7 +201,8 @@ def time_scan(run, key, carry: tuple, repeats: int, **row) -> dict:
     )
 
 
-def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step_lanes") -> dict:
+def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step_lanes",
+          perception: str = "exact") -> dict:  # fmt: skip
     import jax
     from jax.sharding import NamedSharding, PartitionSpec
 
@@ -210,7 +211,7 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step
 
     if step not in STEPS:
         raise ValueError(f"step must be one of {STEPS}, got {step!r}")
-    env = make_env(name)
+    env = make_env(name, perception=perception)
     if step == "vmap(step)":
         env = reference_env(env)
     mesh, n_dev = lane_mesh(lanes)
@@ -219,7 +220,7 @@ def bench(name: str, lanes: int, steps: int, repeats: int = 3, step: str = "step
     state, obs = jax.device_put((state, obs), sharding)
     run = make_runner(env, steps, sharding)
     return time_scan(run, jax.random.key(1), (state, obs), repeats, scenario=name, step=step, lanes=lanes,
-                     steps=steps, devices=n_dev)  # fmt: skip
+                     steps=steps, devices=n_dev, perception=perception)  # fmt: skip
 
 
 ANCHOR = "MPE_simple_spread_v3"
@@ -275,6 +276,8 @@ def bench_env_main(argv=None):
         help="CPU only: split the CPU into this many devices (default: one per core)",
     )
     add_step_argument(ap)
+    ap.add_argument("--perception", nargs="+", choices=("exact", "hfo"), default=["exact"],
+                    help="the attackers' perception(s) to time (EnvParams.perception), in the same run")  # fmt: skip
     ap.add_argument(
         "--no-anchor",
         action="store_true",
@@ -293,7 +296,8 @@ def bench_env_main(argv=None):
 
     def show(row, ratio=""):
         print(
-            f"{row['scenario']:4s} {row['step']:10s} lanes={row['lanes']:5d} devices={row['devices']}  "
+            f"{row['scenario']:4s} {row['step']:10s} {row.get('perception', ''):5s} lanes={row['lanes']:5d} "
+            f"devices={row['devices']}  "
             f"compile {row['compile_s']:6.2f} s  "
             f"run {row['run_s']:7.3f} s  {row['env_steps_per_s']:>10,d} env-steps/s{ratio}",
             flush=True,
@@ -307,8 +311,8 @@ def bench_env_main(argv=None):
             rows.append(anchors[lanes])
             show(anchors[lanes])
         for name in args.scenarios:
-            for step in args.step:
-                row = bench(name, lanes, steps, step=step)
+            for step, perception in ((st, pe) for st in args.step for pe in args.perception):
+                row = bench(name, lanes, steps, step=step, perception=perception)
                 if lanes in anchors:
                     row["vs_anchor"] = round(row["env_steps_per_s"] / anchors[lanes]["env_steps_per_s"], 3)
                 rows.append(row)

@@ -68,9 +68,9 @@ def record_machine(run_dir, chunk: int) -> list[dict]:
     it trained, the CPU (:func:`dcdac_jax.bench.cpu_identity`), JAX's and jaxlib's versions and
     ``XLA_FLAGS``. Runs are bit for bit the same only on the same CPU model and versions."""
     import os
+    from importlib import metadata
 
     import jax
-    import jaxlib
 
     from dcdac_jax.bench import cpu_identity
 
@@ -80,7 +80,7 @@ def record_machine(run_dir, chunk: int) -> list[dict]:
     except (OSError, json.JSONDecodeError):
         entries = []
     entries = [e for e in entries if isinstance(e, dict) and e.get("from_chunk", -1) < chunk]
-    entries.append({"from_chunk": chunk, **cpu_identity(), "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+    entries.append({"from_chunk": chunk, **cpu_identity(), "jax": jax.__version__, "jaxlib": metadata.version("jaxlib"),
                     "xla_flags": os.environ.get("XLA_FLAGS", "")})  # fmt: skip
     write_json(path, entries)
     return entries

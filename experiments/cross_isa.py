@@ -2,7 +2,7 @@
 it compiles for the CPU (instruction set, threads, cores), against this machine's default and the
 committed Table 2 run of the same seed.
 
-    python experiments/cross_isa.py --work /tmp/cross-isa \
+    python experiments/cross_isa.py --work runs/cross-isa \
         --out experiments/results/reproducibility/cross_isa.json
 
 Each setting runs ``dcdac train --scenario 2v2 --env-steps 122880 --eval-episodes 0`` (three

@@ -16,8 +16,9 @@ def positive(name: str, value) -> None:
 WANDB_HELP = "also log to Weights & Biases (the wandb extra; WANDB_MODE=offline works without a network)"
 POLICY_HELP = "scripted, random, pretrained:<name> (a committed team), a training run directory or an exported .npz"
 SIM_HELP = (
-    "the simulator: calibrated (its defense fitted to the paper's demonstrator rates) or agent2d (closest to "
-    "real HFO against agent2d's NPCs); applied before any --set"
+    "the simulator: calibrated (its defense fitted to the paper's demonstrator rates), agent2d (closest to "
+    "real HFO against agent2d's NPCs, exact perception as HFO's --fullstate) or server (agent2d with HFO's own "
+    "perception); applied before any --set"
 )
 
 

@@ -49,13 +49,13 @@ def _scenario(args) -> str:
     from dcdac_jax import evaluate as ev
     from dcdac_jax.soccer import parse_scenario
 
-    if args.policy in ("scripted", AGENT2D):
+    if args.policy in ("scripted", "random", AGENT2D):
         if args.greedy:
             raise ValueError(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
         return parse_scenario(args.scenario or "2v2").name
     if not ev.is_trained_spec(args.policy):
-        raise ValueError(f"--policy must be scripted, agent2d, pretrained:<name>, a training run directory or an "
-                         f"exported .npz, got {args.policy!r}")  # fmt: skip
+        raise ValueError(f"--policy must be scripted, random, agent2d, pretrained:<name>, a training run directory "
+                         f"or an exported .npz, got {args.policy!r}")  # fmt: skip
     own = ev.policy_spec_scenario(args.policy)
     if args.scenario and own and parse_scenario(args.scenario).name != own:
         raise ValueError(f"--scenario {args.scenario}: {args.policy} plays {own}")
@@ -89,15 +89,14 @@ def cmd_hfo_eval(args) -> dict:
                 sc = parse_scenario(scenario)
                 row = run_npc_offense(settings, sc.num_offense, sc.num_defense, args.fullstate, progress)
             else:
-                spec = f"scripted:{scenario}" if args.policy == "scripted" else args.policy
-                row = run_policy(settings, spec, scenario, args.fullstate, progress)
+                row = run_policy(settings, _agent_spec(args.policy, scenario), scenario, args.fullstate, progress)
         except RuntimeError as err:
             raise SystemExit(f"dcdac hfo eval: error: {err}") from None
     row["policy"] = args.policy
     doc = {"policy": args.policy, "scenario": scenario, "fullstate": args.fullstate, "greedy": args.greedy,
            "trials": row["episodes"], **row, "hfo": build_versions(tree)}  # fmt: skip
     if args.sim_episodes and args.policy != AGENT2D and row["episodes"]:
-        doc["simulated"] = _simulated(args.policy, scenario, args.sim_episodes, args.seed, simulated)
+        doc["simulated"] = _simulated(args.policy, scenario, args.sim_episodes, args.seed, args.fullstate, simulated)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(_summary(doc))
@@ -110,14 +109,21 @@ def cmd_hfo_eval(args) -> dict:
     return doc
 
 
-def _simulated(policy: str, scenario: str, episodes: int, seed: int, simulated) -> dict:
-    """The policy's rate in the simulator it was trained in (``dcdac eval``'s), for the report."""
+def _agent_spec(policy: str, scenario: str) -> str:
+    """The agent processes' ``--policy``: ``scripted:<scenario>``, ``random:<scenario>`` or the spec."""
+    return f"{policy}:{scenario}" if policy in ("scripted", "random") else policy
+
+
+def _simulated(policy: str, scenario: str, episodes: int, seed: int, fullstate: bool, simulated) -> dict:
+    """The policy's rate in the simulator it was trained in (``dcdac eval``'s), its attackers
+    perceiving as the server's did (``exact`` with ``--fullstate``, else ``hfo``)."""
     from dcdac_jax import evaluate as ev
     from dcdac_jax.soccer.params import simulator_overrides
 
     sim = ev.policy_spec_simulator(policy) or "calibrated"
-    spec = f"scripted:{scenario}" if policy == "scripted" else policy
-    return {"simulator": sim, **simulated(spec, episodes, seed, simulator_overrides(sim))}
+    spec = _agent_spec(policy, scenario)
+    overrides = {**simulator_overrides(sim), "perception": "exact" if fullstate else "hfo"}
+    return {"simulator": sim, **simulated(spec, episodes, seed, overrides)}
 
 
 def _summary(doc: dict) -> str:
@@ -130,8 +136,9 @@ def _summary(doc: dict) -> str:
             f"mean trial {doc['mean_length']:.1f} cycles")  # fmt: skip
     sim = doc.get("simulated")
     if sim:
-        text += (f"\nsimulator ({sim['simulator']}): goal rate {sim['goal_rate']:.3f} ({sim['ci95_low']:.3f}-"
-                 f"{sim['ci95_high']:.3f}) over {sim['episodes']} episodes")  # fmt: skip
+        seen = sim["env_overrides"]["perception"]
+        text += (f"\nsimulator ({sim['simulator']}, {seen} perception): goal rate {sim['goal_rate']:.3f} "
+                 f"({sim['ci95_low']:.3f}-{sim['ci95_high']:.3f}) over {sim['episodes']} episodes")  # fmt: skip
     return text
 
 
@@ -150,8 +157,8 @@ def add_hfo(sub) -> None:
     b.set_defaults(fn=cmd_hfo_build)
     e = hs.add_parser("eval", help="play a policy in HFO against agent2d's defense")
     e.add_argument("--policy", required=True,
-                   help="a training run directory, pretrained:<name>, an exported .npz, scripted (the demonstrator) "
-                        "or agent2d (HFO's own offense)")  # fmt: skip
+                   help="a training run directory, pretrained:<name>, an exported .npz, scripted (the demonstrator), "
+                        "random, or agent2d (HFO's own offense)")  # fmt: skip
     e.add_argument("--scenario", default=None, help="for scripted and agent2d (default 2v2); a trained team's own")
     e.add_argument("--trials", type=int, default=500)
     e.add_argument("--fullstate", action="store_true", help="agents see the exact state (HFO --fullstate)")

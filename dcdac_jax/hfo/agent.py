@@ -4,7 +4,8 @@
 
 It connects with HFO's ``LOW_LEVEL_FEATURE_SET``, and every cycle reads the features, acts with
 the policy on them (sampled, as ``dcdac eval`` does; ``--greedy``: the most likely action; a
-``scripted:<scenario>`` policy: the demonstrator on the decoded world) and sends the HFO command
+``scripted:<scenario>`` policy: the demonstrator on the decoded world; ``random:<scenario>``:
+uniformly random actions) and sends the HFO command
 of :func:`dcdac_jax.adapters.hfo.hfo_command` (``--actions simulator``: this simulator's own
 skill commands as HFO's DASH / TURN / KICK). Each trial's outcome and length, as HFO reports them
 to the agent, go to ``--agent-out`` (one JSON line per trial) and its action counts to
@@ -21,12 +22,14 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["CONFIG_DIR", "SCRIPTED", "main", "play"]
+__all__ = ["CONFIG_DIR", "RANDOM", "SCRIPTED", "main", "play"]
 
 CONFIG_DIR = "bin/teams/base/config/formations-dt"
 """agent2d's formation files in a build, which HFO's client hands to the server."""
 SCRIPTED = "scripted:"
 """``--policy scripted:<scenario>``: the scripted demonstrator on the decoded world."""
+RANDOM = "random:"
+"""``--policy random:<scenario>``: uniformly random actions (the floor of a fidelity panel)."""
 
 
 def play(args) -> int:
@@ -47,8 +50,10 @@ def play(args) -> int:
     hfo_client = importlib.import_module("hfo.hfo")  # HFO's Python client, hfo/hfo.py of the build
 
     scripted = args.policy.startswith(SCRIPTED)
-    policy = None if scripted else load_policy(args.policy)
-    env = make_env(args.policy[len(SCRIPTED) :] if scripted else policy.scenario)  # pyright: ignore[reportOptionalMemberAccess]
+    random = args.policy.startswith(RANDOM)
+    policy = None if scripted or random else load_policy(args.policy)
+    scenario = args.policy.split(":", 1)[1] if scripted or random else policy.scenario  # pyright: ignore[reportOptionalMemberAccess]
+    env = make_env(scenario)
     sc, params = env.scenario, env.default_params
     a, d = env.num_agents, env.obs_dim
     if scripted:
@@ -62,7 +67,7 @@ def play(args) -> int:
     if scripted:
         demonstrator(jax.random.key(0), bridge.lane_state(blank_world, sc.offense_unums[0], sc, params)[0],
                      np.zeros((a, d), np.float32))  # fmt: skip
-    else:
+    elif not random:
         logits_fn(np.zeros((a, d), np.float32)).block_until_ready()
     bridge.kick_targets(blank_world, sc.offense_unums[0], sc, params)
     if args.actions == "simulator":
@@ -86,6 +91,8 @@ def play(args) -> int:
         if scripted:  # the demonstrator decides on the decoded world, as it does on the simulator's state
             state = bridge.lane_state(world, unum, sc, params)[0]
             action = int(demonstrator(jax.random.key(int(rng.integers(2**31))), state, obs)[me])
+        elif random:
+            action = int(rng.integers(12))
         else:
             z = np.asarray(logits_fn(obs))[me].astype(np.float64)
             if args.greedy:

@@ -18,7 +18,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from dcdac_jax.hfo.agent import SCRIPTED
+from dcdac_jax.hfo.agent import RANDOM, SCRIPTED
 from dcdac_jax.hfo.match import Match, Trial, supervise
 from dcdac_jax.hfo.server import OUTCOMES, parse_stats, recorded_command, server_command
 from dcdac_jax.progress import Progress
@@ -69,9 +69,10 @@ class HFOSettings:
 
 
 def policy_scenario(spec: str) -> str:
-    """The scenario a policy spec plays (``scripted:<scenario>`` or a trained policy's own)."""
-    if spec.startswith(SCRIPTED):
-        return spec[len(SCRIPTED) :]
+    """The scenario a policy spec plays (``scripted:<scenario>``, ``random:<scenario>`` or a
+    trained policy's own)."""
+    if spec.startswith((SCRIPTED, RANDOM)):
+        return spec.split(":", 1)[1]
     from dcdac_jax.policies import load_policy
 
     return load_policy(spec).scenario
@@ -213,6 +214,8 @@ def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None
     env = make_env(policy_scenario(spec), **(overrides or {}))
     if spec.startswith(SCRIPTED):
         r = ev.evaluate_scripted(env, episodes).as_row()
+    elif spec.startswith(RANDOM):
+        r = ev.evaluate(env, ev.random_policy(env.num_agents), episodes, jax.random.key(seed)).as_row()
     else:
         policy, _ = ev.policy_from_spec(env, spec)
         r = ev.evaluate(env, policy, episodes, jax.random.key(seed)).as_row()

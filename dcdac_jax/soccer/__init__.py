@@ -4,7 +4,9 @@ from dcdac_jax.soccer.actions import ACTION_NAMES, NUM_ACTIONS
 from dcdac_jax.soccer.env import Env, make_env, reset_state
 from dcdac_jax.soccer.params import (
     AGENT2D,
+    PERCEPTIONS,
     SCENARIOS,
+    SERVER,
     SIMULATORS,
     EnvParams,
     Scenario,
@@ -32,6 +34,8 @@ __all__ = [
     "reset_state",
     "SCENARIOS",
     "AGENT2D",
+    "SERVER",
+    "PERCEPTIONS",
     "SIMULATORS",
     "simulator_overrides",
     "EnvParams",

@@ -62,7 +62,8 @@ def kick_options(state, params: EnvParams, sc: Scenario):
     point [2], speed [], margin [], score []) of ``skills.pass_target``. Only the kick actions
     (dribble, AUTOPASS, SHOOT) of a kickable attacker read them, so a batched step may compute
     them for the lanes where an attacker can kick only (``Env.step_lanes``). With
-    ``params.hfo_perception`` the search reads the other players where the passer sees them.
+    ``params.hfo_perception`` the search reads the other players where the passer sees them;
+    with ``params.perception = "hfo"``, where the passer remembers them (``soccer.memory``).
     """
     a = sc.num_offense
     ball = state.ball_pos
@@ -78,8 +79,13 @@ def kick_options(state, params: EnvParams, sc: Scenario):
             jax.lax.dynamic_slice_in_dim(perception.sight_normals(state, a), passer, 1),
         )[0]
         mate_pos, opp_pos = seen[:a], seen[a:]
-    shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
     mate_valid = jnp.arange(a) != passer
+    if params.perception == "hfo":  # where the passer remembers them; forgotten ones are not there
+        known = state.memory.count[passer] < params.player_pos_count_thr  # [P]
+        remembered = state.memory.pos[passer]
+        mate_pos, opp_pos = remembered[:a], remembered[a:]
+        mate_valid, opp_valid = mate_valid & known[:a], opp_valid & known[a:]
+    shot = skills.shot_target(ball, opp_pos, opp_vel, opp_valid, is_goalie, params)
     pas = skills.pass_target(
         ball, mate_pos, state.player_vel[:a], mate_valid, opp_pos, opp_vel, opp_valid, is_goalie, params
     )

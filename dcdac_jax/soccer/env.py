@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.core import Tracer
 
-from dcdac_jax.soccer import skills, threefry
+from dcdac_jax.soccer import memory, skills, threefry
 from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands, kick_options, kickable_mask
 from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.eager import compiled_when_eager
@@ -114,7 +114,10 @@ def reset_state(key, params: EnvParams, sc: Scenario, body=None, episode=None) -
         **zeros_like_players(p, a),
     )
     prox, kickable, ball_goal = shaping_features(state, params, sc)
-    return state.replace(prev_ball_prox=prox, prev_kickable=kickable, prev_ball_goal=ball_goal)
+    state = state.replace(prev_ball_prox=prox, prev_kickable=kickable, prev_ball_goal=ball_goal)
+    if params.perception == "hfo":
+        state = state.replace(memory=memory.initial(state, params, sc))
+    return state
 
 
 def _clip_host_actions(actions):
@@ -235,6 +238,8 @@ class Env:
         nxt, outcome, terminated, truncated = analyse(nxt, params, sc)
         done = terminated | truncated
         reward, nxt = shaped_reward(nxt, outcome, done, params, sc)
+        if params.perception == "hfo":  # the attackers' world models see this cycle
+            nxt = nxt.replace(memory=memory.look(nxt.memory, nxt, params, sc))
         obs = observe(nxt, params, sc)
         info = {
             "outcome": outcome,

@@ -15,7 +15,9 @@ Layout (indices for one attacker, its own frame = the offense frame, angles rela
  numbers / 100. A teammate/opponent is listed only if its x > 0; missing slots are zeros
  with uniform number -1 (as HFO). With ``EnvParams.hfo_perception`` the other players'
  bearings, proximities and x > 0 test use the positions each attacker sees
- (``soccer.perception``). Proximity = 1 - 2 min(d / D, 1); norm(v, lo, hi) =
+ (``soccer.perception``); with ``EnvParams.perception = "hfo"`` the players and the ball are
+ where each attacker remembers them (``soccer.memory``): a forgotten player is not listed, an
+ old ball position or velocity is flagged invalid (-1, zeros). Proximity = 1 - 2 min(d / D, 1); norm(v, lo, hi) =
  2 (v - lo) / (hi - lo) - 1, clipped.
 """
 
@@ -73,6 +75,25 @@ def _rank_select(key, feats, slots: int):
     w = onehot.astype(feats.dtype)
     # an elementwise product + sum: a batched dot of tiny matrices is slow on CPU
     return sum_axis(w[..., None] * feats[:, None, :, :], axis=2), any_axis(onehot, axis=-1), w
+
+
+def _remembered_ball(mem, relative, params: EnvParams):
+    """The ball's 8 features [A, 8] from each attacker's memory: valid (+1) while its count is
+    below ``ball_rpos_count_thr`` (else -1 and zeros, as HFO), its velocity below
+    ``ball_vel_count_thr``."""
+    bs, bc, bp, _ = relative(mem.ball_pos[:, 0:1], mem.ball_pos[:, 1:2])  # [A, 1] each: its own ball
+    a = mem.ball_pos.shape[0]
+    pos_ok = (mem.ball_count < params.ball_rpos_count_thr)[:, None]
+    vel_ok = (mem.ball_count < params.ball_vel_count_thr)[:, None]
+    bvx, bvy = mem.ball_vel[:, 0:1], mem.ball_vel[:, 1:2]
+    b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
+    b_mov = b_speed > 1e-6
+    b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
+    vel = jnp.concatenate([_norm(b_speed, 0.0, 5.0), jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
+                           jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0)], axis=-1)  # fmt: skip
+    flag = lambda ok: jnp.where(ok, 1.0, -1.0) * jnp.ones((a, 1))
+    return jnp.concatenate([flag(pos_ok), jnp.where(pos_ok, jnp.concatenate([bs, bc, bp], axis=-1), 0.0),
+                            flag(vel_ok), jnp.where(vel_ok, vel, 0.0)], axis=-1)  # fmt: skip
 
 
 def observe(state, params: EnvParams, sc: Scenario):
@@ -138,33 +159,39 @@ def observe(state, params: EnvParams, sc: Scenario):
         ],
         axis=-1,
     )
-    bs, bc, bp, _ = relative(bx[None], by[None])
-    b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
-    b_mov = b_speed > 1e-6
-    b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
-    ballf = jnp.concatenate(
-        [
-            ones[:, None],
-            bs,
-            bc,
-            bp,
-            ones[:, None],
-            jnp.broadcast_to(
-                jnp.stack(
-                    [
-                        _norm(b_speed, 0.0, 5.0),
-                        jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
-                        jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0),
-                    ]
+    mem = state.memory if params.perception == "hfo" else None
+    if mem is None:
+        bs, bc, bp, _ = relative(bx[None], by[None])
+        b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
+        b_mov = b_speed > 1e-6
+        b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
+        ballf = jnp.concatenate(
+            [
+                ones[:, None],
+                bs,
+                bc,
+                bp,
+                ones[:, None],
+                jnp.broadcast_to(
+                    jnp.stack(
+                        [
+                            _norm(b_speed, 0.0, 5.0),
+                            jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
+                            jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0),
+                        ]
+                    ),
+                    (a, 3),
                 ),
-                (a, 3),
-            ),
-        ],
-        axis=-1,
-    )  # [A, 8]
+            ],
+            axis=-1,
+        )  # [A, 8]
+    else:
+        ballf = _remembered_ball(mem, relative, params)
 
     # other players: 8-feature blocks, nearest first, only those with x > 0
-    if params.hfo_perception:  # where each attacker sees them (soccer.perception): [A, P]
+    if mem is not None:  # where each attacker remembers them (soccer.memory): [A, P]
+        opx, opy = mem.pos[..., 0], mem.pos[..., 1]
+    elif params.hfo_perception:  # where each attacker sees them (soccer.perception): [A, P]
         normals = perception.sight_normals(state, a)
         seen = perception.seen_positions(state.player_pos[:a], state.player_body[:a], state.player_pos, params, normals)
         seen = jnp.where(jnp.eye(a, p, dtype=bool)[..., None], state.player_pos[None], seen)
@@ -172,11 +199,16 @@ def observe(state, params: EnvParams, sc: Scenario):
     else:
         opx, opy = px, py
     os_, oc, op, od = relative(opx, opy)  # [A, P]
-    per_player = jnp.stack([hy, hx, _norm(speed, 0.0, 0.75), vs, vc], axis=-1)  # [P, 5]
-    feats = jnp.concatenate([jnp.stack([os_, oc, op], axis=-1), jnp.broadcast_to(per_player, (a, p, 5))], axis=-1)
+    per_player = jnp.broadcast_to(jnp.stack([hy, hx, _norm(speed, 0.0, 0.75), vs, vc], axis=-1), (a, p, 5))
+    if mem is not None:  # a velocity seen too long ago is not valid: zeros, as HFO writes them
+        vel_ok = (mem.count < params.player_vel_count_thr)[..., None]
+        per_player = jnp.concatenate([per_player[..., :2], jnp.where(vel_ok, per_player[..., 2:], 0.0)], axis=-1)
+    feats = jnp.concatenate([jnp.stack([os_, oc, op], axis=-1), per_player], axis=-1)
     unums = jnp.asarray(np.array(sc.offense_unums + sc.defense_unums, np.float32) / 100.0)
     feats = jnp.concatenate([feats, jnp.broadcast_to(unums[:, None], (a, p, 1))], axis=-1)  # [A, P, 9]
     listed = jnp.broadcast_to(opx > 0.0, (a, p))
+    if mem is not None:  # librcsc forgets a player unseen for player_pos_count_thr cycles
+        listed = listed & (mem.count < params.player_pos_count_thr)
     not_self = ~jnp.eye(a, p, dtype=bool)
     key = jnp.where(listed & not_self, od, jnp.inf)  # [A, P]
     out = [head, lmf, lines, ballf]

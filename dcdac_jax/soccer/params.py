@@ -125,12 +125,40 @@ class EnvParams(struct.PyTreeNode):
     # with hfo_perception, a Gaussian error on each seen player's position on top of the
     # quantisation: its standard deviation per axis in metres per metre of distance
     sight_noise: float = 0.0
+    # what the attackers know of the world: "exact" (HFO's --fullstate) or "hfo" (an HFO agent's
+    # world model without it, soccer.memory: a view cone turned to the ball, objects outside it
+    # remembered where last seen and forgotten as librcsc forgets them, rcssserver's quantised
+    # sight); static (a Python string in the pytree's structure)
+    perception: str = struct.field(pytree_node=False, default="exact")
+    visible_distance: float = 3.0  # objects this close are sensed outside the view cone
+    max_neck_angle: float = 90.0  # degrees either side of the body
+    # View_Tactical's view widths (degrees) by the believed ball distance: wide beyond
+    # view_wide_dist or with the ball forgotten, normal beyond view_normal_dist, else narrow
+    view_narrow: float = 60.0
+    view_normal: float = 120.0
+    view_wide: float = 180.0
+    view_wide_dist: float = 40.0
+    view_normal_dist: float = 20.0
+    # cycles between see messages at each width (rcssserver: 75, 150, 300 ms of 100 ms cycles)
+    see_period_narrow: int = 1
+    see_period_normal: int = 2
+    see_period_wide: int = 3
+    # librcsc's count thresholds: a player is forgotten at player_pos_count_thr cycles unseen,
+    # the ball's relative position is valid below ball_rpos_count_thr, its velocity below
+    # ball_vel_count_thr, a player's velocity below player_vel_count_thr
+    player_pos_count_thr: int = 30
+    ball_rpos_count_thr: int = 5
+    ball_vel_count_thr: int = 10
+    player_vel_count_thr: int = 5
 
     @property
     def kickable_area(self):
         """player_size + kickable_margin + ball_size = 1.085."""
         return self.player_size + self.kickable_margin + self.ball_size
 
+
+PERCEPTIONS = ("exact", "hfo")
+"""``EnvParams.perception``: the exact world (HFO's ``--fullstate``) or an HFO agent's own."""
 
 AGENT2D = {
     "agent2d_formation": True,
@@ -150,10 +178,16 @@ and the attackers' dribble as HFO's ``DRIBBLE_TO`` plays it (librcsc's ``Body_Dr
 dodge, its turn before the kick, the ball kept at the feet, a kick ahead at 0.7 m/cycle when no
 such kick exists)."""
 
-SIMULATORS = {"calibrated": {}, "agent2d": AGENT2D}
+SERVER = {**AGENT2D, "perception": "hfo"}
+"""``EnvParams`` overrides of :data:`AGENT2D` with the attackers perceiving as HFO's agents do
+without ``--fullstate`` (``soccer.memory``): the simulator of what ``dcdac hfo eval`` plays."""
+
+SIMULATORS = {"calibrated": {}, "agent2d": AGENT2D, "server": SERVER}
 """The named simulators (``--sim`` of the ``dcdac`` commands) as ``EnvParams`` overrides:
-``calibrated`` (the defaults: the scripted defense calibrated to the paper's demonstrator rates)
-and ``agent2d`` (:data:`AGENT2D`, the simulator closest to real HFO against agent2d's NPCs)."""
+``calibrated`` (the defaults: the scripted defense calibrated to the paper's demonstrator rates),
+``agent2d`` (:data:`AGENT2D`, the simulator closest to real HFO against agent2d's NPCs, the
+attackers seeing the exact world as with HFO's ``--fullstate``) and ``server`` (:data:`SERVER`:
+``agent2d`` with HFO's own perception)."""
 
 
 def simulator_overrides(name: str) -> dict:
@@ -178,7 +212,10 @@ def check_env_overrides(overrides) -> None:
         default = getattr(defaults, name)
         if hasattr(value, "shape") and getattr(value, "ndim", 0) > 0:
             continue  # per-lane arrays (vmapped parameters) are the caller's business
-        if isinstance(default, bool):
+        if isinstance(default, str):
+            ok = isinstance(value, str) and (name != "perception" or value in PERCEPTIONS)
+            kind = f"one of {PERCEPTIONS}" if name == "perception" else "a string"
+        elif isinstance(default, bool):
             ok = isinstance(value, (bool, np.bool_))
             kind = "a bool"
         elif isinstance(default, int):
@@ -190,7 +227,7 @@ def check_env_overrides(overrides) -> None:
             kind = "a finite number"
         if not ok:
             raise ValueError(f"EnvParams.{name} must be {kind} (default {default!r}), got {value!r}")
-        if name.startswith("max_") and name.endswith("_time") and value < 1:
+        if name.startswith("max_") and name.endswith("_time") and not isinstance(value, str) and value < 1:
             raise ValueError(f"EnvParams.{name} must be at least 1 cycle, got {value!r}")
 
 

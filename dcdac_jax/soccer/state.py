@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -36,6 +38,8 @@ class EnvState(struct.PyTreeNode):
     prev_kickable: jax.Array  # [A] kickable feature (+-1)
     prev_ball_goal: jax.Array  # [] normalised ball-to-goal distance
     episode: jax.Array  # int32 episodes begun in this lane (for statistics)
+    # each attacker's world model with EnvParams.perception = "hfo" (soccer.memory.Memory), else None
+    memory: Any = None
 
     @property
     def num_players(self) -> int:

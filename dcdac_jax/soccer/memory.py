@@ -1,0 +1,166 @@
+"""What an HFO attacker knows without ``--fullstate``: librcsc's world model, cycle by cycle.
+
+With ``EnvParams.perception = "hfo"`` each attacker keeps a :class:`Memory` of every player and
+the ball, updated once per cycle by :func:`look`:
+
+- it faces the ball it believes in: its neck turns the face toward it, at most
+  ``max_neck_angle`` either side of the body (HFO's agents set ``Neck_TurnToBallOrScan``);
+- its view width follows the believed ball distance as agent2d's ``View_Tactical`` sets it
+  (wide beyond ``view_wide_dist`` or with the ball forgotten, normal beyond
+  ``view_normal_dist``, else narrow), and a see message comes every ``see_period_*`` cycles
+  for that width (rcssserver sends one each 75 / 150 / 300 ms of 100 ms cycles);
+- on a see cycle an object within half the view width of the face, or within
+  ``visible_distance`` of the attacker, is seen where rcssserver's quantised sight puts it
+  (:func:`dcdac_jax.soccer.perception.seen_positions`, with ``sight_noise``); its count
+  restarts at 0;
+- an object not seen keeps its last seen position and its count grows: a player is forgotten
+  at ``player_pos_count_thr`` cycles (librcsc's ``PlayerObject::posValid``), the ball's
+  relative position is valid below ``ball_rpos_count_thr`` (``BallObject::rposValid``); an
+  unseen ball moves on with its believed velocity, decaying as the ball does (librcsc's
+  ``BallObject::update``).
+
+Not modelled: the attacker's own localisation error (it knows where it is), players seen far
+away without their uniform number (``unum_far_length``), teammates' messages (``say``), the
+neck's scan when the ball is lost and ghost checks of remembered players inside the view.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from dcdac_jax.soccer import perception
+from dcdac_jax.soccer.params import EnvParams, Scenario
+from dcdac_jax.soccer.physics import atan2
+
+__all__ = ["Memory", "face_direction", "in_view", "initial", "look", "view_width"]
+
+DEG = jnp.pi / 180.0
+_FORGOTTEN = 1 << 20  # a count for "never seen"
+
+
+class Memory(struct.PyTreeNode):
+    """Each attacker's picture of the world (A attackers, P players). Counts are cycles since the
+    object was last seen (librcsc's ``posCount``)."""
+
+    pos: jax.Array  # [A, P, 2] where each attacker believes each player is (m); its own row exact
+    count: jax.Array  # [A, P] int32
+    ball_pos: jax.Array  # [A, 2] where each attacker believes the ball is (m)
+    ball_vel: jax.Array  # [A, 2] its believed ball velocity (m/cycle)
+    ball_count: jax.Array  # [A] int32
+    face: jax.Array  # [A] the face direction of the last look (radians, global)
+    view: jax.Array  # [A] the view width of the last look (degrees)
+
+
+def _wrap(a):
+    """Angles into [-pi, pi)."""
+    return (a + jnp.pi) % (2.0 * jnp.pi) - jnp.pi
+
+
+def face_direction(self_pos, body, ball_pos, params: EnvParams):
+    """[A] the face direction (radians) turned toward ``ball_pos`` [A, 2] within
+    ``max_neck_angle`` of ``body`` [A]; self_pos [A, 2]."""
+    rel = ball_pos - self_pos
+    to_ball = atan2(rel[:, 1], rel[:, 0])
+    neck = jnp.clip(_wrap(to_ball - body), -params.max_neck_angle * DEG, params.max_neck_angle * DEG)
+    return body + neck
+
+
+def view_width(self_pos, ball_pos, ball_count, params: EnvParams):
+    """``(width degrees [A], see period cycles [A])`` by the believed ball distance."""
+    d = jnp.sqrt(jnp.sum((ball_pos - self_pos) ** 2, axis=-1))
+    lost = ball_count >= params.ball_vel_count_thr
+    wide = lost | (d > params.view_wide_dist)
+    normal = ~wide & (d > params.view_normal_dist)
+    width = jnp.where(wide, params.view_wide, jnp.where(normal, params.view_normal, params.view_narrow))
+    period = jnp.where(wide, params.see_period_wide, jnp.where(normal, params.see_period_normal,
+                                                                  params.see_period_narrow))  # fmt: skip
+    return width, period
+
+
+def _geometry(self_pos, face, targets):
+    """``(rel [A, N, 2], distance [A, N], bearing from the face [A, N] in [-pi, pi))``."""
+    rel = targets[None, :, :] - self_pos[:, None, :]
+    d = jnp.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2)
+    return rel, d, _wrap(atan2(rel[..., 1], rel[..., 0]) - face[:, None])
+
+
+def in_view(self_pos, face, width, targets, params: EnvParams):
+    """bool [A, N]: each target [N, 2] within half the view ``width`` [A] (degrees) of the face
+    [A] (radians), or within ``visible_distance`` of the viewer [A, 2]."""
+    _, d, off = _geometry(self_pos, face, targets)
+    return _visible(d, off, width, params)
+
+
+def _visible(d, off, width, params: EnvParams):
+    return (jnp.abs(off) <= 0.5 * width[:, None] * DEG) | (d <= params.visible_distance)
+
+
+def _seen(self_pos, rel, d, off, params: EnvParams, normals):
+    """Where rcssserver's sight puts each target (:func:`perception.seen_positions` with the
+    face as the viewer's direction) from the geometry of :func:`_geometry`: the bearing rounded
+    to a whole degree turns the unit vector ``rel / d`` by the rounding's residual (under half a
+    degree: its sine and cosine to third order), so no angle is converted back."""
+    delta = jnp.round(off / DEG) * DEG - off  # [A, N], |delta| <= 0.5 degree
+    c, sn = 1.0 - 0.5 * delta * delta, delta - delta * delta * delta / 6.0
+    inv = 1.0 / jnp.maximum(d, 1e-12)
+    ux, uy = rel[..., 0] * inv, rel[..., 1] * inv
+    seen_d = jnp.where(d > 0.0, perception.seen_distance(d, params), 0.0)
+    seen = self_pos[:, None, :] + seen_d[..., None] * jnp.stack([ux * c - uy * sn, uy * c + ux * sn], axis=-1)
+    return seen + (params.sight_noise * d)[..., None] * normals
+
+
+def _update(mem: Memory, state, params: EnvParams, sc: Scenario, see) -> Memory:
+    """One cycle of every attacker's world model with ``see`` [A] (a see message this cycle)."""
+    a, p = sc.num_offense, sc.num_players
+    me, body = state.player_pos[:a], state.player_body[:a]
+    # the ball moves on in the picture until it is seen again
+    ball_guess = mem.ball_pos + mem.ball_vel
+    face = face_direction(me, body, ball_guess, params)
+    width, period = view_width(me, ball_guess, mem.ball_count, params)
+    see = see & (state.time % period == 0)
+    sight = jnp.concatenate([state.player_pos, state.ball_pos[None]], axis=0)  # [P + 1, 2]
+    # the sight error's draws only when there is one (params are the same for every lane)
+    normals = jax.lax.cond(params.sight_noise > 0.0, lambda: perception.sight_normals(state, a),
+                           lambda: jnp.broadcast_to(jnp.zeros_like(state.player_pos)[None], (a, p, 2)))  # fmt: skip
+    noise = jnp.concatenate([normals, jnp.zeros((a, 1, 2))], axis=1)  # the ball: quantised only
+    rel, d, off = _geometry(me, face, sight)
+    seen_where = _seen(me, rel, d, off, params, noise)  # [A, P + 1, 2]
+    visible = _visible(d, off, width, params) & see[:, None]  # [A, P + 1]
+    own = jnp.eye(a, p, dtype=bool)
+    pos = jnp.where((visible[:, :p] & ~own)[..., None], seen_where[:, :p], mem.pos)
+    pos = jnp.where(own[..., None], state.player_pos[None], pos)
+    count = jnp.where(visible[:, :p] | own, 0, jnp.minimum(mem.count + 1, _FORGOTTEN))
+    ball_seen = visible[:, p]
+    ball_pos = jnp.where(ball_seen[:, None], seen_where[:, p], ball_guess)
+    ball_vel = jnp.where(ball_seen[:, None], state.ball_vel[None], mem.ball_vel * params.ball_decay)
+    ball_count = jnp.where(ball_seen, 0, jnp.minimum(mem.ball_count + 1, _FORGOTTEN))
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    return Memory(f32(pos), count.astype(jnp.int32), f32(ball_pos), f32(ball_vel), ball_count.astype(jnp.int32),
+                  f32(face), f32(width))  # fmt: skip
+
+
+def look(mem: Memory, state, params: EnvParams, sc: Scenario) -> Memory:
+    """``mem`` after the cycle of ``state`` (the state after the step: its time, positions)."""
+    return _update(mem, state, params, sc, jnp.ones((sc.num_offense,), bool))
+
+
+def initial(state, params: EnvParams, sc: Scenario) -> Memory:
+    """The picture at an episode's start: each attacker knows itself and the ball (which it
+    watches as the trial begins, quantised as seen); the other players are not known until it
+    sees them."""
+    a, p = sc.num_offense, sc.num_players
+    me = state.player_pos[:a]
+    rel, d, off = _geometry(me, state.player_body[:a], state.ball_pos[None])
+    ball = _seen(me, rel, d, off, params, jnp.zeros((a, 1, 2)))[:, 0]
+    own = jnp.eye(a, p, dtype=bool)
+    return Memory(
+        pos=jnp.broadcast_to(state.player_pos[None], (a, p, 2)),
+        count=jnp.where(own, 0, _FORGOTTEN).astype(jnp.int32),
+        ball_pos=ball,
+        ball_vel=jnp.zeros((a, 2)),
+        ball_count=jnp.zeros((a,), jnp.int32),
+        face=state.player_body[:a],
+        view=jnp.full((a,), params.view_wide, jnp.float32),
+    )

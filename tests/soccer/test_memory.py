@@ -1,0 +1,123 @@
+"""An HFO attacker's world model (``EnvParams.perception = "hfo"``, soccer.memory): hand-worked
+cases of the view cone, the neck, the view width, memory aging and forgetting, and what the
+observation shows of them."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from dcdac_jax.soccer import make_env, memory, perception
+from dcdac_jax.soccer.env import reset_state
+from dcdac_jax.soccer.observe import observe
+
+ENV = make_env("1v1", perception="hfo")
+P = ENV.default_params
+SC = ENV.scenario
+
+
+def test_the_view_cone_and_the_visible_distance():
+    me, face = jnp.array([[0.0, 0.0]]), jnp.array([0.0])
+    width = jnp.array([60.0])  # narrow: 30 degrees either side of the face
+    at = lambda deg, d: [d * math.cos(math.radians(deg)), d * math.sin(math.radians(deg))]
+    targets = jnp.array([at(180, 10), at(29, 10), at(31, 10), at(-29.5, 30), at(170, 2.9), at(170, 3.1)])
+    got = np.asarray(memory.in_view(me, face, width, targets, P))[0]
+    # behind: no; just inside: yes; just outside: no; inside on the other side: yes;
+    # behind within visible_distance (3 m): sensed; behind just beyond it: no
+    assert got.tolist() == [False, True, False, True, True, False]
+
+
+def test_the_neck_turns_the_face_to_the_ball_within_90_degrees():
+    me, body = jnp.zeros((2, 2)), jnp.zeros(2)
+    ball = jnp.array([[10.0 * math.cos(math.radians(30)), 10.0 * math.sin(math.radians(30))],
+                      [10.0 * math.cos(math.radians(120)), 10.0 * math.sin(math.radians(120))]])  # fmt: skip
+    face = np.degrees(np.asarray(memory.face_direction(me, body, ball, P)))
+    np.testing.assert_allclose(face, [30.0, 90.0], atol=1e-4)  # the second clipped at the neck's 90
+
+
+def test_the_view_width_follows_the_believed_ball_distance():
+    me = jnp.zeros((4, 2))
+    ball = jnp.array([[45.0, 0.0], [25.0, 0.0], [5.0, 0.0], [5.0, 0.0]])
+    count = jnp.array([0, 0, 0, P.ball_vel_count_thr])  # the last one has lost the ball
+    width, period = memory.view_width(me, ball, count, P)
+    assert np.asarray(width).tolist() == [180.0, 120.0, 60.0, 180.0]
+    assert np.asarray(period).tolist() == [3, 2, 1, 3]
+
+
+def _scene(defender_xy, ball_xy=(20.0, 0.0)):
+    """1v1: the attacker at (10, 0) facing +x, the ball ahead, the goalie at ``defender_xy``."""
+    s = reset_state(jax.random.key(0), P, SC)
+    s = s.replace(player_pos=jnp.array([[10.0, 0.0], defender_xy]), player_body=jnp.zeros(2),
+                  ball_pos=jnp.array(ball_xy), ball_vel=jnp.zeros(2))  # fmt: skip
+    s = s.replace(memory=memory.initial(s, P, SC))
+    assert int(s.memory.count[0, 1]) > P.player_pos_count_thr and int(s.memory.ball_count[0]) == 0
+    return s.replace(memory=memory.look(s.memory, s, P, SC))  # time 0: a see cycle of every width
+
+
+def test_a_player_seen_is_placed_where_rcssserver_quantises_it():
+    s = _scene((22.0, 1.0))  # 12.04 m ahead, inside the narrow cone: seen at the first look
+    want = perception.seen_positions(s.player_pos[:1], s.memory.face, s.player_pos, P)[0, 1]
+    assert int(s.memory.count[0, 1]) == 0
+    np.testing.assert_allclose(np.asarray(s.memory.pos[0, 1]), np.asarray(want), atol=1e-6)
+    err = float(jnp.linalg.norm(s.memory.pos[0, 1] - s.player_pos[1]))
+    assert 0.0 < err < 0.05 * 12.04  # quantised on a log scale: off, by at most ~5% of the distance
+
+
+def test_a_player_behind_ages_and_is_forgotten_after_30_cycles():
+    s = _scene((5.0, 0.5))  # 5 m behind the attacker, which faces the ball ahead
+    assert int(s.memory.count[0, 1]) > P.player_pos_count_thr  # never seen
+    # seen once: move it in front, look; then behind again, where it is not seen
+    s = s.replace(player_pos=s.player_pos.at[1].set(jnp.array([15.0, 0.5])), time=jnp.int32(1))
+    s = s.replace(memory=memory.look(s.memory, s, P, SC))
+    last_seen = np.asarray(s.memory.pos[0, 1])
+    assert int(s.memory.count[0, 1]) == 0
+    s = s.replace(player_pos=s.player_pos.at[1].set(jnp.array([5.0, 0.5])))
+    counts, listed = [], []
+    for t in range(2, 2 + P.player_pos_count_thr + 1):
+        s = s.replace(time=jnp.int32(t), memory=memory.look(s.memory, s, P, SC))
+        counts.append(int(s.memory.count[0, 1]))
+        obs = observe(s, P, SC)[0]
+        listed.append(float(obs[58 + 8]) != -1.0)  # the opponent's uniform-number slot (-1: none listed)
+        np.testing.assert_array_equal(np.asarray(s.memory.pos[0, 1]), last_seen)  # kept where last seen
+    assert counts == list(range(1, P.player_pos_count_thr + 2))
+    # listed while its count is below 30, at the remembered position; forgotten from then on
+    assert listed == [c < P.player_pos_count_thr for c in counts]
+
+
+def test_an_unseen_ball_moves_on_and_its_features_turn_invalid():
+    s = _scene((30.0, 0.0), ball_xy=(12.0, 0.0))
+    s = s.replace(ball_vel=jnp.array([0.5, 0.0]))
+    s = s.replace(time=jnp.int32(1), memory=memory.look(s.memory, s, P, SC))  # seen: velocity known
+    assert int(s.memory.ball_count[0]) == 0
+    # the ball jumps behind the attacker (out of view, beyond 3 m): the picture dead-reckons
+    s = s.replace(ball_pos=jnp.array([2.0, 0.0]))
+    pos0, vel0 = np.asarray(s.memory.ball_pos[0]), np.asarray(s.memory.ball_vel[0])
+    flags = []
+    for t in range(2, 2 + P.ball_rpos_count_thr + 1):
+        s = s.replace(time=jnp.int32(t), memory=memory.look(s.memory, s, P, SC))
+        flags.append(float(observe(s, P, SC)[0, 50]))
+    k = P.ball_rpos_count_thr + 1
+    want = pos0 + vel0 * sum(0.94**i for i in range(k))  # each cycle pos += vel, vel *= ball_decay
+    np.testing.assert_allclose(np.asarray(s.memory.ball_pos[0]), want, rtol=1e-5)
+    # valid (+1) while the count is below 5, then -1 with zeros
+    assert flags == [1.0] * (P.ball_rpos_count_thr - 1) + [-1.0, -1.0]
+    assert np.all(np.asarray(observe(s, P, SC)[0, 51:54]) == 0.0)
+
+
+def test_the_step_keeps_the_memory_and_exact_perception_has_none():
+    obs, s = ENV.reset(jax.random.key(3))
+    assert s.memory is not None and make_env("1v1").reset(jax.random.key(3))[1].memory is None
+    step = jax.jit(ENV.step)
+    for i in range(5):
+        obs, s, *_ = step(jax.random.key(i), s, jnp.array([10]))
+    assert s.memory.pos.shape == (1, 2, 2) and int(s.memory.count[0, 0]) == 0  # itself: always known
+    assert obs.shape == (1, ENV.obs_dim) and bool(jnp.all(jnp.abs(obs) <= 1.0))
+
+
+def test_a_bad_perception_is_refused():
+    with pytest.raises(ValueError, match="perception"):
+        make_env("2v2", perception="fullstate")
