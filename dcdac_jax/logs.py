@@ -7,8 +7,6 @@ TensorBoard and Weights & Biases receive the same rows as scalars at ``env_steps
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -200,22 +198,25 @@ def open_logs(run_dir, config=None, start_env_steps: int = 0, *, tensorboard=Fal
     return logs
 
 
-def write_progress(frac: float, text: str) -> None:
-    """A progress line on stderr, redrawn in place: a 30-character bar filled to ``frac``, then ``text``."""
-    sys.stderr.write(f"\r[{'#' * int(30 * frac):<30s}] {text}")
-    sys.stderr.flush()
+def write_progress(bar, steps: int, text: str) -> None:
+    """``steps`` more env steps on the progress ``bar`` (:class:`dcdac_jax.progress.Progress`),
+    ``text`` beside its count, rate and time left."""
+    bar.update(steps, text)
 
 
-def progress_printer(label: str):
-    """``show(done, total)``: a progress bar on stderr, redrawn in place, labelled and timed."""
-    start = time.perf_counter()
+def progress_printer(label: str, every_s: float = 30.0):
+    """``show(done, total)``: progress of ``label`` on stderr (:class:`dcdac_jax.progress.Progress`:
+    a bar on a terminal, a line every ``every_s`` seconds elsewhere), closed when ``done`` reaches
+    ``total``."""
+    from dcdac_jax.progress import Progress
+
+    bar: list[Progress] = []
 
     def show(done, total):
-        frac = done / max(total, 1)
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{label} [{bar:<30s}] {done}/{total} {time.perf_counter() - start:5.1f}s")
+        if not bar:
+            bar.append(Progress(total, "episodes", label, every_s=every_s))
+        bar[0].update(done - bar[0].done)
         if done >= total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+            bar[0].close()
 
     return show

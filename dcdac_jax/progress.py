@@ -15,18 +15,19 @@ __all__ = ["Progress"]
 
 
 class Progress:
-    """``total`` units of work (trials, env steps) with a one-line status beside the count.
+    """``total`` units of work (trials, env steps; ``initial`` of them done before) with a
+    one-line status beside the count.
 
     >>> with Progress(100, "trials") as p:
     ...     p.update(10, "goal rate 0.60")
     """
 
     def __init__(self, total: int, unit: str, desc: str = "", every_s: float = 30.0, file: TextIO | None = None,
-                 enabled: bool = True):  # fmt: skip
+                 enabled: bool = True, initial: int = 0):  # fmt: skip
         self.total, self.unit, self.desc, self.every_s = total, unit, desc, every_s
         self.file = file or sys.stderr
         self.enabled = enabled
-        self.done = 0
+        self.done = initial
         self.status = ""
         self._t0 = time.perf_counter()
         self._last_line = self._t0
@@ -37,7 +38,7 @@ class Progress:
             from tqdm import tqdm
 
             self._bar = tqdm(total=total, unit=f" {unit}", desc=desc or None, file=self.file, dynamic_ncols=True,
-                             smoothing=0.1)  # fmt: skip
+                             smoothing=0.1, initial=initial, unit_scale=total > 100_000)  # fmt: skip
 
     def update(self, n: int, status: str = "") -> None:
         """``n`` more units done; ``status``: what to show beside the count (a running rate)."""

@@ -19,10 +19,23 @@ from typing import Any
 from dcdac_jax.files import make_writable_dir, write_json
 from dcdac_jax.learn.config import TrainConfig
 
-__all__ = ["MACHINES_FILE", "RUN_FILE", "check_new_run_dir", "continues_run", "read_run", "record_machine", "write_run"]
+__all__ = [
+    "MACHINES_FILE",
+    "PHASES_FILE",
+    "RUN_FILE",
+    "check_new_run_dir",
+    "continues_run",
+    "read_run",
+    "record_machine",
+    "record_phases",
+    "seconds_since_process_start",
+    "write_run",
+]
 
 RUN_FILE = "config.json"
 MACHINES_FILE = "machines.json"
+PHASES_FILE = "phases.json"
+"""Where ``dcdac train`` writes where the job's time went (seconds per phase)."""
 """Where a run lists the machines that trained it, one entry per start or resume."""
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
 
@@ -84,6 +97,31 @@ def record_machine(run_dir, chunk: int) -> list[dict]:
                     "xla_flags": os.environ.get("XLA_FLAGS", "")})  # fmt: skip
     write_json(path, entries)
     return entries
+
+
+def record_phases(run_dir, replace: bool = False, **seconds: float) -> dict:
+    """Merge ``seconds`` (phase name -> seconds) into the run's :data:`PHASES_FILE` (``replace``:
+    start it anew, as each training session does) -> all of them."""
+    path = Path(run_dir) / PHASES_FILE
+    try:
+        phases = json.loads(path.read_text()) if path.exists() and not replace else {}
+    except (OSError, json.JSONDecodeError):
+        phases = {}
+    phases.update({k: round(float(v), 2) for k, v in seconds.items()})
+    write_json(path, phases)
+    return phases
+
+
+def seconds_since_process_start() -> float | None:
+    """Seconds since this process started (Linux's /proc), None where that cannot be read."""
+    import os
+
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def check_new_run_dir(out_dir) -> Path:

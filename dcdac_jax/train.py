@@ -30,8 +30,17 @@ from dcdac_jax.learn.groups import check_vmappable, stack
 from dcdac_jax.learn.sharding import check_fits_devices, init_on_mesh, jit_update_chunk, make_mesh
 from dcdac_jax.learn.trainer import ChunkInputs, first_nonfinite, make_train
 from dcdac_jax.logs import chunk_row, csv_fields, open_logs, plot_curves, run_title, write_progress
+from dcdac_jax.progress import Progress
 from dcdac_jax.run_demos import prepare_demos
-from dcdac_jax.run_dir import RUN_FILE, check_new_run_dir, continues_run, read_run, record_machine, write_run
+from dcdac_jax.run_dir import (
+    RUN_FILE,
+    check_new_run_dir,
+    continues_run,
+    read_run,
+    record_machine,
+    record_phases,
+    write_run,
+)
 
 __all__ = ["TrainingStopped", "check_vmappable", "run_group", "run_training", "steps_per_chunk"]
 
@@ -145,8 +154,10 @@ def run_group(
         log, progress = (lambda *a: None), False
     mesh = _group_mesh(configs, devices)
 
+    t0 = time.perf_counter()
     runs = _open_runs(configs, out_dirs, resume, lead)
     _prepare_demos(runs, demo_paths, log)
+    t_demos = time.perf_counter()
     learner = make_train(configs[0], runs[0].demos)  # a group: the shapes; the values come from the inputs
     fresh = _fresh_states(learner, configs, mesh, log)
     start, fresh = _restore(runs, fresh, log)
@@ -158,11 +169,17 @@ def run_group(
     finally:
         for run in runs:
             run.ckpt.wait()  # saves in flight complete, also on an error or Ctrl-C
-    if progress:
-        sys.stderr.write("\n")
+    t_end = time.perf_counter()
     _finish_runs(runs, lead)
     where = runs[0].out_dir if n == 1 else f"{n} vmapped runs"
-    log(f"done: {where} ({time.perf_counter() - t_start:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
+    log(f"done: {where} ({t_end - t_start:.1f} s wall, first chunk incl. compile {compile_s or 0:.1f} s)")
+    if lead:
+        chunks = max(len(runs[0].rows) - start, 1)
+        steady = (t_end - t_start - (compile_s or 0.0)) / max(chunks - 1, 1)  # one chunk after the first
+        for run in runs:
+            record_phases(run.out_dir, replace=True, demonstrations_s=t_demos - t0, setup_s=t_start - t_demos,
+                          compile_s=max((compile_s or 0.0) - steady, 0.0), training_s=t_end - t_start,
+                          curves_s=time.perf_counter() - t_end)  # fmt: skip
     return [program.run_state(state, i) for i in range(n)], [run.rows for run in runs]
 
 
@@ -295,56 +312,56 @@ class _Program:
 def _train_chunks(program: _Program, runs, start, lead, checkpoint_every, progress, log):
     """Chunks ``start..num_chunks`` -> (final group state, seconds of the first chunk, compile
     included): each run's metrics row written and logged, non-finite runs stopped, checkpoints
-    saved as due."""
+    saved as due, progress shown (:class:`dcdac_jax.progress.Progress`)."""
     n, cfg = len(runs), runs[0].config
     total, per_chunk = cfg.num_chunks, steps_per_chunk(cfg)
     state = program.state
     t_start = t0 = time.perf_counter()
     compile_s = None
-    for chunk in range(start, total):
-        state, metrics = program.update_chunk(state, program.inputs)
-        metrics = jax.device_get(metrics)
-        now = time.perf_counter()
-        dt, t0 = now - t0, now
-        compile_s = dt if compile_s is None else compile_s  # the first call includes compilation
-        for i, run in enumerate(runs):
-            if run.stopped is not None:
-                continue
-            m = program.run_state(metrics, i)
-            bad = first_nonfinite(m.pop("finite"))
-            row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
-            run.rows.append(row)
-            run.fields = csv_fields(run.fields, row)
-            if lead:
-                write_csv(run.csv_path, run.rows, run.fields)
-            for lg in run.logs:
-                lg.row(row)
-            if bad is not None:
-                run.stopped = _stop_message(run, chunk, row["env_steps"], bad)
-                if n > 1:
-                    log(f"\nstopped {run.out_dir}: {run.stopped}")
-            elif checkpoint_due(chunk + 1, total, checkpoint_every):
-                run.ckpt.save(chunk + 1, program.run_state(state, i))
-                run.saved_at = chunk + 1
-        if all(run.stopped is not None for run in runs):
-            break
-        if progress:
-            write_progress((chunk + 1) / total, _progress_text(runs, metrics, chunk, dt))
+    bar = Progress(total * per_chunk, "env steps", "train", initial=start * per_chunk, enabled=progress)
+    try:
+        for chunk in range(start, total):
+            state, metrics = program.update_chunk(state, program.inputs)
+            metrics = jax.device_get(metrics)
+            now = time.perf_counter()
+            dt, t0 = now - t0, now
+            compile_s = dt if compile_s is None else compile_s  # the first call includes compilation
+            for i, run in enumerate(runs):
+                if run.stopped is not None:
+                    continue
+                m = program.run_state(metrics, i)
+                bad = first_nonfinite(m.pop("finite"))
+                row = chunk_row(m, chunk, per_chunk, dt, now - t_start)
+                run.rows.append(row)
+                run.fields = csv_fields(run.fields, row)
+                if lead:
+                    write_csv(run.csv_path, run.rows, run.fields)
+                for lg in run.logs:
+                    lg.row(row)
+                if bad is not None:
+                    run.stopped = _stop_message(run, chunk, row["env_steps"], bad)
+                    if n > 1:
+                        log(f"\nstopped {run.out_dir}: {run.stopped}")
+                elif checkpoint_due(chunk + 1, total, checkpoint_every):
+                    run.ckpt.save(chunk + 1, program.run_state(state, i))
+                    run.saved_at = chunk + 1
+            if all(run.stopped is not None for run in runs):
+                break
+            write_progress(bar, per_chunk, _progress_text(runs, metrics, chunk, dt))
+    finally:
+        bar.close()
     return state, compile_s
 
 
 def _progress_text(runs, metrics, chunk, dt) -> str:
-    """The progress line after ``chunk``: steps done, throughput, goal rate (and beta for one run)."""
-    n, cfg = len(runs), runs[0].config
+    """The status beside the progress count after ``chunk``: the goal rate (and beta for one run)."""
+    n = len(runs)
     if n == 1:
         row = runs[0].rows[-1]
         g, b = row.get("goal_rate", float("nan")), row.get("beta", 0)
-        done = f"{row['env_steps']:>11,d}/{cfg.env_steps:,} steps"
-        return f"{done}  {row['sps']:>9,.0f} steps/s  goal {g:5.3f}  beta {b:.3f}  "
-    per_chunk = steps_per_chunk(cfg)
+        return f"goal {g:5.3f}  beta {b:.3f}"
     g = [float(metrics["goal_rate"][i]) for i in range(n)]
-    done = f"{(chunk + 1) * per_chunk:>11,d}/{cfg.env_steps:,} steps x {n} runs"
-    return f"{done}  {n * per_chunk / dt:>9,.0f} steps/s  goal {min(g):.3f}-{max(g):.3f}  "
+    return f"{n} runs, goal {min(g):.3f}-{max(g):.3f}"
 
 
 def _finish_runs(runs, lead) -> None:

@@ -323,3 +323,18 @@ def test_action_far_out_of_range_is_clipped_not_wrapped():
     _, s_neg, *_ = env.step(jax.random.key(1), s, np.array([-(2**40)], np.int64))
     _, s_zero, *_ = env.step(jax.random.key(1), s, np.array([0], np.int64))
     np.testing.assert_array_equal(s_neg.player_pos, s_zero.player_pos)
+
+
+def test_a_finished_job_reports_where_its_time_went(finished_run):
+    """phases.json: every phase of the job, each >= 0, the training loop inside the total."""
+    import json
+
+    from dcdac_jax.cli.train import phase_text
+
+    phases = json.loads((finished_run / "phases.json").read_text())
+    for key in ("startup_s", "demonstrations_s", "setup_s", "compile_s", "training_s", "total_s"):
+        assert phases[key] >= 0.0, key
+    assert phases["compile_s"] <= phases["training_s"] <= phases["total_s"]
+    assert phases["startup_s"] > 0.0  # read from /proc: the interpreter and its imports took time
+    line = phase_text(phases)
+    assert line.startswith("phases: start-up ") and f"total {phases['total_s']:.1f} s" in line

@@ -61,11 +61,13 @@ def test_resume_after_a_kill_equals_uninterrupted(full_run, tmp_path):
     assert all(m["jax"] and m["cpu"] and isinstance(m["isa"], list) for m in machines)
 
 
-def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupted(full_run, tmp_path, monkeypatch):
+def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupted(full_run, tmp_path, monkeypatch,
+                                                                                   capsys):  # fmt: skip
     import dcdac_jax.train as train
 
-    def interrupt_after_chunk_2(frac, text):
-        if frac >= 2 / 3:  # chunk 2's save has just been handed to the background writer
+    def interrupt_after_chunk_2(bar, steps, text):
+        bar.update(steps, text)
+        if bar.done >= 2 * 64:  # chunk 2's save has just been handed to the background writer
             raise KeyboardInterrupt
 
     monkeypatch.setattr(train, "write_progress", interrupt_after_chunk_2)
@@ -73,6 +75,8 @@ def test_ctrl_c_keeps_the_last_checkpoint_complete_and_resume_equals_uninterrupt
     with pytest.raises(KeyboardInterrupt):
         run_training(CFG, out, progress=True, log=lambda *a: None)
     monkeypatch.undo()
+    err = capsys.readouterr().err  # stderr is not a terminal here: plain lines, the last one on the way out
+    assert "\r" not in err and "train: 128/192 env steps" in err.splitlines()[-1]
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["1", "2"]  # no half-written step
     assert sorted(json.loads((out / "checkpoints.sha256.json").read_text())) == ["1", "2"]
     logged = []

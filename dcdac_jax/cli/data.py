@@ -43,7 +43,8 @@ def cmd_demo(args):
 def cmd_bench(args):
     from dcdac_jax.bench import bench_env_main
 
-    argv = ["--scenarios", *args.scenarios, "--lanes", *map(str, args.lanes), "--steps", str(args.steps)]
+    argv = ["--scenarios", *args.scenarios, "--lanes", *map(str, args.lanes), "--steps", str(args.steps),
+            "--perception", *args.perception]  # fmt: skip
     bench_env_main([*argv, "--out", args.out])
 
 
@@ -69,5 +70,7 @@ def add_bench(sub) -> None:
     b.add_argument("--scenarios", nargs="+", default=["2v2", "4v5"])
     b.add_argument("--lanes", nargs="+", type=int, default=[1, 64, 1024, 4096])
     b.add_argument("--steps", type=int, default=100)
+    b.add_argument("--perception", nargs="+", choices=("exact", "hfo"), default=["exact"],
+                   help="the attackers' perception(s) to time, in the same run (EnvParams.perception)")  # fmt: skip
     b.add_argument("--out", default="bench_env.json")
     b.set_defaults(fn=cmd_bench)

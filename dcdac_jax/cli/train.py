@@ -75,9 +75,14 @@ def config_from_args(args):
 
 
 def cmd_train(args):
+    import time
+
     from dcdac_jax.evaluate import final_evaluation, format_comparison
+    from dcdac_jax.run_dir import record_phases, seconds_since_process_start
     from dcdac_jax.train import run_training
 
+    startup = seconds_since_process_start()  # the interpreter and the imports so far
+    t0 = time.perf_counter()
     config, out_dir, resume = config_from_args(args)  # checked before JAX starts
     if not isinstance(args.eval_episodes, int) or args.eval_episodes < 0:
         raise ValueError(f"--eval-episodes must be an integer >= 0, got {args.eval_episodes!r}")
@@ -97,9 +102,27 @@ def cmd_train(args):
 
     if args.eval_episodes and jax.process_index() == 0:
         sys.stderr.write(f"evaluating the trained team and the demonstrator on {args.eval_episodes} episodes each\n")
+        t_eval = time.perf_counter()
         results = final_evaluation(out_dir, args.eval_episodes, tensorboard=args.tensorboard, wandb=args.wandb)
         print(format_comparison(results))
-        print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, checkpoints)")
+        record_phases(out_dir, evaluation_s=time.perf_counter() - t_eval)
+    if jax.process_index() == 0:
+        phases = record_phases(out_dir, startup_s=startup or 0.0, total_s=(startup or 0.0) + time.perf_counter() - t0)
+        print(phase_text(phases))
+        print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, phases.json, checkpoints)")
+
+
+PHASES = (("startup_s", "start-up"), ("demonstrations_s", "demonstrations"), ("setup_s", "set-up"),
+          ("compile_s", "compilation"), ("training_s", "training loop"), ("evaluation_s", "evaluation"))  # fmt: skip
+
+
+def phase_text(phases: dict) -> str:
+    """``phases.json`` as one line: each phase's seconds, what is not the training loop, the total.
+    The compilation is the first chunk's excess over a later one, inside the training loop."""
+    parts = [f"{label} {phases[key]:.1f} s" for key, label in PHASES if key in phases]
+    loop = phases.get("training_s", 0.0) - phases.get("compile_s", 0.0)
+    overhead = phases.get("total_s", 0.0) - loop
+    return f"phases: {', '.join(parts)}; overhead {overhead:.1f} s, total {phases.get('total_s', 0.0):.1f} s"
 
 
 def cmd_sweep(args):

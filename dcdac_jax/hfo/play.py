@@ -203,9 +203,9 @@ def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate
     }
 
 
-def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None) -> dict:
+def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None, greedy: bool = False) -> dict:
     """The policy's rate in this simulator (``dcdac eval --seed SEED``'s evaluation), with
-    ``EnvParams`` ``overrides``."""
+    ``EnvParams`` ``overrides``; ``greedy``: a trained policy's most likely actions."""
     import jax
 
     from dcdac_jax import evaluate as ev
@@ -217,7 +217,7 @@ def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None
     elif spec.startswith(RANDOM):
         r = ev.evaluate(env, ev.random_policy(env.num_agents), episodes, jax.random.key(seed)).as_row()
     else:
-        policy, _ = ev.policy_from_spec(env, spec)
+        policy, _ = ev.policy_from_spec(env, spec, greedy)
         r = ev.evaluate(env, policy, episodes, jax.random.key(seed)).as_row()
     out = {k: r[k] for k in r if k.startswith(("goal_rate", "ci95", "n_", "mean_length", "episodes"))}
     return {**out, "env_overrides": overrides or {}}
