@@ -12,7 +12,7 @@ from dcdac_jax.jax_setup import use_cpu_flags
 
 use_cpu_flags()
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 __all__ = ["__version__", "load_policy", "make"]  # pyright: ignore[reportUnsupportedDunderAll]  (lazy, below)
 

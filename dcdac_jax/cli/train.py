@@ -109,7 +109,8 @@ def cmd_train(args):
     if jax.process_index() == 0:
         phases = record_phases(out_dir, startup_s=startup or 0.0, total_s=(startup or 0.0) + time.perf_counter() - t0)
         print(phase_text(phases))
-        print(f"run directory: {out_dir} (metrics.csv, curves.png, eval.json, phases.json, checkpoints)")
+        files = "metrics.csv, curves.png, " + ("eval.json, " if args.eval_episodes else "") + "phases.json, checkpoints"
+        print(f"run directory: {out_dir} ({files})")
 
 
 PHASES = (("startup_s", "start-up"), ("demonstrations_s", "demonstrations"), ("setup_s", "set-up"),

@@ -58,7 +58,7 @@ def play(args) -> int:
     a, d = env.num_agents, env.obs_dim
     if scripted:
         demonstrator = jax.jit(scripted_policy(env, params))
-    else:
+    elif not random:
         logits_fn = jax.jit(policy.logits)  # pyright: ignore[reportOptionalMemberAccess]
     # compile before connecting: the server waits for every agent each cycle, and an agent that
     # hears nothing for 5 s takes the server for dead

@@ -67,6 +67,30 @@ def face_direction(self_pos, body, ball_pos, params: EnvParams):
     return body + neck
 
 
+SCAN_DIRECTIONS = 7
+"""Face directions a scanning neck chooses from, evenly spread over the neck's range."""
+
+
+def scan_direction(self_pos, body, width, pos, count, params: EnvParams):
+    """[A] the face direction (radians) a scanning neck turns to: of :data:`SCAN_DIRECTIONS`
+    spread over body +- ``max_neck_angle``, the one whose view of ``width`` [A] (degrees) holds
+    the most cycles of staleness (counts [A, P], capped at ``player_pos_count_thr``) of the
+    remembered players ``pos`` [A, P, 2] (librcsc's ``Neck_ScanPlayers``: look where the picture
+    is oldest)."""
+    offsets = jnp.linspace(-params.max_neck_angle, params.max_neck_angle, SCAN_DIRECTIONS) * DEG  # [K]
+    faces = body[:, None] + offsets[None, :]  # [A, K]
+    rel = pos - self_pos[:, None, :]  # [A, P, 2]
+    d = jnp.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2)
+    bearing = atan2(rel[..., 1], rel[..., 0])  # [A, P]
+    off = jnp.abs(_wrap(bearing[:, None, :] - faces[:, :, None]))  # [A, K, P]
+    stale = jnp.minimum(count, params.player_pos_count_thr).astype(jnp.float32)
+    stale = jnp.where(d > params.visible_distance, stale, 0.0)  # sensed anyway
+    inside = off <= 0.5 * width[:, None, None] * DEG
+    score = jnp.sum(jnp.where(inside, stale[:, None, :], 0.0), axis=-1)  # [A, K]
+    best = jnp.argmax(score, axis=-1)
+    return jnp.take_along_axis(faces, best[:, None], axis=-1)[:, 0]
+
+
 def view_width(self_pos, ball_pos, ball_count, params: EnvParams):
     """``(width degrees [A], see period cycles [A])`` by the believed ball distance."""
     d = jnp.sqrt(jnp.sum((ball_pos - self_pos) ** 2, axis=-1))
@@ -117,8 +141,16 @@ def _update(mem: Memory, state, params: EnvParams, sc: Scenario, see) -> Memory:
     me, body = state.player_pos[:a], state.player_body[:a]
     # the ball moves on in the picture until it is seen again
     ball_guess = mem.ball_pos + mem.ball_vel
-    face = face_direction(me, body, ball_guess, params)
     width, period = view_width(me, ball_guess, mem.ball_count, params)
+    face = face_direction(me, body, ball_guess, params)
+    # librcsc's Neck_TurnToBallOrScan: a ball seen at the last look, within the visible distance or
+    # beyond the neck's reach lets the neck scan the field; otherwise it turns to the ball
+    rel_ball = ball_guess - me
+    to_ball = jnp.abs(_wrap(atan2(rel_ball[:, 1], rel_ball[:, 0]) - body))
+    reach = (params.max_neck_angle + 0.5 * width + 2.0) * DEG
+    scan = (mem.ball_count <= 0) | (jnp.sqrt(jnp.sum(rel_ball**2, axis=-1)) < params.visible_distance - 0.2)
+    scan = params.neck_scan & (scan | (to_ball > reach))
+    face = jnp.where(scan, scan_direction(me, body, width, mem.pos, mem.count, params), face)
     see = see & (state.time % period == 0)
     sight = jnp.concatenate([state.player_pos, state.ball_pos[None]], axis=0)  # [P + 1, 2]
     # the sight error's draws only when there is one (params are the same for every lane)

@@ -132,6 +132,9 @@ class EnvParams(struct.PyTreeNode):
     perception: str = struct.field(pytree_node=False, default="exact")
     visible_distance: float = 3.0  # objects this close are sensed outside the view cone
     max_neck_angle: float = 90.0  # degrees either side of the body
+    # the neck scans the field when the ball was just seen (Neck_TurnToBallOrScan), else it
+    # always turns to the ball
+    neck_scan: bool = True
     # View_Tactical's view widths (degrees) by the believed ball distance: wide beyond
     # view_wide_dist or with the ball forgotten, normal beyond view_normal_dist, else narrow
     view_narrow: float = 60.0

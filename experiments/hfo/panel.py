@@ -122,9 +122,21 @@ def main(argv=None) -> int:
     p.add_argument("--hfo", type=Path, default=None)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--plot-only", action="store_true", help="redraw the table and the plot from --out")
+    p.add_argument("--resimulate", action="store_true",
+                   help="play every row of --out again in the simulator only (the simulator changed)")  # fmt: skip
     args = p.parse_args(argv)
     doc = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
-    if not args.plot_only:
+    if args.resimulate:
+        for r in doc["rows"]:
+            spec, _, variant = r["policy"].partition("@")
+            fullstate = r["mode"] == "fullstate"
+            r["simulated"] = _simulated_row(spec, args.episodes, args.seed, "exact" if fullstate else "hfo",
+                                            variant == "greedy")  # fmt: skip
+            r["gap"] = gaps(r["server"], r["simulated"])
+            print(f"{r['policy']} {r['mode']}: simulator {r['simulated']['goal_rate']:.3f}, gap "
+                  f"{r['gap']['goal_rate']:+.3f}", flush=True)  # fmt: skip
+        args.out.write_text(json.dumps(doc, indent=1) + "\n")
+    elif not args.plot_only:
         hfo = find_build(args.hfo)
         doc.update(cpu=cpu_identity(), versions=build_versions(hfo), targets=TARGETS, trials=args.trials,
                    episodes=args.episodes)  # fmt: skip

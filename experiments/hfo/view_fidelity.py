@@ -1,0 +1,92 @@
+"""How well ``soccer.memory`` predicts where HFO's agents look: a real game's cycles replayed through it.
+
+    python experiments/hfo/view_fidelity.py tests/fixtures/hfo/view_2v2.npz [--json OUT]
+
+For each offense agent of the fixture (``view_fixture.py``), its cycles in order feed
+``memory.look`` with the true world of the server and the agent's own body direction; after each
+cycle the model's face direction (body + neck) and view width are compared with the agent's
+recorded ones. Prints the share of cycles whose face is within 10 and 30 degrees, the median
+error and the share of view widths the model gets right, by width.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dcdac_jax.soccer import make_env, memory
+from dcdac_jax.soccer.env import reset_state
+
+
+def replay(fixture: dict, overrides: dict | None = None) -> dict:
+    """``fixture`` (the arrays of ``view_fixture.py``) replayed -> per agent-cycle arrays:
+    ``face_error`` (degrees, model minus real, wrapped), ``view_model``, ``view_real``."""
+    env = make_env("2v2", perception="hfo", **(overrides or {}))
+    params, sc = env.default_params, env.scenario
+    cycles, unums = fixture["cycle"], fixture["unum"]
+    base = reset_state(jax.random.key(0), params, sc)
+    look = jax.jit(lambda mem, st: memory.look(mem, st, params, sc))
+    init = jax.jit(lambda st: memory.initial(st, params, sc))
+    by_cycle = {}
+    for i, (t, u) in enumerate(zip(cycles, unums, strict=True)):
+        by_cycle.setdefault(int(t), {})[int(u)] = i
+    face_err, view_model, view_real = [], [], []
+    for me in sorted(set(unums.tolist())):
+        mem, last = None, None
+        for t in sorted(by_cycle):
+            rows = by_cycle[t]
+            if me not in rows or len(rows) < 2:
+                mem = None
+                continue
+            i = rows[me]
+            j = next(k for u, k in rows.items() if u != me)
+            pos = np.concatenate([fixture["pos"][[i, j]], fixture["defenders"][i]], axis=0)
+            body = np.zeros(4, np.float32)
+            body[0] = np.radians(fixture["body"][i])
+            st = base.replace(player_pos=jnp.asarray(pos), player_body=jnp.asarray(body),
+                              ball_pos=jnp.asarray(fixture["ball"][i]), ball_vel=jnp.asarray(fixture["ball_vel"][i]),
+                              time=jnp.int32(t))  # fmt: skip
+            if mem is None or last is None or t != last + 1:  # a new trial or a gap: start the picture anew
+                mem = init(st)
+            mem = look(mem, st)
+            last = t
+            real_face = fixture["body"][i] + fixture["neck"][i]
+            err = (np.degrees(float(mem.face[0])) - real_face + 180.0) % 360.0 - 180.0
+            face_err.append(err)
+            view_model.append(float(mem.view[0]))
+            view_real.append(float(fixture["view"][i]))
+    return {"face_error": np.asarray(face_err), "view_model": np.asarray(view_model),
+            "view_real": np.asarray(view_real)}  # fmt: skip
+
+
+def summary(r: dict) -> dict:
+    e = np.abs(r["face_error"])
+    agree = float(np.mean(r["view_model"] == r["view_real"]))
+    out = {"cycles": len(e), "face_within_10": float(np.mean(e <= 10)), "face_within_30": float(np.mean(e <= 30)),
+           "face_median_error": float(np.median(e)), "view_agree": agree}  # fmt: skip
+    for w in (60.0, 120.0, 180.0):
+        sel = r["view_real"] == w
+        model = {int(m): int(np.sum(r["view_model"][sel] == m)) for m in (60, 120, 180)}
+        out[f"real_{int(w)}"] = {"share": float(np.mean(sel)), "model": model}
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("fixture", type=Path)
+    p.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    s = summary(replay(dict(np.load(args.fixture))))
+    print(json.dumps(s, indent=1))
+    if args.json:
+        args.json.write_text(json.dumps(s, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
