@@ -178,7 +178,8 @@ def build(prefix: Path | str = DEFAULT_PREFIX, origins: dict[str, str] | None = 
     _run(["make", "install"], tree / "build", logs / "install.log")
     found = find_build(tree)
     built = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    versions = {**commits, "origins": origins, "built": built, "python": sys.version.split()[0]}
+    where = {n: o if "://" in o or o.startswith("git@") else "a local repository" for n, o in origins.items()}
+    versions = {**commits, "origins": where, "built": built, "python": sys.version.split()[0]}
     (prefix / "versions.json").write_text(json.dumps(versions, indent=2) + "\n")
     step(f"built {found / 'bin' / 'HFO'} (commits in {prefix / 'versions.json'})")
     return found

@@ -3,12 +3,17 @@
 With ``EnvParams.perception = "hfo"`` each attacker keeps a :class:`Memory` of every player and
 the ball, updated once per cycle by :func:`look`:
 
-- it faces the ball it believes in: its neck turns the face toward it, at most
-  ``max_neck_angle`` either side of the body (HFO's agents set ``Neck_TurnToBallOrScan``);
+- its neck turns the face toward the ball it believes in, at most ``max_neck_angle`` either
+  side of the body, unless the ball was seen at the last look, is within the visible distance
+  or beyond the neck's reach: then the neck scans toward where the picture is oldest (HFO's
+  agents set librcsc's ``Neck_TurnToBallOrScan``, whose scan is ``Neck_ScanField``);
 - its view width follows the believed ball distance as agent2d's ``View_Tactical`` sets it
   (wide beyond ``view_wide_dist`` or with the ball forgotten, normal beyond
-  ``view_normal_dist``, else narrow), and a see message comes every ``see_period_*`` cycles
-  for that width (rcssserver sends one each 75 / 150 / 300 ms of 100 ms cycles);
+  ``view_normal_dist``, nearer ``View_Synch``'s pattern of one normal cycle and two narrow
+  ones: 45, 90 and 180 degrees, rcssserver's ``visible_angle`` times 0.5, 1 and 2 without
+  ``synch_see``; the distances fitted to a recorded game, ``tests/fixtures/hfo/view_2v2.npz``),
+  and a see message comes every ``see_period_*`` cycles for that width (rcssserver sends one
+  each 75 / 150 / 300 ms of 100 ms cycles);
 - on a see cycle an object within half the view width of the face, or within
   ``visible_distance`` of the attacker, is seen where rcssserver's quantised sight puts it
   (:func:`dcdac_jax.soccer.perception.seen_positions`, with ``sight_noise``); its count
@@ -91,12 +96,15 @@ def scan_direction(self_pos, body, width, pos, count, params: EnvParams):
     return jnp.take_along_axis(faces, best[:, None], axis=-1)[:, 0]
 
 
-def view_width(self_pos, ball_pos, ball_count, params: EnvParams):
-    """``(width degrees [A], see period cycles [A])`` by the believed ball distance."""
+def view_width(self_pos, ball_pos, ball_count, params: EnvParams, time=0):
+    """``(width degrees [A], see period cycles [A])`` by the believed ball distance at cycle
+    ``time``: wide beyond ``view_wide_dist`` or with the ball lost, normal beyond
+    ``view_normal_dist``; nearer, the see-synchronising pattern of librcsc's ``View_Synch``
+    (one normal cycle, then ``view_synch_cycle - 1`` narrow ones)."""
     d = jnp.sqrt(jnp.sum((ball_pos - self_pos) ** 2, axis=-1))
     lost = ball_count >= params.ball_vel_count_thr
     wide = lost | (d > params.view_wide_dist)
-    normal = ~wide & (d > params.view_normal_dist)
+    normal = ~wide & ((d > params.view_normal_dist) | (time % params.view_synch_cycle == 0))
     width = jnp.where(wide, params.view_wide, jnp.where(normal, params.view_normal, params.view_narrow))
     period = jnp.where(wide, params.see_period_wide, jnp.where(normal, params.see_period_normal,
                                                                   params.see_period_narrow))  # fmt: skip
@@ -141,7 +149,7 @@ def _update(mem: Memory, state, params: EnvParams, sc: Scenario, see) -> Memory:
     me, body = state.player_pos[:a], state.player_body[:a]
     # the ball moves on in the picture until it is seen again
     ball_guess = mem.ball_pos + mem.ball_vel
-    width, period = view_width(me, ball_guess, mem.ball_count, params)
+    width, period = view_width(me, ball_guess, mem.ball_count, params, state.time)
     face = face_direction(me, body, ball_guess, params)
     # librcsc's Neck_TurnToBallOrScan: a ball seen at the last look, within the visible distance or
     # beyond the neck's reach lets the neck scan the field; otherwise it turns to the ball

@@ -135,13 +135,15 @@ class EnvParams(struct.PyTreeNode):
     # the neck scans the field when the ball was just seen (Neck_TurnToBallOrScan), else it
     # always turns to the ball
     neck_scan: bool = True
-    # View_Tactical's view widths (degrees) by the believed ball distance: wide beyond
-    # view_wide_dist or with the ball forgotten, normal beyond view_normal_dist, else narrow
-    view_narrow: float = 60.0
-    view_normal: float = 120.0
+    # View_Tactical's view widths (degrees; rcssserver's visible_angle 90 times 0.5 / 1 / 2) by
+    # the believed ball distance: wide beyond view_wide_dist or with the ball forgotten, normal
+    # beyond view_normal_dist, else View_Synch's normal-narrow-narrow (fitted to a recorded game)
+    view_narrow: float = 45.0
+    view_normal: float = 90.0
     view_wide: float = 180.0
-    view_wide_dist: float = 40.0
-    view_normal_dist: float = 20.0
+    view_wide_dist: float = 20.0
+    view_normal_dist: float = 10.0
+    view_synch_cycle: int = 3  # nearer than view_normal_dist: one normal cycle in this many, else narrow
     # cycles between see messages at each width (rcssserver: 75, 150, 300 ms of 100 ms cycles)
     see_period_narrow: int = 1
     see_period_normal: int = 2

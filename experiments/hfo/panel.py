@@ -34,12 +34,13 @@ PANEL = (
     "pretrained:2v2@greedy",
     "pretrained:2v2-agent2d",
     "pretrained:2v2-agent2d@greedy",
-    "runs/panel-2v2-early.npz",
-    "runs/panel-2v2-late.npz",
+    "experiments/results/hfo/panel/panel-2v2-early.npz",
+    "experiments/results/hfo/panel/panel-2v2-late.npz",
 )
 """The panel: the demonstrator, a random policy, a team trained in each simulator sampled and
-greedy, an early and a late checkpoint of one run (exported by ``dcdac train`` and
-``Policy.export``; see the notebook for their commands). ``@greedy``: the most likely action."""
+greedy, an early and a late checkpoint of one run (``dcdac train --sim agent2d`` to 0.4M and
+3M env steps, each exported with ``Policy.export``; the run's files beside them in ``run/``).
+``@greedy``: the most likely action."""
 
 TARGETS = {"goal_rate": 0.03, "outcome_share": 0.05, "mean_length_rel": 0.10}
 """The panel's targets: each policy's simulated goal rate within 0.03 of the server's, each
@@ -97,7 +98,7 @@ def plot(doc: dict, path: Path) -> None:
         ax.errorbar(x, y, xerr=xe, fmt=marker, label="HFO " + ("without fullstate" if mode == "noisy" else "fullstate"),
                     capsize=2)  # fmt: skip
         for r, xi, yi in zip(rows, x, y, strict=True):
-            ax.annotate(r["policy"].replace("pretrained:", "").replace("runs/", ""), (xi, yi), fontsize=6,
+            ax.annotate(r["policy"].replace("pretrained:", "").split("/")[-1], (xi, yi), fontsize=6,
                         xytext=(3, 3), textcoords="offset points")  # fmt: skip
     ax.plot([0, 1], [0, 1], "k-", lw=0.8, label="y = x")
     ax.fill_between([0, 1], [-0.03, 0.97], [0.03, 1.03], color="grey", alpha=0.2, label="within 0.03")

@@ -25,7 +25,8 @@ from dcdac_jax.soccer.env import reset_state
 
 def replay(fixture: dict, overrides: dict | None = None) -> dict:
     """``fixture`` (the arrays of ``view_fixture.py``) replayed -> per agent-cycle arrays:
-    ``face_error`` (degrees, model minus real, wrapped), ``view_model``, ``view_real``."""
+    ``face_error`` (degrees, model minus real, wrapped), ``view_model``, ``view_real``,
+    ``neck_model``, ``neck_real`` (the face relative to the body, degrees)."""
     env = make_env("2v2", perception="hfo", **(overrides or {}))
     params, sc = env.default_params, env.scenario
     cycles, unums = fixture["cycle"], fixture["unum"]
@@ -35,7 +36,7 @@ def replay(fixture: dict, overrides: dict | None = None) -> dict:
     by_cycle = {}
     for i, (t, u) in enumerate(zip(cycles, unums, strict=True)):
         by_cycle.setdefault(int(t), {})[int(u)] = i
-    face_err, view_model, view_real = [], [], []
+    face_err, view_model, view_real, neck_model, neck_real = [], [], [], [], []
     for me in sorted(set(unums.tolist())):
         mem, last = None, None
         for t in sorted(by_cycle):
@@ -58,10 +59,13 @@ def replay(fixture: dict, overrides: dict | None = None) -> dict:
             real_face = fixture["body"][i] + fixture["neck"][i]
             err = (np.degrees(float(mem.face[0])) - real_face + 180.0) % 360.0 - 180.0
             face_err.append(err)
+            neck_model.append((np.degrees(float(mem.face[0])) - fixture["body"][i] + 180.0) % 360.0 - 180.0)
+            neck_real.append(float(fixture["neck"][i]))
             view_model.append(float(mem.view[0]))
             view_real.append(float(fixture["view"][i]))
     return {"face_error": np.asarray(face_err), "view_model": np.asarray(view_model),
-            "view_real": np.asarray(view_real)}  # fmt: skip
+            "view_real": np.asarray(view_real), "neck_model": np.asarray(neck_model),
+            "neck_real": np.asarray(neck_real)}  # fmt: skip
 
 
 def summary(r: dict) -> dict:
@@ -69,9 +73,13 @@ def summary(r: dict) -> dict:
     agree = float(np.mean(r["view_model"] == r["view_real"]))
     out = {"cycles": len(e), "face_within_10": float(np.mean(e <= 10)), "face_within_30": float(np.mean(e <= 30)),
            "face_median_error": float(np.median(e)), "view_agree": agree}  # fmt: skip
-    for w in (60.0, 120.0, 180.0):
+    out["view_shares"] = {int(w): [float(np.mean(r["view_real"] == w)), float(np.mean(r["view_model"] == w))]
+                          for w in (45.0, 90.0, 180.0)}  # fmt: skip
+    out["neck_abs_mean"] = [float(np.mean(np.abs(r["neck_real"]))), float(np.mean(np.abs(r["neck_model"])))]
+    widths = sorted(set(np.unique(r["view_real"]).tolist()) | set(np.unique(r["view_model"]).tolist()))
+    for w in widths:
         sel = r["view_real"] == w
-        model = {int(m): int(np.sum(r["view_model"][sel] == m)) for m in (60, 120, 180)}
+        model = {int(m): int(np.sum(r["view_model"][sel] == m)) for m in widths}
         out[f"real_{int(w)}"] = {"share": float(np.mean(sel)), "model": model}
     return out
 

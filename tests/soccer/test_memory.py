@@ -22,7 +22,7 @@ SC = ENV.scenario
 
 def test_the_view_cone_and_the_visible_distance():
     me, face = jnp.array([[0.0, 0.0]]), jnp.array([0.0])
-    width = jnp.array([60.0])  # narrow: 30 degrees either side of the face
+    width = jnp.array([60.0])  # a 60-degree cone: 30 degrees either side of the face
     at = lambda deg, d: [d * math.cos(math.radians(deg)), d * math.sin(math.radians(deg))]
     targets = jnp.array([at(180, 10), at(29, 10), at(31, 10), at(-29.5, 30), at(170, 2.9), at(170, 3.1)])
     got = np.asarray(memory.in_view(me, face, width, targets, P))[0]
@@ -41,11 +41,14 @@ def test_the_neck_turns_the_face_to_the_ball_within_90_degrees():
 
 def test_the_view_width_follows_the_believed_ball_distance():
     me = jnp.zeros((4, 2))
-    ball = jnp.array([[45.0, 0.0], [25.0, 0.0], [5.0, 0.0], [5.0, 0.0]])
+    ball = jnp.array([[25.0, 0.0], [15.0, 0.0], [5.0, 0.0], [5.0, 0.0]])
     count = jnp.array([0, 0, 0, P.ball_vel_count_thr])  # the last one has lost the ball
-    width, period = memory.view_width(me, ball, count, P)
-    assert np.asarray(width).tolist() == [180.0, 120.0, 60.0, 180.0]
+    width, period = memory.view_width(me, ball, count, P, time=1)
+    assert np.asarray(width).tolist() == [180.0, 90.0, 45.0, 180.0]  # rcssserver's visible_angle 90 x 2, 1, 0.5
     assert np.asarray(period).tolist() == [3, 2, 1, 3]
+    # near the ball: View_Synch's one normal cycle in three, the others narrow
+    near = [float(memory.view_width(me[:1], ball[2:3], count[2:3], P, time=t)[0][0]) for t in range(6)]
+    assert near == [90.0, 45.0, 45.0, 90.0, 45.0, 45.0]
 
 
 def _scene(defender_xy, ball_xy=(20.0, 0.0)):
@@ -121,3 +124,40 @@ def test_the_step_keeps_the_memory_and_exact_perception_has_none():
 def test_a_bad_perception_is_refused():
     with pytest.raises(ValueError, match="perception"):
         make_env("2v2", perception="fullstate")
+
+
+def test_a_scanning_neck_looks_where_the_picture_is_oldest():
+    me, body, width = jnp.zeros((1, 2)), jnp.zeros(1), jnp.array([60.0])
+    at = lambda deg, d: [d * math.cos(math.radians(deg)), d * math.sin(math.radians(deg))]
+    pos = jnp.array([[[0.0, 0.0], at(62, 10), at(-58, 10), at(-62, 10)]])
+    # seen 20 cycles ago on the left of +60, 5 and 7 cycles ago near -60: the +60 view holds 20, the -60 one 12
+    count = jnp.array([[0, 20, 5, 7]])
+    face = float(np.degrees(memory.scan_direction(me, body, width, pos, count, P)[0]))
+    assert face == pytest.approx(60.0, abs=1e-4)
+    # a player within the visible distance is sensed anyway: it does not draw the neck
+    near = pos.at[0, 1].set(jnp.array(at(62, 2.0)))
+    face = float(np.degrees(memory.scan_direction(me, body, width, near, count, P)[0]))
+    assert face == pytest.approx(-60.0, abs=1e-4)
+
+
+def test_the_view_widths_and_neck_of_a_recorded_hfo_game_are_reproduced_in_distribution():
+    """A real HFO game (tests/fixtures/hfo/view_2v2.npz: where the offense agents of a 40-trial run
+    without --fullstate looked, cycle by cycle, from the server's game log) replayed through the
+    model with the server's true world and the agents' own bodies. Tolerances: each view width's
+    share of the cycles within 0.06 of the recorded one, the mean neck angle within 10 degrees.
+    Per cycle the neck's scan is not predicted (about a quarter of the faces within 30 degrees)."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).parents[2]
+    spec = importlib.util.spec_from_file_location("view_fidelity", root / "experiments/hfo/view_fidelity.py")
+    assert spec is not None and spec.loader is not None
+    vf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(vf)
+    fixture = dict(np.load(root / "tests/fixtures/hfo/view_2v2.npz"))
+    s = vf.summary(vf.replay(fixture))
+    assert s["cycles"] == 3000
+    for width, (real, model) in s["view_shares"].items():
+        assert abs(real - model) <= 0.06, (width, real, model)
+    real, model = s["neck_abs_mean"]
+    assert abs(real - model) <= 10.0
