@@ -48,7 +48,8 @@ def test_a_pretrained_team_names_its_simulator():
     assert policy_spec_simulator("pretrained:2v2-agent2d") == "agent2d"
     assert policy_spec_simulator("pretrained:2v2") == "calibrated"
     assert policy_spec_simulator("scripted") is None and policy_spec_simulator("runs/x") is None
-    assert set(SIMULATORS) == {"calibrated", "agent2d"} and simulator_overrides("calibrated") == {}
+    assert set(SIMULATORS) == {"calibrated", "agent2d", "server"} and simulator_overrides("calibrated") == {}
+    assert simulator_overrides("server") == {**simulator_overrides("agent2d"), "perception": "hfo"}
 
 
 @pytest.mark.slow

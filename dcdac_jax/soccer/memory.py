@@ -11,7 +11,7 @@ the ball, updated once per cycle by :func:`look`:
   (wide beyond ``view_wide_dist`` or with the ball forgotten, normal beyond
   ``view_normal_dist``, nearer ``View_Synch``'s pattern of one normal cycle and two narrow
   ones: 45, 90 and 180 degrees, rcssserver's ``visible_angle`` times 0.5, 1 and 2 without
-  ``synch_see``; the distances fitted to a recorded game, ``tests/fixtures/hfo/view_2v2.npz``),
+  ``synch_see``; the distances fitted to a recorded game, ``tests/fixtures/views/view_2v2.npz``),
   and a see message comes every ``see_period_*`` cycles for that width (rcssserver sends one
   each 75 / 150 / 300 ms of 100 ms cycles);
 - on a see cycle an object within half the view width of the face, or within

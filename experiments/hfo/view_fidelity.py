@@ -1,6 +1,6 @@
 """How well ``soccer.memory`` predicts where HFO's agents look: a real game's cycles replayed through it.
 
-    python experiments/hfo/view_fidelity.py tests/fixtures/hfo/view_2v2.npz [--json OUT]
+    python experiments/hfo/view_fidelity.py tests/fixtures/views/view_2v2.npz [--json OUT]
 
 For each offense agent of the fixture (``view_fixture.py``), its cycles in order feed
 ``memory.look`` with the true world of the server and the agent's own body direction; after each

@@ -2,7 +2,7 @@
 the true world, read from the server's game log of a run without ``--fullstate``.
 
     dcdac hfo eval --policy scripted --trials 30 --log-dir LOG --out /tmp/e.json
-    python experiments/hfo/view_fixture.py LOG/2v2-noisy --out tests/fixtures/hfo/view_2v2.npz
+    python experiments/hfo/view_fixture.py LOG/2v2-noisy --out tests/fixtures/views/view_2v2.npz
 
 The ``.rcg`` records every player's body and neck angle and view width each cycle (the
 ``(v h W)`` of a show line). Keeps the in-play cycles of the left team's agents: the agent's

@@ -38,7 +38,9 @@ def test_every_row_is_whole_and_its_gap_is_its_two_rates(doc):
         assert math.isclose(sum(h["outcome_shares"].values()), 1.0, abs_tol=1e-9)
         assert h["ci95"][0] <= h["goal_rate"] <= h["ci95"][1]
         # the stored gap is the simulated rate minus the server's, recomputed here
-        assert r["gap"] == pytest.approx(panel.gaps(h, s))
+        want = panel.gaps(h, s)
+        assert r["gap"]["outcome_shares"] == pytest.approx(want.pop("outcome_shares"))
+        assert {k: v for k, v in r["gap"].items() if k != "outcome_shares"} == pytest.approx(want)
         assert r["gap"]["goal_rate"] == pytest.approx(s["goal_rate"] - h["goal_rate"])
         assert s["env_overrides"]["perception"] == ("exact" if r["mode"] == "fullstate" else "hfo")
 

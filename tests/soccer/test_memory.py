@@ -18,6 +18,8 @@ from dcdac_jax.soccer.observe import observe
 ENV = make_env("1v1", perception="hfo")
 P = ENV.default_params
 SC = ENV.scenario
+LOOK = jax.jit(lambda mem, s: memory.look(mem, s, P, SC))  # one program for every cycle of every test
+OBSERVE = jax.jit(lambda s: observe(s, P, SC))
 
 
 def test_the_view_cone_and_the_visible_distance():
@@ -58,7 +60,7 @@ def _scene(defender_xy, ball_xy=(20.0, 0.0)):
                   ball_pos=jnp.array(ball_xy), ball_vel=jnp.zeros(2))  # fmt: skip
     s = s.replace(memory=memory.initial(s, P, SC))
     assert int(s.memory.count[0, 1]) > P.player_pos_count_thr and int(s.memory.ball_count[0]) == 0
-    return s.replace(memory=memory.look(s.memory, s, P, SC))  # time 0: a see cycle of every width
+    return s.replace(memory=LOOK(s.memory, s))  # time 0: a see cycle of every width
 
 
 def test_a_player_seen_is_placed_where_rcssserver_quantises_it():
@@ -75,15 +77,15 @@ def test_a_player_behind_ages_and_is_forgotten_after_30_cycles():
     assert int(s.memory.count[0, 1]) > P.player_pos_count_thr  # never seen
     # seen once: move it in front, look; then behind again, where it is not seen
     s = s.replace(player_pos=s.player_pos.at[1].set(jnp.array([15.0, 0.5])), time=jnp.int32(1))
-    s = s.replace(memory=memory.look(s.memory, s, P, SC))
+    s = s.replace(memory=LOOK(s.memory, s))
     last_seen = np.asarray(s.memory.pos[0, 1])
     assert int(s.memory.count[0, 1]) == 0
     s = s.replace(player_pos=s.player_pos.at[1].set(jnp.array([5.0, 0.5])))
     counts, listed = [], []
     for t in range(2, 2 + P.player_pos_count_thr + 1):
-        s = s.replace(time=jnp.int32(t), memory=memory.look(s.memory, s, P, SC))
+        s = s.replace(time=jnp.int32(t), memory=LOOK(s.memory, s))
         counts.append(int(s.memory.count[0, 1]))
-        obs = observe(s, P, SC)[0]
+        obs = OBSERVE(s)[0]
         listed.append(float(obs[58 + 8]) != -1.0)  # the opponent's uniform-number slot (-1: none listed)
         np.testing.assert_array_equal(np.asarray(s.memory.pos[0, 1]), last_seen)  # kept where last seen
     assert counts == list(range(1, P.player_pos_count_thr + 2))
@@ -94,21 +96,21 @@ def test_a_player_behind_ages_and_is_forgotten_after_30_cycles():
 def test_an_unseen_ball_moves_on_and_its_features_turn_invalid():
     s = _scene((30.0, 0.0), ball_xy=(12.0, 0.0))
     s = s.replace(ball_vel=jnp.array([0.5, 0.0]))
-    s = s.replace(time=jnp.int32(1), memory=memory.look(s.memory, s, P, SC))  # seen: velocity known
+    s = s.replace(time=jnp.int32(1), memory=LOOK(s.memory, s))  # seen: velocity known
     assert int(s.memory.ball_count[0]) == 0
     # the ball jumps behind the attacker (out of view, beyond 3 m): the picture dead-reckons
     s = s.replace(ball_pos=jnp.array([2.0, 0.0]))
     pos0, vel0 = np.asarray(s.memory.ball_pos[0]), np.asarray(s.memory.ball_vel[0])
     flags = []
     for t in range(2, 2 + P.ball_rpos_count_thr + 1):
-        s = s.replace(time=jnp.int32(t), memory=memory.look(s.memory, s, P, SC))
-        flags.append(float(observe(s, P, SC)[0, 50]))
+        s = s.replace(time=jnp.int32(t), memory=LOOK(s.memory, s))
+        flags.append(float(OBSERVE(s)[0, 50]))
     k = P.ball_rpos_count_thr + 1
     want = pos0 + vel0 * sum(0.94**i for i in range(k))  # each cycle pos += vel, vel *= ball_decay
     np.testing.assert_allclose(np.asarray(s.memory.ball_pos[0]), want, rtol=1e-5)
     # valid (+1) while the count is below 5, then -1 with zeros
     assert flags == [1.0] * (P.ball_rpos_count_thr - 1) + [-1.0, -1.0]
-    assert np.all(np.asarray(observe(s, P, SC)[0, 51:54]) == 0.0)
+    assert np.all(np.asarray(OBSERVE(s)[0, 51:54]) == 0.0)
 
 
 def test_the_step_keeps_the_memory_and_exact_perception_has_none():
@@ -141,7 +143,7 @@ def test_a_scanning_neck_looks_where_the_picture_is_oldest():
 
 
 def test_the_view_widths_and_neck_of_a_recorded_hfo_game_are_reproduced_in_distribution():
-    """A real HFO game (tests/fixtures/hfo/view_2v2.npz: where the offense agents of a 40-trial run
+    """A real HFO game (tests/fixtures/views/view_2v2.npz: where the offense agents of a 40-trial run
     without --fullstate looked, cycle by cycle, from the server's game log) replayed through the
     model with the server's true world and the agents' own bodies. Tolerances: each view width's
     share of the cycles within 0.06 of the recorded one, the mean neck angle within 10 degrees.
@@ -154,7 +156,7 @@ def test_the_view_widths_and_neck_of_a_recorded_hfo_game_are_reproduced_in_distr
     assert spec is not None and spec.loader is not None
     vf = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(vf)
-    fixture = dict(np.load(root / "tests/fixtures/hfo/view_2v2.npz"))
+    fixture = dict(np.load(root / "tests/fixtures/views/view_2v2.npz"))
     s = vf.summary(vf.replay(fixture))
     assert s["cycles"] == 3000
     for width, (real, model) in s["view_shares"].items():
