@@ -142,13 +142,14 @@ def test_a_scanning_neck_looks_where_the_picture_is_oldest():
     assert face == pytest.approx(-60.0, abs=1e-4)
 
 
-def test_the_view_widths_and_neck_of_a_recorded_hfo_game_are_reproduced_in_distribution():
+def test_a_recorded_hfo_game_is_seen_as_hfos_agents_see_it_in_distribution():
     """A real HFO game (tests/fixtures/views/view_2v2.npz: where the offense agents of a 40-trial run
     without --fullstate looked, cycle by cycle, from the server's game log) replayed through the
     model with the server's true world and the agents' own bodies. Tolerances: each view width's
     share of the cycles within 0.06 of the recorded one, the mean neck angle within 10 degrees.
     Per cycle the neck's scan is not predicted (about a quarter of the faces within 30 degrees)."""
     import importlib.util
+    import json
     from pathlib import Path
 
     root = Path(__file__).parents[2]
@@ -163,3 +164,11 @@ def test_the_view_widths_and_neck_of_a_recorded_hfo_game_are_reproduced_in_distr
         assert abs(real - model) <= 0.06, (width, real, model)
     real, model = s["neck_abs_mean"]
     assert abs(real - model) <= 10.0
+    # the model's picture of the defenders against HFO's own, measured in the server (an agent's
+    # features matched to the .rcg's truth, experiments/hfo/perception.py): how often each
+    # defender is listed within 0.05, its median error within 0.3 m
+    hfo = json.loads((root / "experiments/results/hfo/agent2d-dribble/perception/2v2-no-fullstate.json").read_text())
+    for name in ("goalie", "field"):
+        measured = hfo["defenders"][f"{name}, all"]
+        assert abs(s[f"{name}_picture"]["listed_share"] - measured["sightings"] / hfo["matched"]) <= 0.05, name
+        assert abs(s[f"{name}_picture"]["error_median_m"] - measured["error_median_m"]) <= 0.3, name
