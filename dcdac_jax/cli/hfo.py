@@ -115,21 +115,19 @@ def _agent_spec(policy: str, scenario: str) -> str:
 
 
 def _simulated(policy: str, scenario: str, episodes: int, seed: int, fullstate: bool, simulated) -> dict:
-    """The policy's rate in the simulator it was trained in (``dcdac eval``'s), its attackers
-    perceiving as the server's did (``exact`` with ``--fullstate``, else ``hfo``)."""
-    from dcdac_jax import evaluate as ev
+    """The policy's rate in the simulator of what the server plays: agent2d's defense rules
+    (``--sim agent2d``) with the attackers perceiving as the server's did (``exact`` with
+    ``--fullstate``, else ``hfo``), whatever simulator the policy was trained in."""
     from dcdac_jax.soccer.params import simulator_overrides
 
-    sim = ev.policy_spec_simulator(policy) or "calibrated"
-    spec = _agent_spec(policy, scenario)
-    overrides = {**simulator_overrides(sim), "perception": "exact" if fullstate else "hfo"}
-    return {"simulator": sim, **simulated(spec, episodes, seed, overrides)}
+    overrides = {**simulator_overrides("agent2d"), "perception": "exact" if fullstate else "hfo"}
+    return {"simulator": "agent2d", **simulated(_agent_spec(policy, scenario), episodes, seed, overrides)}
 
 
 def _summary(doc: dict) -> str:
     """The report's lines: the server's rate and outcomes beside the simulated rate."""
     sh = doc["outcome_shares"]
-    lo, hi = doc["ci95"]
+    lo, hi = max(doc["ci95"][0], 0.0), min(doc["ci95"][1], 1.0)
     text = (f"HFO {doc['scenario']} {doc['policy']}: goal rate {doc['goal_rate']:.3f} ({lo:.3f}-{hi:.3f}) over "
             f"{doc['trials']} trials; captured {sh['CAPTURED_BY_DEFENSE']:.3f}, "
             f"out of bounds {sh['OUT_OF_BOUNDS']:.3f}, out of time {sh['OUT_OF_TIME']:.3f}; "

@@ -126,7 +126,8 @@ def _progress(progress: Progress | None) -> Callable[[list[Trial]], None]:
         seen.extend(new)
         if progress is not None:
             r = trial_row(seen)
-            progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f})")
+            lo, hi = max(r["ci95"][0], 0.0), min(r["ci95"][1], 1.0)  # float rounding can give -0.000
+            progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({lo:.3f}-{hi:.3f})")
 
     return on_trial
 
