@@ -50,7 +50,7 @@ def cpu_identity() -> dict:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             key, _, value = line.partition(":")
             key = key.strip().lower()
-            if key in ("vendor_id", "cpu family", "model", "flags") and key not in fields:
+            if key in ("model name", "vendor_id", "cpu family", "model", "flags") and key not in fields:
                 fields[key] = value.strip()
             if not line.strip() and fields:
                 break
@@ -66,7 +66,7 @@ def cpu_identity() -> dict:
         except OSError:
             continue
     return {
-        "cpu": cpu_model(),
+        "cpu": fields.get("model name") or cpu_model(),
         "vendor": fields.get("vendor_id"),
         "family": fields.get("cpu family"),
         "model": fields.get("model"),

@@ -347,14 +347,14 @@ def _train_chunks(program: _Program, runs, start, lead, checkpoint_every, progre
                     run.saved_at = chunk + 1
             if all(run.stopped is not None for run in runs):
                 break
-            write_progress(bar, per_chunk, _progress_text(runs, metrics, chunk, dt))
+            write_progress(bar, per_chunk, _progress_text(runs, metrics))
     finally:
         bar.close()
     return state, compile_s
 
 
-def _progress_text(runs, metrics, chunk, dt) -> str:
-    """The status beside the progress count after ``chunk``: the goal rate (and beta for one run)."""
+def _progress_text(runs, metrics) -> str:
+    """The status beside the progress count after a chunk: the goal rate (and beta for one run)."""
     n = len(runs)
     if n == 1:
         row = runs[0].rows[-1]

@@ -65,7 +65,7 @@ def _scenario(args) -> str:
 def cmd_hfo_eval(args) -> dict:
     from dcdac_jax.hfo.build import find_build
     from dcdac_jax.hfo.match import free_port
-    from dcdac_jax.hfo.play import HFOSettings, run_npc_offense, run_policy, simulated
+    from dcdac_jax.hfo.play import HFOSettings, run_npc_offense, run_policy, server_overrides, simulated
     from dcdac_jax.hfo.server import build_versions
     from dcdac_jax.progress import Progress
     from dcdac_jax.soccer import parse_scenario
@@ -96,7 +96,11 @@ def cmd_hfo_eval(args) -> dict:
     doc = {"policy": args.policy, "scenario": scenario, "fullstate": args.fullstate, "greedy": args.greedy,
            "trials": row["episodes"], **row, "hfo": build_versions(tree)}  # fmt: skip
     if args.sim_episodes and args.policy != AGENT2D and row["episodes"]:
-        doc["simulated"] = _simulated(args.policy, scenario, args.sim_episodes, args.seed, args.fullstate, simulated)
+        # beside it, the simulator of what the server plays, whatever simulator the policy was trained in
+        sim = simulated(
+            _agent_spec(args.policy, scenario), args.sim_episodes, args.seed, server_overrides(args.fullstate)
+        )
+        doc["simulated"] = {"simulator": "agent2d", **sim}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(_summary(doc))
@@ -112,16 +116,6 @@ def cmd_hfo_eval(args) -> dict:
 def _agent_spec(policy: str, scenario: str) -> str:
     """The agent processes' ``--policy``: ``scripted:<scenario>``, ``random:<scenario>`` or the spec."""
     return f"{policy}:{scenario}" if policy in ("scripted", "random") else policy
-
-
-def _simulated(policy: str, scenario: str, episodes: int, seed: int, fullstate: bool, simulated) -> dict:
-    """The policy's rate in the simulator of what the server plays: agent2d's defense rules
-    (``--sim agent2d``) with the attackers perceiving as the server's did (``exact`` with
-    ``--fullstate``, else ``hfo``), whatever simulator the policy was trained in."""
-    from dcdac_jax.soccer.params import simulator_overrides
-
-    overrides = {**simulator_overrides("agent2d"), "perception": "exact" if fullstate else "hfo"}
-    return {"simulator": "agent2d", **simulated(_agent_spec(policy, scenario), episodes, seed, overrides)}
 
 
 def _summary(doc: dict) -> str:

@@ -30,6 +30,7 @@ __all__ = [
     "record_path",
     "run_npc_offense",
     "run_policy",
+    "server_overrides",
     "simulated",
     "transfer_markdown",
     "trial_row",
@@ -202,6 +203,15 @@ def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate
         "seed": s.seed,
         "command": recorded_command(cmd),
     }
+
+
+def server_overrides(fullstate: bool) -> dict:
+    """``EnvParams`` overrides of the simulator of what the server plays: agent2d's defense rules
+    (``--sim agent2d``) with the attackers perceiving as the server's agents did (``exact`` with
+    ``--fullstate``, else ``hfo``)."""
+    from dcdac_jax.soccer.params import simulator_overrides
+
+    return {**simulator_overrides("agent2d"), "perception": "exact" if fullstate else "hfo"}
 
 
 def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None, greedy: bool = False) -> dict:

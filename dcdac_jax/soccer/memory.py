@@ -63,13 +63,21 @@ def _wrap(a):
     return (a + jnp.pi) % (2.0 * jnp.pi) - jnp.pi
 
 
+def _ball_from(self_pos, body, ball_pos):
+    """``(bearing of the ball from the body [A] in [-pi, pi), distance [A] m)``."""
+    rel = ball_pos - self_pos
+    return _wrap(atan2(rel[:, 1], rel[:, 0]) - body), jnp.sqrt(jnp.sum(rel**2, axis=-1))
+
+
+def _neck(bearing, params: EnvParams):
+    """The neck angle [A] (radians) turned toward ``bearing``, within ``max_neck_angle``."""
+    return jnp.clip(bearing, -params.max_neck_angle * DEG, params.max_neck_angle * DEG)
+
+
 def face_direction(self_pos, body, ball_pos, params: EnvParams):
     """[A] the face direction (radians) turned toward ``ball_pos`` [A, 2] within
     ``max_neck_angle`` of ``body`` [A]; self_pos [A, 2]."""
-    rel = ball_pos - self_pos
-    to_ball = atan2(rel[:, 1], rel[:, 0])
-    neck = jnp.clip(_wrap(to_ball - body), -params.max_neck_angle * DEG, params.max_neck_angle * DEG)
-    return body + neck
+    return body + _neck(_ball_from(self_pos, body, ball_pos)[0], params)
 
 
 SCAN_DIRECTIONS = 7
@@ -101,7 +109,11 @@ def view_width(self_pos, ball_pos, ball_count, params: EnvParams, time=0):
     ``time``: wide beyond ``view_wide_dist`` or with the ball lost, normal beyond
     ``view_normal_dist``; nearer, the see-synchronising pattern of librcsc's ``View_Synch``
     (one normal cycle, then ``view_synch_cycle - 1`` narrow ones)."""
-    d = jnp.sqrt(jnp.sum((ball_pos - self_pos) ** 2, axis=-1))
+    return _view_width(jnp.sqrt(jnp.sum((ball_pos - self_pos) ** 2, axis=-1)), ball_count, params, time)
+
+
+def _view_width(d, ball_count, params: EnvParams, time):
+    """:func:`view_width` from the believed ball distance ``d`` [A]."""
     lost = ball_count >= params.ball_vel_count_thr
     wide = lost | (d > params.view_wide_dist)
     normal = ~wide & ((d > params.view_normal_dist) | (time % params.view_synch_cycle == 0))
@@ -143,23 +155,21 @@ def _seen(self_pos, rel, d, off, params: EnvParams, normals):
     return seen + (params.sight_noise * d)[..., None] * normals
 
 
-def _update(mem: Memory, state, params: EnvParams, sc: Scenario, see) -> Memory:
-    """One cycle of every attacker's world model with ``see`` [A] (a see message this cycle)."""
+def look(mem: Memory, state, params: EnvParams, sc: Scenario) -> Memory:
+    """``mem`` after the cycle of ``state`` (the state after the step: its time, positions)."""
     a, p = sc.num_offense, sc.num_players
     me, body = state.player_pos[:a], state.player_body[:a]
     # the ball moves on in the picture until it is seen again
     ball_guess = mem.ball_pos + mem.ball_vel
-    width, period = view_width(me, ball_guess, mem.ball_count, params, state.time)
-    face = face_direction(me, body, ball_guess, params)
+    to_ball, ball_dist = _ball_from(me, body, ball_guess)
+    width, period = _view_width(ball_dist, mem.ball_count, params, state.time)
     # librcsc's Neck_TurnToBallOrScan: a ball seen at the last look, within the visible distance or
     # beyond the neck's reach lets the neck scan the field; otherwise it turns to the ball
-    rel_ball = ball_guess - me
-    to_ball = jnp.abs(_wrap(atan2(rel_ball[:, 1], rel_ball[:, 0]) - body))
     reach = (params.max_neck_angle + 0.5 * width + 2.0) * DEG
-    scan = (mem.ball_count <= 0) | (jnp.sqrt(jnp.sum(rel_ball**2, axis=-1)) < params.visible_distance - 0.2)
-    scan = params.neck_scan & (scan | (to_ball > reach))
-    face = jnp.where(scan, scan_direction(me, body, width, mem.pos, mem.count, params), face)
-    see = see & (state.time % period == 0)
+    scan = (mem.ball_count <= 0) | (ball_dist < params.visible_distance - 0.2)
+    scan = params.neck_scan & (scan | (jnp.abs(to_ball) > reach))
+    face = jnp.where(scan, scan_direction(me, body, width, mem.pos, mem.count, params), body + _neck(to_ball, params))
+    see = state.time % period == 0  # [A]: a see message this cycle
     sight = jnp.concatenate([state.player_pos, state.ball_pos[None]], axis=0)  # [P + 1, 2]
     # the sight error's draws only when there is one (params are the same for every lane)
     normals = jax.lax.cond(params.sight_noise > 0.0, lambda: perception.sight_normals(state, a),
@@ -179,11 +189,6 @@ def _update(mem: Memory, state, params: EnvParams, sc: Scenario, see) -> Memory:
     f32 = lambda x: jnp.asarray(x, jnp.float32)
     return Memory(f32(pos), count.astype(jnp.int32), f32(ball_pos), f32(ball_vel), ball_count.astype(jnp.int32),
                   f32(face), f32(width))  # fmt: skip
-
-
-def look(mem: Memory, state, params: EnvParams, sc: Scenario) -> Memory:
-    """``mem`` after the cycle of ``state`` (the state after the step: its time, positions)."""
-    return _update(mem, state, params, sc, jnp.ones((sc.num_offense,), bool))
 
 
 def initial(state, params: EnvParams, sc: Scenario) -> Memory:

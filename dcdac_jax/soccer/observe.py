@@ -77,6 +77,22 @@ def _rank_select(key, feats, slots: int):
     return sum_axis(w[..., None] * feats[:, None, :, :], axis=2), any_axis(onehot, axis=-1), w
 
 
+def _ball_velocity(vx, vy):
+    """The ball velocity's 3 features [..., 3] (speed over [0, 5], sin and cos of its direction;
+    0 and 1 for a ball at rest) of velocity components ``vx``, ``vy`` of any shape."""
+    speed = jnp.sqrt(vx * vx + vy * vy)
+    moving = speed > 1e-6
+    inv = 1.0 / jnp.where(moving, speed, 1.0)
+    return jnp.stack(
+        [
+            _norm(speed, 0.0, 5.0),
+            jnp.clip(jnp.where(moving, vy * inv, 0.0), -1.0, 1.0),
+            jnp.clip(jnp.where(moving, vx * inv, 1.0), -1.0, 1.0),
+        ],
+        axis=-1,
+    )
+
+
 def _remembered_ball(mem, relative, params: EnvParams):
     """The ball's 8 features [A, 8] from each attacker's memory: valid (+1) while its count is
     below ``ball_rpos_count_thr`` (else -1 and zeros, as HFO), its velocity below
@@ -85,12 +101,7 @@ def _remembered_ball(mem, relative, params: EnvParams):
     a = mem.ball_pos.shape[0]
     pos_ok = (mem.ball_count < params.ball_rpos_count_thr)[:, None]
     vel_ok = (mem.ball_count < params.ball_vel_count_thr)[:, None]
-    bvx, bvy = mem.ball_vel[:, 0:1], mem.ball_vel[:, 1:2]
-    b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
-    b_mov = b_speed > 1e-6
-    b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
-    vel = jnp.concatenate([_norm(b_speed, 0.0, 5.0), jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
-                           jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0)], axis=-1)  # fmt: skip
+    vel = _ball_velocity(mem.ball_vel[:, 0], mem.ball_vel[:, 1])  # [A, 3]
     flag = lambda ok: jnp.where(ok, 1.0, -1.0) * jnp.ones((a, 1))
     return jnp.concatenate([flag(pos_ok), jnp.where(pos_ok, jnp.concatenate([bs, bc, bp], axis=-1), 0.0),
                             flag(vel_ok), jnp.where(vel_ok, vel, 0.0)], axis=-1)  # fmt: skip
@@ -162,29 +173,8 @@ def observe(state, params: EnvParams, sc: Scenario):
     mem = state.memory if params.perception == "hfo" else None
     if mem is None:
         bs, bc, bp, _ = relative(bx[None], by[None])
-        b_speed = jnp.sqrt(bvx * bvx + bvy * bvy)
-        b_mov = b_speed > 1e-6
-        b_inv = 1.0 / jnp.where(b_mov, b_speed, 1.0)
-        ballf = jnp.concatenate(
-            [
-                ones[:, None],
-                bs,
-                bc,
-                bp,
-                ones[:, None],
-                jnp.broadcast_to(
-                    jnp.stack(
-                        [
-                            _norm(b_speed, 0.0, 5.0),
-                            jnp.clip(jnp.where(b_mov, bvy * b_inv, 0.0), -1.0, 1.0),
-                            jnp.clip(jnp.where(b_mov, bvx * b_inv, 1.0), -1.0, 1.0),
-                        ]
-                    ),
-                    (a, 3),
-                ),
-            ],
-            axis=-1,
-        )  # [A, 8]
+        b_vel = jnp.broadcast_to(_ball_velocity(bvx, bvy), (a, 3))
+        ballf = jnp.concatenate([ones[:, None], bs, bc, bp, ones[:, None], b_vel], axis=-1)  # [A, 8]
     else:
         ballf = _remembered_ball(mem, relative, params)
 

@@ -23,9 +23,8 @@ from pathlib import Path
 from dcdac_jax.bench import cpu_identity
 from dcdac_jax.hfo.build import find_build
 from dcdac_jax.hfo.match import free_port
-from dcdac_jax.hfo.play import HFOSettings, policy_scenario, run_policy, simulated
+from dcdac_jax.hfo.play import HFOSettings, policy_scenario, run_policy, server_overrides, simulated
 from dcdac_jax.hfo.server import OUTCOMES, build_versions
-from dcdac_jax.soccer.params import simulator_overrides
 
 PANEL = (
     "scripted:2v2",
@@ -45,11 +44,6 @@ greedy, an early and a late checkpoint of one run (``dcdac train --sim agent2d``
 TARGETS = {"goal_rate": 0.03, "outcome_share": 0.05, "mean_length_rel": 0.10}
 """The panel's targets: each policy's simulated goal rate within 0.03 of the server's, each
 outcome share within 0.05, the mean trial length within 10%."""
-
-
-def _simulated_row(spec: str, episodes: int, seed: int, perception: str, greedy: bool) -> dict:
-    overrides = {**simulator_overrides("agent2d"), "perception": perception}
-    return simulated(spec, episodes, seed, overrides, greedy=greedy)
 
 
 def gaps(server: dict, sim: dict) -> dict:
@@ -131,8 +125,7 @@ def main(argv=None) -> int:
         for r in doc["rows"]:
             spec, _, variant = r["policy"].partition("@")
             fullstate = r["mode"] == "fullstate"
-            r["simulated"] = _simulated_row(spec, args.episodes, args.seed, "exact" if fullstate else "hfo",
-                                            variant == "greedy")  # fmt: skip
+            r["simulated"] = simulated(spec, args.episodes, args.seed, server_overrides(fullstate), variant == "greedy")
             r["gap"] = gaps(r["server"], r["simulated"])
             print(f"{r['policy']} {r['mode']}: simulator {r['simulated']['goal_rate']:.3f}, gap "
                   f"{r['gap']['goal_rate']:+.3f}", flush=True)  # fmt: skip
@@ -151,7 +144,7 @@ def main(argv=None) -> int:
             settings = HFOSettings(hfo=hfo, trials=args.trials, seed=args.seed, port=free_port(), greedy=greedy)
             t0 = time.perf_counter()
             server = run_policy(settings, spec, scenario, fullstate)
-            sim = _simulated_row(spec, args.episodes, args.seed, "exact" if fullstate else "hfo", greedy)
+            sim = simulated(spec, args.episodes, args.seed, server_overrides(fullstate), greedy)
             row = {"policy": entry, "mode": mode, "scenario": scenario, "server": server, "simulated": sim,
                    "gap": gaps(server, sim), "wall_s": round(time.perf_counter() - t0, 1)}  # fmt: skip
             doc["rows"].append(row)
