@@ -296,10 +296,16 @@ def policy_spec_scenario(spec: str) -> str | None:
 
 
 def policy_spec_simulator(spec: str) -> str | None:
-    """The simulator (a :data:`~dcdac_jax.soccer.params.SIMULATORS` name) a pretrained team was
-    trained in, as its index entry records it; None for every other ``--policy`` spec."""
+    """The simulator (a :data:`~dcdac_jax.soccer.params.SIMULATORS` name) a trained team was
+    trained in: a pretrained team's as its index entry records it, a run directory's as its
+    ``config.json``'s env_overrides contain it; None for every other ``--policy`` spec."""
     from dcdac_jax.policies import PRETRAINED_PREFIX, pretrained_index
 
+    if Path(spec).is_dir():
+        from dcdac_jax.run_dir import read_run
+        from dcdac_jax.soccer.params import simulator_of
+
+        return simulator_of(read_run(spec)[0].env_overrides)
     if not spec.startswith(PRETRAINED_PREFIX):
         return None
     return pretrained_index().get(spec[len(PRETRAINED_PREFIX) :], {}).get("simulator")

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
             subprocess.run(["rm", "-rf", str(run)], check=True)
             env = {**os.environ, "XLA_FLAGS": flags, "DCDAC_COMPILATION_CACHE": "0"}
             cmd = [*prefix, "dcdac", "train", "--scenario", "2v2", "--env-steps", str(40960 * CHUNKS),
-                   "--eval-episodes", "0", "--quiet", "--out", str(run)]  # fmt: skip
+                   "--eval-episodes", "0", "--quiet", "--sim", "calibrated", "--out", str(run)]  # fmt: skip
             t0 = time.perf_counter()
             subprocess.run(cmd, env=env, check=True)
             seconds = round(time.perf_counter() - t0, 1)

@@ -83,6 +83,10 @@ def digest_run(run_dir: Path) -> dict:
 
 
 def dcdac(args: list[str], env: dict) -> None:
+    """``dcdac ARGS`` in a child process; a new demo, train or sweep in the calibrated simulator
+    unless ARGS name another (the digest's runs are all of it, comparable from digest to digest)."""
+    if args[0] in ("demo", "train", "sweep") and "--resume" not in args and "--sim" not in args:
+        args = [*args, "--sim", "calibrated"]
     cmd = [sys.executable, "-m", "dcdac_jax.cli", *args]
     print("$ dcdac " + " ".join(args), file=sys.stderr, flush=True)
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)

@@ -10,7 +10,7 @@ import pytest
 from dcdac_jax.cli import main
 from dcdac_jax.demo.dataset import DatasetError, load_dataset
 from dcdac_jax.learn.config import TrainConfig
-from dcdac_jax.soccer import make_env
+from dcdac_jax.soccer import SERVER, make_env
 
 
 @pytest.mark.slow
@@ -113,6 +113,7 @@ def test_train_set_overrides_reach_the_config():
     assert config.beta.schedule == TrainConfig().beta.schedule  # the other beta fields are kept
     assert config.demo_advantage == "return_minus_value" and config.env_overrides == {
         **TrainConfig().env_overrides,
+        **SERVER,  # the default simulator's
         "ball_decay": 0.9,
     }
 
@@ -122,7 +123,7 @@ def test_train_starts_from_the_scenarios_defaults():
     from dcdac_jax.learn.config import SCENARIO_DEFAULTS
 
     def config(*argv):
-        return config_from_args(build_parser().parse_args(["train", *argv]))[0]
+        return config_from_args(build_parser().parse_args(["train", "--sim", "calibrated", *argv]))[0]
 
     assert config() == TrainConfig() == config("--scenario", "2v2")
     four = config("--scenario", "4v5")
@@ -136,19 +137,20 @@ def test_train_starts_from_the_scenarios_defaults():
 
 def test_train_sim_is_its_overrides_and_set_comes_after():
     from dcdac_jax.cli import build_parser, config_from_args
-    from dcdac_jax.soccer import AGENT2D
+    from dcdac_jax.soccer import AGENT2D, SERVER
 
     def config(*argv):
         return config_from_args(build_parser().parse_args(["train", "--scenario", "1v0", *argv]))[0]
 
     base = dict(TrainConfig().env_overrides)
-    assert config("--sim", "calibrated") == config() and config().env_overrides == base
+    assert config("--sim", "calibrated").env_overrides == base  # TrainConfig's own: EnvParams' defaults
+    assert config("--sim", "server") == config() and config().env_overrides == {**base, **SERVER}  # the default
     assert config("--sim", "agent2d").env_overrides == {**base, **AGENT2D}
     tuned = config("--sim", "agent2d", "--set", "env_overrides.catch_dist=1.2", "--set", "env_overrides.mark_radius=2")
     assert tuned.env_overrides == {**base, **AGENT2D, "catch_dist": 1.2, "mark_radius": 2}
     # the preset is the same run as its --set list written out
     pairs = [f"env_overrides.{k}={json.dumps(v)}" for k, v in AGENT2D.items()]
-    assert config("--sim", "agent2d") == config(*[x for p in pairs for x in ("--set", p)])
+    assert config("--sim", "agent2d") == config("--sim", "calibrated", *[x for p in pairs for x in ("--set", p)])
 
 
 @pytest.mark.parametrize(

@@ -19,7 +19,8 @@ from dcdac_jax.learn.networks import ActorCritic
 from dcdac_jax.policies import Policy, load_policy
 from dcdac_jax.rollout import Transition
 
-TINY = ["--scenario", "2v2", "--algo", "impala", "--env-steps", "128", "--lanes", "8", "--workers", "2", "--quiet",
+TINY = ["--scenario", "2v2", "--sim", "calibrated",
+        "--algo", "impala", "--env-steps", "128", "--lanes", "8", "--workers", "2", "--quiet",
         "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
         "--eval-episodes", "0"]  # fmt: skip
 

@@ -10,7 +10,7 @@ import pytest
 from dcdac_jax.cli import main
 from dcdac_jax.evaluate import evaluate, policy_spec_simulator
 from dcdac_jax.policies import load_policy, pretrained_index, pretrained_names
-from dcdac_jax.soccer import SIMULATORS, make_env, simulator_overrides
+from dcdac_jax.soccer import DEFAULT_SIMULATOR, SIMULATORS, make_env, simulator_of, simulator_overrides
 
 SCENARIOS = ["2v2", "2v5", "4v5"]
 AGENT2D_TEAMS = ["2v2-agent2d", "4v5-agent2d"]
@@ -50,6 +50,26 @@ def test_a_pretrained_team_names_its_simulator():
     assert policy_spec_simulator("scripted") is None and policy_spec_simulator("runs/x") is None
     assert set(SIMULATORS) == {"calibrated", "agent2d", "server"} and simulator_overrides("calibrated") == {}
     assert simulator_overrides("server") == {**simulator_overrides("agent2d"), "perception": "hfo"}
+    assert DEFAULT_SIMULATOR == "server"
+
+
+def test_the_simulator_of_a_runs_overrides():
+    agent2d, server = simulator_overrides("agent2d"), simulator_overrides("server")
+    assert simulator_of({}) == "calibrated" and simulator_of({"reward_goal_teammate": 5.0}) == "calibrated"
+    assert simulator_of(agent2d) == "agent2d" and simulator_of({**server, "reward_goal_teammate": 5.0}) == "server"
+    assert simulator_of({**agent2d, "perception": "exact"}) == "agent2d"
+    assert simulator_of({**server, "catch_dist": 1.085}) == "calibrated"  # a changed preset value is none of them
+
+
+def test_a_run_directory_names_the_simulator_it_trained_in(tmp_path):
+    from dcdac_jax.learn.config import TrainConfig
+    from dcdac_jax.run_dir import write_run
+
+    for name in SIMULATORS:
+        run = tmp_path / name
+        run.mkdir()
+        write_run(run, TrainConfig(scenario="1v0", env_overrides=simulator_overrides(name)), None)
+        assert policy_spec_simulator(str(run)) == name
 
 
 @pytest.mark.slow

@@ -15,7 +15,8 @@ from dcdac_jax.cli import main
 from dcdac_jax.logs import trailing_mean, window_chunks
 from dcdac_jax.sweep import parse_grid, plan
 
-BASE = ["--scenario", "1v1", "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
+BASE = ["--scenario", "1v1", "--sim", "calibrated",
+        "--algo", "impala", "--env-steps", "128", "--seeds", "2", "--eval-episodes", "8",
         "--quiet", "--set", "num_lanes=8", "--set", "num_workers=2", "--set", "rollout_len=4",
         "--set", "hidden=[16]", "--set", "updates_per_chunk=2"]  # fmt: skip
 GRID = ["--grid", "lr=0.001,0.003"]

@@ -24,7 +24,8 @@ from dcdac_jax.train import run_group
 # DCDAC with a fixed beta: 2 beta0 values x 2 seeds, each seed with its own demonstrations
 SETS = ["num_lanes=8", "num_workers=2", "rollout_len=4", "hidden=[16]", "updates_per_chunk=2", "demo_batch=8",
         "beta.schedule=fixed"]  # fmt: skip
-BASE = ["--scenario", "1v1", "--algo", "dcdac", "--env-steps", "256", "--seeds", "2", "--eval-episodes", "8",
+BASE = ["--scenario", "1v1", "--sim", "calibrated",
+        "--algo", "dcdac", "--env-steps", "256", "--seeds", "2", "--eval-episodes", "8",
         "--quiet", *(a for s in SETS for a in ("--set", s))]  # fmt: skip
 GRID = ["--grid", "beta.beta0=0.1,0.9"]
 RUNS = ["beta00.1-s0", "beta00.1-s1", "beta00.9-s0", "beta00.9-s1"]

@@ -18,14 +18,14 @@ POLICY_HELP = "scripted, random, pretrained:<name> (a committed team), a trainin
 SIM_HELP = (
     "the simulator: calibrated (its defense fitted to the paper's demonstrator rates), agent2d (closest to "
     "real HFO against agent2d's NPCs, exact perception as HFO's --fullstate) or server (agent2d with HFO's own "
-    "perception); applied before any --set"
+    "perception; the default); applied before any --set"
 )
 
 
 def sim_pairs(name) -> list[str]:
-    """``--sim NAME`` as the ``--set env_overrides.FIELD=VALUE`` pairs it stands for ([] for None)."""
-    from dcdac_jax.soccer.params import simulator_overrides
+    """``--sim NAME`` as the ``--set env_overrides.FIELD=VALUE`` pairs it stands for (None: the
+    default simulator's, :data:`~dcdac_jax.soccer.params.DEFAULT_SIMULATOR`)."""
+    from dcdac_jax.soccer.params import DEFAULT_SIMULATOR, simulator_overrides
 
-    if name is None:
-        return []
+    name = DEFAULT_SIMULATOR if name is None else name
     return [f"env_overrides.{k}={json.dumps(v)}" for k, v in simulator_overrides(name).items()]

@@ -60,7 +60,7 @@ def add_demo(sub) -> None:
     d.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter, as for dcdac train (default: the training defaults' "
                         "env_overrides, the team goal reward; other ones need a dataset of their own)")  # fmt: skip
-    d.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
+    d.add_argument("--sim", default=None, help=SIM_HELP)
     d.set_defaults(fn=cmd_demo)
 
 

@@ -100,7 +100,7 @@ def cmd_hfo_eval(args) -> dict:
         sim = simulated(
             _agent_spec(args.policy, scenario), args.sim_episodes, args.seed, server_overrides(args.fullstate)
         )
-        doc["simulated"] = {"simulator": "agent2d", **sim}
+        doc["simulated"] = {"simulator": "agent2d" if args.fullstate else "server", **sim}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(_summary(doc))
@@ -128,7 +128,7 @@ def _summary(doc: dict) -> str:
             f"mean trial {doc['mean_length']:.1f} cycles")  # fmt: skip
     sim = doc.get("simulated")
     if sim:
-        seen = sim["env_overrides"]["perception"]
+        seen = sim["env_overrides"].get("perception", "exact")
         text += (f"\nsimulator ({sim['simulator']}, {seen} perception): goal rate {sim['goal_rate']:.3f} "
                  f"({sim['ci95_low']:.3f}-{sim['ci95_high']:.3f}) over {sim['episodes']} episodes")  # fmt: skip
     return text

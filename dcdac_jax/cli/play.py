@@ -31,10 +31,11 @@ def cmd_eval(args):
     if args.greedy and not ev.is_trained_spec(args.policy):
         raise ValueError(f"--greedy: only a trained --policy has action probabilities, not {args.policy!r}")
     from dcdac_jax.learn.overrides import env_overrides
+    from dcdac_jax.soccer.params import DEFAULT_SIMULATOR
 
     scenario = args.scenario or ev.policy_spec_scenario(args.policy)
     sim = args.sim or ev.policy_spec_simulator(args.policy)
-    if args.sim is None and sim not in (None, "calibrated"):
+    if args.sim is None and sim not in (None, DEFAULT_SIMULATOR):
         sys.stderr.write(f"simulator: {sim}, the one {args.policy} was trained in (--sim for another)\n")
     env = make_env(scenario or "2v2", **env_overrides(sim_pairs(sim) + (args.set or []), "dcdac eval"))
     check_lane_memory(env, args.lanes, int(env.default_params.max_trial_time), "eval --lanes")
@@ -74,9 +75,9 @@ def cmd_render(args):
         writable_output(args.gif, "--gif", suffixes=(".gif",))
     if args.rcg:
         writable_output(args.rcg, "--rcg", suffixes=(".rcg",))
-    from dcdac_jax.soccer.params import simulator_overrides
+    from dcdac_jax.soccer.params import DEFAULT_SIMULATOR, simulator_overrides
 
-    sim = args.sim or ev.policy_spec_simulator(args.policy) or "calibrated"
+    sim = args.sim or ev.policy_spec_simulator(args.policy) or DEFAULT_SIMULATOR
     env = make_env(args.scenario or ev.policy_spec_scenario(args.policy) or "2v2", **simulator_overrides(sim))
     policy, _ = ev.policy_from_spec(env, args.policy)
     ep = render.rollout_episode(env, policy, jax.random.key(args.seed))
@@ -106,7 +107,7 @@ def add_eval(sub) -> None:
     e.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter (EnvParams field, JSON value); repeatable")  # fmt: skip
     e.add_argument("--sim", default=None,
-                   help=SIM_HELP + "; default: a pretrained team's own, else calibrated")  # fmt: skip
+                   help=SIM_HELP.split("; ")[0] + "; default: a trained team's own, else server")  # fmt: skip
     e.set_defaults(fn=cmd_eval)
 
 
@@ -119,5 +120,5 @@ def add_render(sub) -> None:
     r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)
     r.add_argument("--rcg", default=None, help="RoboCup game log (.rcg, ULG5) for soccerwindow2 / rcssmonitor")
-    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + "; default: a pretrained team's own")
+    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + "; default: a trained team's own, else server")
     r.set_defaults(fn=cmd_render)

@@ -176,7 +176,7 @@ def add_train(sub) -> None:
         metavar="KEY=VALUE",
         help="any TrainConfig field, JSON value; repeatable (e.g. --set c_e=0.03 --set beta.patience=20)",
     )
-    t.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
+    t.add_argument("--sim", default=None, help=SIM_HELP)
     t.add_argument("--quiet", action="store_true")
     t.add_argument(
         "--eval-episodes",
@@ -211,7 +211,7 @@ def add_sweep(sub) -> None:
     w.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help="a TrainConfig field and its values (JSON), repeatable: the cartesian product")  # fmt: skip
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="fixed TrainConfig fields, as for train")
-    w.add_argument("--sim", default=None, help=SIM_HELP + "; default: calibrated")
+    w.add_argument("--sim", default=None, help=SIM_HELP)
     w.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 of every variant")
     w.add_argument("--env-steps", type=int, default=None, help="as for train (the scenario's default)")
     w.add_argument("--eval-episodes", type=int, default=2000, help="episodes per final policy")

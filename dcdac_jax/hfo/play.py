@@ -206,12 +206,12 @@ def run_npc_offense(settings: HFOSettings, offense: int, defense: int, fullstate
 
 
 def server_overrides(fullstate: bool) -> dict:
-    """``EnvParams`` overrides of the simulator of what the server plays: agent2d's defense rules
-    (``--sim agent2d``) with the attackers perceiving as the server's agents did (``exact`` with
-    ``--fullstate``, else ``hfo``)."""
+    """``EnvParams`` overrides of the simulator of what the server plays: ``--sim agent2d`` (its
+    attackers seeing the exact world) with ``--fullstate``, else ``--sim server`` (agent2d with
+    HFO's perception)."""
     from dcdac_jax.soccer.params import simulator_overrides
 
-    return {**simulator_overrides("agent2d"), "perception": "exact" if fullstate else "hfo"}
+    return simulator_overrides("agent2d" if fullstate else "server")
 
 
 def simulated(spec: str, episodes: int, seed: int, overrides: dict | None = None, greedy: bool = False) -> dict:

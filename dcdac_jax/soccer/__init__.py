@@ -4,6 +4,7 @@ from dcdac_jax.soccer.actions import ACTION_NAMES, NUM_ACTIONS
 from dcdac_jax.soccer.env import Env, make_env, reset_state
 from dcdac_jax.soccer.params import (
     AGENT2D,
+    DEFAULT_SIMULATOR,
     PERCEPTIONS,
     SCENARIOS,
     SERVER,
@@ -12,6 +13,7 @@ from dcdac_jax.soccer.params import (
     Scenario,
     deterministic,
     parse_scenario,
+    simulator_of,
     simulator_overrides,
 )
 from dcdac_jax.soccer.referee import (
@@ -37,6 +39,8 @@ __all__ = [
     "SERVER",
     "PERCEPTIONS",
     "SIMULATORS",
+    "DEFAULT_SIMULATOR",
+    "simulator_of",
     "simulator_overrides",
     "EnvParams",
     "Scenario",

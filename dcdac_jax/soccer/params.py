@@ -189,10 +189,22 @@ without ``--fullstate`` (``soccer.memory``): the simulator of what ``dcdac hfo e
 
 SIMULATORS = {"calibrated": {}, "agent2d": AGENT2D, "server": SERVER}
 """The named simulators (``--sim`` of the ``dcdac`` commands) as ``EnvParams`` overrides:
-``calibrated`` (the defaults: the scripted defense calibrated to the paper's demonstrator rates),
-``agent2d`` (:data:`AGENT2D`, the simulator closest to real HFO against agent2d's NPCs, the
-attackers seeing the exact world as with HFO's ``--fullstate``) and ``server`` (:data:`SERVER`:
-``agent2d`` with HFO's own perception)."""
+``calibrated`` (``EnvParams``' own defaults: the scripted defense calibrated to the paper's
+demonstrator rates), ``agent2d`` (:data:`AGENT2D`, the simulator closest to real HFO against
+agent2d's NPCs, the attackers seeing the exact world as with HFO's ``--fullstate``) and ``server``
+(:data:`SERVER`: ``agent2d`` with HFO's own perception)."""
+
+DEFAULT_SIMULATOR = "server"
+"""The simulator of the ``dcdac`` commands when ``--sim`` is not given: the real server's model
+(:data:`SERVER`), so that a default run trains a team for the server it will play in."""
+
+
+def simulator_of(env_overrides) -> str:
+    """The name of the largest simulator of :data:`SIMULATORS` whose overrides ``env_overrides``
+    (a mapping of ``EnvParams`` fields) all contain: ``"calibrated"`` when none does."""
+    held = lambda o: all(k in env_overrides and env_overrides[k] == v for k, v in o.items())
+    matches = [n for n, o in SIMULATORS.items() if held(o)]
+    return max(matches, key=lambda n: len(SIMULATORS[n]))
 
 
 def simulator_overrides(name: str) -> dict:

@@ -42,7 +42,7 @@ def test_every_row_is_whole_and_its_gap_is_its_two_rates(doc):
         assert r["gap"]["outcome_shares"] == pytest.approx(want.pop("outcome_shares"))
         assert {k: v for k, v in r["gap"].items() if k != "outcome_shares"} == pytest.approx(want)
         assert r["gap"]["goal_rate"] == pytest.approx(s["goal_rate"] - h["goal_rate"])
-        assert s["env_overrides"]["perception"] == ("exact" if r["mode"] == "fullstate" else "hfo")
+        assert s["env_overrides"].get("perception", "exact") == ("exact" if r["mode"] == "fullstate" else "hfo")
 
 
 def test_the_table_and_the_plot_come_from_the_json(doc):

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 TRAIN = [
-    "train", "--scenario", "1v1", "--algo", "impala", "--env-steps", "256", "--lanes", "16", "--workers", "4",
+    "train", "--scenario", "1v1", "--sim", "calibrated", "--algo", "impala", "--env-steps", "256",
+    "--lanes", "16", "--workers", "4",
     "--policy-lag", "2", "--seed", "3", "--quiet", "--eval-episodes", "0",
     "--set", "rollout_len=4", "--set", "hidden=[16]", "--set", "updates_per_chunk=2",
 ]  # fmt: skip
