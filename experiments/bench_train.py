@@ -12,6 +12,9 @@ updates per call, and each row's ratio to it. Each device count runs in its own 
     python experiments/bench_train.py                # the default learner; 2v2 and 4v5, 1 and 2 host devices
     python experiments/bench_train.py --scenarios 2v2 --devices 1 2 4 --algo dcdac
     python experiments/bench_train.py --devices 1 --algo dcdac-appo dcdac-ppo dcdac   # side by side
+    python experiments/bench_train.py --devices 1 --sim server calibrated             # the simulators
+
+Each learner trains in ``--sim`` (default ``server``, the ``dcdac`` commands' default).
 """
 
 from __future__ import annotations
@@ -75,7 +78,7 @@ def small_demo_buffer(env, gamma: float, episodes: int = 200):
     return make_demo_buffer(transitions, gamma)
 
 
-def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "step_lanes") -> dict:
+def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "step_lanes", sim: str = "server") -> dict:
     import dataclasses
 
     import jax
@@ -83,8 +86,10 @@ def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "ste
     from dcdac_jax.bench import reference_env
     from dcdac_jax.learn import TrainConfig, make_train
     from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
+    from dcdac_jax.soccer.params import simulator_overrides
 
     cfg = TrainConfig.for_scenario(scenario, algo=algo)
+    cfg = dataclasses.replace(cfg, env_overrides={**cfg.env_overrides, **simulator_overrides(sim)})
     env = cfg.make_env()
     demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None
@@ -116,6 +121,7 @@ def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "ste
     cpu = jax.devices()[0].platform == "cpu"
     return dict(
         scenario=scenario,
+        sim=sim,
         algo=algo,
         step=step,
         devices=devices,
@@ -189,6 +195,8 @@ def main(argv=None):
     ap.add_argument("--algo", nargs="+", default=None,
                     help="learners, timed one after another in this run (default: the training default)")  # fmt: skip
     ap.add_argument("--chunks", type=int, default=3)
+    ap.add_argument("--sim", nargs="+", default=["server"],
+                    help="simulators (dcdac --sim names), timed one after another (default: server, the dcdac default)")  # fmt: skip
     add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
     ap.add_argument(
@@ -196,12 +204,12 @@ def main(argv=None):
         action="store_true",
         help=f"skip the IPPO of examples/jaxmarl_ippo.py on JaxMARL's {ANCHOR_ENV} (one device, same run)",
     )
-    ap.add_argument("--worker", nargs=4, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP"), help=argparse.SUPPRESS)
+    ap.add_argument("--worker", nargs=5, metavar=("SCENARIO", "ALGO", "DEVICES", "STEP", "SIM"), help=argparse.SUPPRESS)
     ap.add_argument("--anchor-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         w = args.worker
-        print("RESULT" + json.dumps(worker(w[0], w[1], int(w[2]), args.chunks, w[3])))
+        print("RESULT" + json.dumps(worker(w[0], w[1], int(w[2]), args.chunks, w[3], w[4])))
         return
     if args.anchor_worker:
         from dcdac_jax.learn.config import TrainConfig
@@ -229,11 +237,12 @@ def main(argv=None):
         rows.append(anchor)
         print(f"{ANCHOR_ENV} ippo (examples/jaxmarl_ippo.py) devices=1: {anchor['env_steps_per_s']:>8,d} env-steps/s "
               f"(first call incl. compile {anchor['first_chunk_incl_compile_s']:.1f} s)", flush=True)  # fmt: skip
-    cases = [(s, a, n, step) for s in args.scenarios for a in args.algo for n in args.devices for step in args.step]
-    for scenario, algo, n, step in cases:
+    cases = [(s, a, n, step, sim) for s in args.scenarios for sim in args.sim for a in args.algo for n in args.devices
+             for step in args.step]  # fmt: skip
+    for scenario, algo, n, step, sim in cases:
         env = with_host_devices(dict(os.environ), n)
         r = subprocess.run(
-            [sys.executable, __file__, "--worker", scenario, algo, str(n), step, "--chunks", str(args.chunks)],
+            [sys.executable, __file__, "--worker", scenario, algo, str(n), step, sim, "--chunks", str(args.chunks)],
             capture_output=True,
             text=True,
             env=env,
@@ -246,7 +255,7 @@ def main(argv=None):
             row["vs_anchor"] = round(row["env_steps_per_s"] / anchor["env_steps_per_s"], 3)
         rows.append(row)
         print(
-            f"{scenario} {algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
+            f"{scenario} {sim} {algo} {step:10s} devices={n}: {row['env_steps_per_s']:>8,d} env-steps/s "
             f"(first chunk incl. compile {row['first_chunk_incl_compile_s']:.1f} s); network "
             f"{row['net_flops_per_env_step'] / 1e6:.2f} MFLOP/env-step = {row['net_gflops_per_s']:.2f} GFLOP/s, "
             f"{100 * row['net_fraction_of_peak']:.1f}% of the {row['matmul_peak_gflops_per_device']:.0f} GFLOP/s "

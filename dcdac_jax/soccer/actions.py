@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from dcdac_jax.soccer import dribble, perception, skills
+from dcdac_jax.soccer.lanes import where_map
 from dcdac_jax.soccer.params import EnvParams, Scenario, unit
 from dcdac_jax.soccer.physics import DASH, KICK, NONE, TURN, Command, length
 
@@ -140,6 +141,14 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     dashes (:func:`dribble.keep_dribble`), else (none found) kicks it ahead along its body
     (:func:`skills.dribble_velocity`). ``power`` is the TURN's moment or the DASH's power.
     """
+    plan = _dribble_plan(state, direction, icpt_cyc, ctx, params, sc)
+    return _dribble_finish(plan, *dribble.keep_dribble(*plan["keep"], params), sc)
+
+
+def _dribble_plan(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Scenario) -> dict[str, Any]:
+    """:func:`_agent2d_dribble` but for its kick search: the passer's dodge, turn and dash, and
+    the arguments of :func:`dribble.keep_dribble` (``keep``), whose kick it takes when it
+    neither turns nor dashes."""
     a = sc.num_offense
     i = ctx["passer"]
     one = lambda x: jax.lax.dynamic_slice_in_dim(x[:a], i, 1)
@@ -156,13 +165,49 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     dash = ~turn & dribble.dash_keeps_ball(
         pos, vel, body, effort, ball, ball_vel, opp_pos, opp_vel, opp_valid, opp_reach, params
     )
-    found, keep_vel = dribble.keep_dribble(pos, vel, body, effort, ball, ball_vel, opp_pos, opp_valid, params)
     ahead = skills.dribble_velocity(pos, vel, ball, body, params, speed=params.dribble_speed)
-    want = jnp.where(turn[:, None], hold_vel, jnp.where(found[:, None], keep_vel, ahead))
+    return dict(
+        passer=i,
+        turn=turn,
+        turn_only=turn_only,
+        moment=jnp.where(turn_only, moment, params.max_power),
+        hold_vel=hold_vel,
+        dash=dash,
+        ahead=ahead,
+        keep=(pos, vel, body, effort, ball, ball_vel, opp_pos, opp_valid),
+    )
+
+
+def _dribble_finish(plan: dict[str, Any], found, keep_vel, sc: Scenario):
+    """:func:`_agent2d_dribble`'s result from its plan and the kick search's (found [1], kick
+    velocity [1, 2])."""
+    turn, dash, turn_only = plan["turn"], plan["dash"], plan["turn_only"]
+    want = jnp.where(turn[:, None], plan["hold_vel"], jnp.where(found[:, None], keep_vel, plan["ahead"]))
     kind = jnp.where(turn_only, TURN, jnp.where(dash, DASH, KICK)).astype(jnp.int32)
-    power = jnp.where(turn_only, moment, params.max_power)
-    active = jnp.arange(a) == i
-    return active, jnp.where(active, kind, KICK), jnp.where(active, power, 0.0), jnp.where(active[:, None], want, 0.0)
+    active = jnp.arange(sc.num_offense) == plan["passer"]
+    return (
+        active,
+        jnp.where(active, kind, KICK),
+        jnp.where(active, plan["moment"], 0.0),
+        jnp.where(active[:, None], want, 0.0),
+    )
+
+
+def agent2d_dribble_lanes(states, actions, icpt_cyc, ctx, params: EnvParams, sc: Scenario, tiers=()):
+    """:func:`_agent2d_dribble` of ``L`` lanes for their actions [L, A] (``ctx`` the lanes'
+    :func:`attack_context`), librcsc's kick search run only for the lanes whose dribbler kicks:
+    it can kick the ball, takes a DRIBBLE action and neither turns nor dashes
+    (:func:`dcdac_jax.soccer.lanes.where_map` with gather sizes ``tiers``). Every lane's commands
+    are the ones the search on all lanes gives; the other lanes' search results go unused."""
+    k = jnp.clip(actions.astype(jnp.int32), 0, NUM_ACTIONS - 1)
+    plan_of = lambda s, d, c, x: _dribble_plan(s, d, c, x, params, sc)
+    plan = jax.vmap(plan_of)(states, (k % 8).astype(jnp.float32) * (math.pi / 4), icpt_cyc, ctx)
+    take = lambda x: jnp.take_along_axis(x, ctx["passer"][:, None], axis=1)[:, 0]
+    kicks = take(ctx["kickable"]) & (take(k) < 8) & ~plan["turn"][:, 0] & ~plan["dash"][:, 0]
+    lanes = actions.shape[0]
+    blank = (jnp.zeros((lanes, 1), bool), jnp.zeros((lanes, 1, 2), states.ball_pos.dtype))
+    found, keep_vel = where_map(lambda *x: dribble.keep_dribble(*x, params), kicks, plan["keep"], blank, tiers)
+    return jax.vmap(lambda p, f, v: _dribble_finish(p, f, v, sc))(plan, found, keep_vel)
 
 
 def _plain_dribble(direction):
@@ -184,7 +229,9 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
     drib_want = skills.dribble_velocity(pos, vel, ball, direction, params, speed=params.dribble_speed)
     rolling = skills.dribble_rolling(pos, ball, ball_vel, direction, min_speed=0.5 * params.dribble_speed)
-    if params.agent2d_dribble:
+    if params.agent2d_dribble and "dribble" in ctx:  # Env.step_lanes: agent2d_dribble_lanes
+        a2d, a2d_kind, a2d_power, a2d_want = ctx["dribble"]
+    elif params.agent2d_dribble:
         a2d, a2d_kind, a2d_power, a2d_want = _agent2d_dribble(state, direction, icpt_cyc, ctx, params, sc)
     else:
         a2d, a2d_kind, a2d_power, a2d_want = _plain_dribble(direction)

@@ -19,7 +19,14 @@ import numpy as np
 from jax.core import Tracer
 
 from dcdac_jax.soccer import memory, skills, threefry
-from dcdac_jax.soccer.actions import NUM_ACTIONS, attack_context, attacker_commands, kick_options, kickable_mask
+from dcdac_jax.soccer.actions import (
+    NUM_ACTIONS,
+    agent2d_dribble_lanes,
+    attack_context,
+    attacker_commands,
+    kick_options,
+    kickable_mask,
+)
 from dcdac_jax.soccer.defense import defense_commands
 from dcdac_jax.soccer.eager import compiled_when_eager
 from dcdac_jax.soccer.lanes import capacity_tiers, where_map
@@ -43,6 +50,9 @@ from dcdac_jax.soccer.state import EnvState, zeros_like_players
 # demonstrator 12-14% (the 1/4 gather); more falls back to all lanes.
 RESET_FRACTIONS = (1 / 32,)
 KICK_SEARCH_FRACTIONS = (1 / 16, 1 / 4)
+# a trained 2v2 team's dribbler kicks (librcsc's search) in 54 of 256 lanes a cycle on average (9
+# in 10 cycles at most 68), and in fewer early in training
+DRIBBLE_SEARCH_FRACTIONS = (1 / 8, 1 / 4)
 
 
 def draw_distinct(u, n: int):
@@ -280,7 +290,8 @@ class Env:
         keys [L] (one per lane), states [L], actions int32 [L, A]. Returns (obs [L, A, D],
         states, reward [L, A], terminated [L], truncated [L], info with [L] leaves). Faster than
         the vmapped :meth:`step`: the shot and pass search runs only for the lanes where an
-        attacker can kick, and the reset and its observation only for the lanes whose episode
+        attacker can kick, librcsc's dribble kick search (``agent2d_dribble``) only for those
+        whose dribbler kicks, and the reset and its observation only for the lanes whose episode
         ended (:func:`dcdac_jax.soccer.lanes.where_map`). Every lane's state, reward and flags
         are exactly the vmapped step's; observations agree to float rounding (the same arithmetic,
         fused differently by XLA).
@@ -298,6 +309,9 @@ class Env:
         blank = jax.tree.map(lambda x: jnp.zeros((lanes,) + x.shape, x.dtype), one_lane)
         options = where_map(search, kickable, (states,), blank, capacity_tiers(lanes, KICK_SEARCH_FRACTIONS))
         ctx = jax.vmap(lambda s, c, o: attack_context(s, c, params, sc, options=o))(states, icpt_cyc, options)
+        if params.agent2d_dribble:
+            tiers = capacity_tiers(lanes, DRIBBLE_SEARCH_FRACTIONS)
+            ctx = {**ctx, "dribble": agent2d_dribble_lanes(states, actions, icpt_cyc, ctx, params, sc, tiers)}
         obs, nxt, reward, terminated, truncated, info = jax.vmap(self._advance, in_axes=(0,) * 6 + (None,))(
             k_step, states, actions, icpt_pts, icpt_cyc, ctx, params
         )

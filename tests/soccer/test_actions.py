@@ -160,3 +160,37 @@ def test_agent2d_dribble_without_defenders():
             break  # (the step returns the next episode's state)
     assert bool(term) and OUTCOME_NAMES[int(info["outcome"])] == "GOAL"
     assert t < 39 and x > 35.0  # it dribbled 10 m and more, then scored
+
+
+@pytest.mark.parametrize("tier", [128, 4])  # every kicking lane gathered; more of them than the gather holds
+def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_command(tier):
+    # Env.step_lanes runs librcsc's kick search (keep_dribble) only where the dribbler kicks;
+    # every lane's command must be the one the search on every lane gives
+    from dcdac_jax.rollout import reset_lanes
+    from dcdac_jax.soccer import AGENT2D, skills
+    from dcdac_jax.soccer.actions import KICK, _agent2d_dribble, agent2d_dribble_lanes, attack_context
+
+    env = make_env("2v2", **AGENT2D, offense_offset_scale=0.0)  # attackers start on the ball
+    params, sc, lanes = env.default_params, env.scenario, 256
+    _, states = reset_lanes(env, jax.random.key(3), lanes)
+    step = jax.jit(env.step_lanes)
+    for t in range(3):  # a few cycles of dribbling: lanes turn, dash and kick
+        acts = jax.random.randint(jax.random.key(10 + t), (lanes, 2), 0, 8)
+        states = step(jax.random.split(jax.random.key(t), lanes), states, acts, params)[1]
+    actions = jax.random.randint(jax.random.key(99), (lanes, 2), 0, 8)
+
+    def both(states, actions):
+        _, icpt = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
+        ctx = jax.vmap(lambda s, c: attack_context(s, c, params, sc))(states, icpt)
+        direction = (actions % 8).astype(jnp.float32) * (math.pi / 4)
+        every = jax.vmap(lambda s, d, c, x: _agent2d_dribble(s, d, c, x, params, sc))(states, direction, icpt, ctx)
+        return every, agent2d_dribble_lanes(states, actions, icpt, ctx, params, sc, (tier,)), ctx["kickable"]
+
+    (active, kind, power, want), (active2, kind2, power2, want2), kickable = jax.jit(both)(states, actions)
+    np.testing.assert_array_equal(active2, active)
+    np.testing.assert_array_equal(kind2, kind)
+    np.testing.assert_allclose(power2, power, rtol=0, atol=1e-5)
+    # a dribble kick's velocity is used (the dribbler can kick the ball); a turn's or a dash's is not
+    kicks = np.asarray(active & kickable & (kind == KICK))
+    assert 16 < kicks.any(-1).sum() < lanes  # many lanes kick (more than a 4-lane gather), not all
+    np.testing.assert_allclose(np.asarray(want2)[kicks], np.asarray(want)[kicks], rtol=0, atol=1e-5)
