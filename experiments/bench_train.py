@@ -196,7 +196,7 @@ def main(argv=None):
                     help="learners, timed one after another in this run (default: the training default)")  # fmt: skip
     ap.add_argument("--chunks", type=int, default=3)
     ap.add_argument("--sim", nargs="+", default=["server"],
-                    help="simulators (dcdac --sim names), timed one after another (default: server, the dcdac default)")  # fmt: skip
+                    help="simulators (dcdac --sim names), one after another (default: server, dcdac's)")  # fmt: skip
     add_step_argument(ap)
     ap.add_argument("--out", default="experiments/results/benchmarks/bench_train.json")
     ap.add_argument(

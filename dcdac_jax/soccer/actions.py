@@ -142,7 +142,8 @@ def _agent2d_dribble(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Sce
     (:func:`skills.dribble_velocity`). ``power`` is the TURN's moment or the DASH's power.
     """
     plan = _dribble_plan(state, direction, icpt_cyc, ctx, params, sc)
-    return _dribble_finish(plan, *dribble.keep_dribble(*plan["keep"], params), sc)
+    found, keep_vel = dribble.keep_dribble(*plan["keep"], params=params)
+    return _dribble_finish(plan, found, keep_vel, sc)
 
 
 def _dribble_plan(state, direction, icpt_cyc, ctx, params: EnvParams, sc: Scenario) -> dict[str, Any]:
@@ -206,7 +207,7 @@ def agent2d_dribble_lanes(states, actions, icpt_cyc, ctx, params: EnvParams, sc:
     kicks = take(ctx["kickable"]) & (take(k) < 8) & ~plan["turn"][:, 0] & ~plan["dash"][:, 0]
     lanes = actions.shape[0]
     blank = (jnp.zeros((lanes, 1), bool), jnp.zeros((lanes, 1, 2), states.ball_pos.dtype))
-    found, keep_vel = where_map(lambda *x: dribble.keep_dribble(*x, params), kicks, plan["keep"], blank, tiers)
+    found, keep_vel = where_map(lambda *x: dribble.keep_dribble(*x, params=params), kicks, plan["keep"], blank, tiers)
     return jax.vmap(lambda p, f, v: _dribble_finish(p, f, v, sc))(plan, found, keep_vel)
 
 

@@ -35,9 +35,15 @@ def read_seed(folder: Path) -> dict:
         if path.exists():
             h = json.loads(path.read_text())
             sim = h.get("simulated", {})
-            row[mode] = {"trials": h["trials"], "goal_rate": h["goal_rate"], "ci95": h["ci95"],
-                         "outcome_shares": h["outcome_shares"], "simulated": sim.get("goal_rate"),
-                         "gap": None if sim.get("goal_rate") is None else round(sim["goal_rate"] - h["goal_rate"], 4)}  # fmt: skip
+            simulated = sim.get("goal_rate")
+            row[mode] = {
+                "trials": h["trials"],
+                "goal_rate": h["goal_rate"],
+                "ci95": h["ci95"],
+                "outcome_shares": h["outcome_shares"],
+                "simulated": simulated,
+                "gap": None if simulated is None else round(simulated - h["goal_rate"], 4),
+            }
     return row
 
 
@@ -72,8 +78,8 @@ def markdown(doc: dict) -> str:
         return f"{s['mean']:.3f} +- {s['std']:.3f}" if s else "-"
 
     lines = [
-        "| scenario | seeds | simulator (`server`) | HFO, no fullstate | HFO, `--fullstate` | demonstrator: simulator / HFO "
-        "| agent2d's offense in HFO | DCDAC (paper) |",
+        "| scenario | seeds | simulator (`server`) | HFO, no fullstate | HFO, `--fullstate` "
+        "| demonstrator: simulator / HFO | agent2d's offense in HFO | DCDAC (paper) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for sc, d in doc["scenarios"].items():
@@ -81,8 +87,12 @@ def markdown(doc: dict) -> str:
         lines.append(f"| {sc} | {len(d['seeds'])} | {cell(s.get('simulated'))} | **{cell(s.get('noisy'))}** | "
                      f"{cell(s.get('fullstate'))} | {cell(s.get('demonstrator'))} / {d['demonstrator_hfo'] or '-'} | "
                      f"{d['agent2d']:.3f} | {PAPER.get(sc, {}).get('dcdac', '-')} |")  # fmt: skip
-    lines += ["", "| run | simulated (its run's evaluation) | HFO, no fullstate (95% CI) | simulated beside it | gap | "
-              "HFO, `--fullstate` (95% CI) | simulated beside it | gap |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines += [
+        "",
+        "| run | simulated (its run's evaluation) | HFO, no fullstate (95% CI) | simulated beside it | gap "
+        "| HFO, `--fullstate` (95% CI) | simulated beside it | gap |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for sc, d in doc["scenarios"].items():
         for r in d["seeds"]:
             cols = [f"{sc}/{r['seed_dir']}", f"{r['simulated']:.3f}"]
