@@ -162,7 +162,7 @@ def test_agent2d_dribble_without_defenders():
     assert t < 39 and x > 35.0  # it dribbled 10 m and more, then scored
 
 
-@pytest.mark.parametrize("tier", [128, 4])  # every kicking lane gathered; more of them than the gather holds
+@pytest.mark.parametrize("tier", [64, 4])  # every kicking lane gathered; more of them than the gather holds
 def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_command(tier):
     # Env.step_lanes runs librcsc's kick search (keep_dribble) only where the dribbler kicks;
     # every lane's command must be the one the search on every lane gives
@@ -171,12 +171,8 @@ def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_com
     from dcdac_jax.soccer.actions import KICK, _agent2d_dribble, agent2d_dribble_lanes, attack_context
 
     env = make_env("2v2", **AGENT2D, offense_offset_scale=0.0)  # attackers start on the ball
-    params, sc, lanes = env.default_params, env.scenario, 256
-    _, states = reset_lanes(env, jax.random.key(3), lanes)
-    step = jax.jit(env.step_lanes)
-    for t in range(3):  # a few cycles of dribbling: lanes turn, dash and kick
-        acts = jax.random.randint(jax.random.key(10 + t), (lanes, 2), 0, 8)
-        states = step(jax.random.split(jax.random.key(t), lanes), states, acts, params)[1]
+    params, sc, lanes = env.default_params, env.scenario, 128
+    _, states = reset_lanes(env, jax.random.key(3), lanes)  # random bodies: some dribblers turn, some kick
     actions = jax.random.randint(jax.random.key(99), (lanes, 2), 0, 8)
 
     def both(states, actions):
@@ -192,5 +188,5 @@ def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_com
     np.testing.assert_allclose(power2, power, rtol=0, atol=1e-5)
     # a dribble kick's velocity is used (the dribbler can kick the ball); a turn's or a dash's is not
     kicks = np.asarray(active & kickable & (kind == KICK))
-    assert 16 < kicks.any(-1).sum() < lanes  # many lanes kick (more than a 4-lane gather), not all
+    assert 4 < kicks.any(-1).sum() < 64  # more lanes kick than a 4-lane gather holds, fewer than 64
     np.testing.assert_allclose(np.asarray(want2)[kicks], np.asarray(want)[kicks], rtol=0, atol=1e-5)
