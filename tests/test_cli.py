@@ -16,7 +16,7 @@ from dcdac_jax.soccer import SERVER, make_env
 @pytest.mark.slow
 def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
     out = tmp_path / "d.npz"
-    main(["demo", "--scenario", "1v1", "--episodes", "40", "--lanes", "16", "--out", str(out)])
+    main(["demo", "--scenario", "1v1", "--sim", "calibrated", "--episodes", "40", "--lanes", "16", "--out", str(out)])
     ds = load_dataset(out, scenario="1v1")
     assert ds.transitions.obs.shape[1:] == (16, 1, 67) and ds.num_episodes >= 40
     assert f"wrote {out}" in capsys.readouterr().out
@@ -29,20 +29,49 @@ def test_demo_command_writes_a_loadable_dataset(tmp_path, capsys):
     check_dataset_reward(out, ds.meta, TrainConfig(scenario="1v1").make_env())
     hfo = tmp_path / "hfo.npz"
     main(
-        ["demo", "--scenario", "1v1", "--episodes", "4", "--lanes", "4", "--out", str(hfo), "--set", "env_overrides={}"]
+        [
+            "demo",
+            "--scenario",
+            "1v1",
+            "--sim",
+            "calibrated",
+            "--episodes",
+            "4",
+            "--lanes",
+            "4",
+            "--out",
+            str(hfo),
+            "--set",
+            "env_overrides={}",
+        ]
     )
     assert load_dataset(hfo, scenario="1v1").meta["env_params"]["reward_goal_teammate"] == 1.0  # HFO's own
 
 
 def test_eval_prints_rate(capsys):
-    main(["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "20", "--lanes", "8"])
+    main(
+        ["eval", "--policy", "scripted", "--scenario", "1v0", "--sim", "calibrated", "--episodes", "20", "--lanes", "8"]
+    )
     out = capsys.readouterr().out
     assert "goal rate" in out and "20 episodes" in out
 
 
 def test_eval_set_changes_the_simulator(tmp_path):
     # a trial clock of 20 cycles: the demonstrator alone before an empty goal cannot get there
-    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "16", "--lanes", "8", "--json"]
+    argv = [
+        "eval",
+        "--policy",
+        "scripted",
+        "--scenario",
+        "1v0",
+        "--sim",
+        "calibrated",
+        "--episodes",
+        "16",
+        "--lanes",
+        "8",
+        "--json",
+    ]
     main(argv + [str(tmp_path / "full.json")])
     main(argv + [str(tmp_path / "short.json"), "--set", "env_overrides.max_trial_time=20"])
     full, short = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("full", "short"))
@@ -190,7 +219,19 @@ def test_cli_fills_the_compilation_cache(tmp_path):
 
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "DCDAC_COMPILATION"))}
     env |= {"XDG_CACHE_HOME": str(tmp_path), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
-    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--episodes", "4", "--lanes", "4"]
+    argv = [
+        "eval",
+        "--policy",
+        "scripted",
+        "--scenario",
+        "1v0",
+        "--sim",
+        "calibrated",
+        "--episodes",
+        "4",
+        "--lanes",
+        "4",
+    ]
     r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", *argv], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert any((tmp_path / "dcdac-jax" / "jax").iterdir())

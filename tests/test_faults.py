@@ -308,7 +308,22 @@ def test_output_paths_checked_before_the_work(tmp_path):
 def test_demo_force_overwrites(tmp_path):
     out = tmp_path / "d.npz"
     out.write_bytes(b"old")
-    main(["demo", "--scenario", "1v0", "--episodes", "2", "--lanes", "4", "--out", str(out), "--force"])
+    main(
+        [
+            "demo",
+            "--scenario",
+            "1v0",
+            "--sim",
+            "calibrated",
+            "--episodes",
+            "2",
+            "--lanes",
+            "4",
+            "--out",
+            str(out),
+            "--force",
+        ]
+    )
     assert out.read_bytes()[:2] == b"PK"
 
 

@@ -424,7 +424,7 @@ def test_reader_rejects(case, good_text):
 
 def test_render_rcg_alone_draws_no_picture(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    main(["render", "--scenario", "1v0", "--policy", "random", "--rcg", "out.rcg"])
+    main(["render", "--scenario", "1v0", "--sim", "calibrated", "--policy", "random", "--rcg", "out.rcg"])
     assert "wrote out.rcg" in capsys.readouterr().out
     log = parse_rcg((tmp_path / "out.rcg").read_text())
     assert set(enabled(log.shows[0][2])) == {("l", 11)}
@@ -444,8 +444,8 @@ def test_rcg_paths_checked_before_the_work(tmp_path):
 
 def test_eval_writes_replays_of_the_policy(tmp_path, capsys):
     out = tmp_path / "replay.rcg"
-    main(["eval", "--scenario", "1v0", "--policy", "random", "--episodes", "2", "--lanes", "2", "--rcg", str(out),
-          "--rcg-episodes", "2"])  # fmt: skip
+    main(["eval", "--scenario", "1v0", "--sim", "calibrated", "--policy", "random", "--episodes", "2", "--lanes", "2",
+          "--rcg", str(out), "--rcg-episodes", "2"])  # fmt: skip
     assert f"wrote {out}: 1v0 random, 2 episodes" in capsys.readouterr().out
     log = parse_rcg(out.read_text())
     assert [t for t, _, _ in log.shows] == list(range(len(log.shows)))
