@@ -58,20 +58,8 @@ def test_eval_prints_rate(capsys):
 
 def test_eval_set_changes_the_simulator(tmp_path):
     # a trial clock of 20 cycles: the demonstrator alone before an empty goal cannot get there
-    argv = [
-        "eval",
-        "--policy",
-        "scripted",
-        "--scenario",
-        "1v0",
-        "--sim",
-        "calibrated",
-        "--episodes",
-        "16",
-        "--lanes",
-        "8",
-        "--json",
-    ]
+    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--sim", "calibrated",
+            "--episodes", "16", "--lanes", "8", "--json"]  # fmt: skip
     main(argv + [str(tmp_path / "full.json")])
     main(argv + [str(tmp_path / "short.json"), "--set", "env_overrides.max_trial_time=20"])
     full, short = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("full", "short"))
@@ -219,19 +207,8 @@ def test_cli_fills_the_compilation_cache(tmp_path):
 
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "DCDAC_COMPILATION"))}
     env |= {"XDG_CACHE_HOME": str(tmp_path), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
-    argv = [
-        "eval",
-        "--policy",
-        "scripted",
-        "--scenario",
-        "1v0",
-        "--sim",
-        "calibrated",
-        "--episodes",
-        "4",
-        "--lanes",
-        "4",
-    ]
+    argv = ["eval", "--policy", "scripted", "--scenario", "1v0", "--sim", "calibrated",
+            "--episodes", "4", "--lanes", "4"]  # fmt: skip
     r = subprocess.run([sys.executable, "-m", "dcdac_jax.cli", *argv], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert any((tmp_path / "dcdac-jax" / "jax").iterdir())
