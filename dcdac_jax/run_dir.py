@@ -34,9 +34,9 @@ __all__ = [
 
 RUN_FILE = "config.json"
 MACHINES_FILE = "machines.json"
+"""Where a run lists the machines that trained it, one entry per start or resume."""
 PHASES_FILE = "phases.json"
 """Where ``dcdac train`` writes where the job's time went (seconds per phase)."""
-"""Where a run lists the machines that trained it, one entry per start or resume."""
 _START_UP_FILES = ("demos.npz", "demos.p*.npz", ".demos*.tmp")  # what an unfinished start may leave
 
 

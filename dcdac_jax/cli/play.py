@@ -12,6 +12,8 @@ from dcdac_jax.logs import progress_printer
 
 __all__ = ["add_eval", "add_render", "cmd_eval", "cmd_render"]
 
+OWN_SIM_HELP = SIM_HELP.split("; ")[0] + "; default: a trained team's own, else server"
+
 
 def cmd_eval(args):
     import jax
@@ -107,7 +109,7 @@ def add_eval(sub) -> None:
     e.add_argument("--set", action="append", metavar="env_overrides.FIELD=VALUE",
                    help="a simulator parameter (EnvParams field, JSON value); repeatable")  # fmt: skip
     e.add_argument("--sim", default=None,
-                   help=SIM_HELP.split("; ")[0] + "; default: a trained team's own, else server")  # fmt: skip
+                   help=OWN_SIM_HELP)  # fmt: skip
     e.set_defaults(fn=cmd_eval)
 
 
@@ -120,5 +122,5 @@ def add_render(sub) -> None:
     r.add_argument("--out", default=None, help="PNG picture (default episode.png, none when only --rcg is given)")
     r.add_argument("--gif", default=None)
     r.add_argument("--rcg", default=None, help="RoboCup game log (.rcg, ULG5) for soccerwindow2 / rcssmonitor")
-    r.add_argument("--sim", default=None, help=SIM_HELP.split("; ")[0] + "; default: a trained team's own, else server")
+    r.add_argument("--sim", default=None, help=OWN_SIM_HELP)
     r.set_defaults(fn=cmd_render)

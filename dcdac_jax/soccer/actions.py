@@ -194,6 +194,12 @@ def _dribble_finish(plan: dict[str, Any], found, keep_vel, sc: Scenario):
     )
 
 
+def action_direction(k):
+    """The direction (radians, float32) of the RUN / DRIBBLE actions ``k`` (int32 in [0, 11], any
+    shape): action ``k % 8`` heads 45 degrees times it from the +x axis."""
+    return (k % 8).astype(jnp.float32) * (math.pi / 4)
+
+
 def agent2d_dribble_lanes(states, actions, icpt_cyc, ctx, params: EnvParams, sc: Scenario, tiers=()):
     """:func:`_agent2d_dribble` of ``L`` lanes for their actions [L, A] (``ctx`` the lanes'
     :func:`attack_context`), librcsc's kick search run only for the lanes whose dribbler kicks:
@@ -202,7 +208,7 @@ def agent2d_dribble_lanes(states, actions, icpt_cyc, ctx, params: EnvParams, sc:
     are the ones the search on all lanes gives; the other lanes' search results go unused."""
     k = jnp.clip(actions.astype(jnp.int32), 0, NUM_ACTIONS - 1)
     plan_of = lambda s, d, c, x: _dribble_plan(s, d, c, x, params, sc)
-    plan = jax.vmap(plan_of)(states, (k % 8).astype(jnp.float32) * (math.pi / 4), icpt_cyc, ctx)
+    plan = jax.vmap(plan_of)(states, action_direction(k), icpt_cyc, ctx)
     take = lambda x: jnp.take_along_axis(x, ctx["passer"][:, None], axis=1)[:, 0]
     kicks = take(ctx["kickable"]) & (take(k) < 8) & ~plan["turn"][:, 0] & ~plan["dash"][:, 0]
     lanes = actions.shape[0]
@@ -226,7 +232,7 @@ def attacker_commands(state, actions, icpt_pts, icpt_cyc, ctx, params: EnvParams
     kickable = ctx["kickable"]
     full = jnp.full((a,), params.max_power)
 
-    direction = (k % 8).astype(jnp.float32) * (math.pi / 4)
+    direction = action_direction(k)
     run = skills.go_to_point(pos, vel, body, effort, pos + 20.0 * unit(direction), 0.5, full, params)
     drib_want = skills.dribble_velocity(pos, vel, ball, direction, params, speed=params.dribble_speed)
     rolling = skills.dribble_rolling(pos, ball, ball_vel, direction, min_speed=0.5 * params.dribble_speed)

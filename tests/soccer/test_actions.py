@@ -168,7 +168,7 @@ def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_com
     # every lane's command must be the one the search on every lane gives
     from dcdac_jax.rollout import reset_lanes
     from dcdac_jax.soccer import AGENT2D, skills
-    from dcdac_jax.soccer.actions import KICK, _agent2d_dribble, agent2d_dribble_lanes, attack_context
+    from dcdac_jax.soccer.actions import KICK, _agent2d_dribble, action_direction, agent2d_dribble_lanes, attack_context
 
     env = make_env("2v2", **AGENT2D, offense_offset_scale=0.0)  # attackers start on the ball
     params, sc, lanes = env.default_params, env.scenario, 128
@@ -178,7 +178,7 @@ def test_the_dribble_kick_search_of_the_kicking_lanes_only_gives_every_lanes_com
     def both(states, actions):
         _, icpt = jax.vmap(skills.intercept_all, in_axes=(0, None))(states, params)
         ctx = jax.vmap(lambda s, c: attack_context(s, c, params, sc))(states, icpt)
-        direction = (actions % 8).astype(jnp.float32) * (math.pi / 4)
+        direction = action_direction(actions)
         every = jax.vmap(lambda s, d, c, x: _agent2d_dribble(s, d, c, x, params, sc))(states, direction, icpt, ctx)
         return every, agent2d_dribble_lanes(states, actions, icpt, ctx, params, sc, (tier,)), ctx["kickable"]
 
