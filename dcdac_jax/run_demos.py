@@ -14,7 +14,7 @@ from pathlib import Path
 import jax
 
 from dcdac_jax.files import recorded_path, resolve_recorded
-from dcdac_jax.learn.demo_buffer import make_demo_buffer
+from dcdac_jax.learn.demo_buffer import make_demo_buffer, pad_demo_rows
 from dcdac_jax.run_dir import RUN_FILE
 from dcdac_jax.soccer.params import EnvParams
 
@@ -95,4 +95,5 @@ def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print,
             f"--resume {out_dir}: the demonstration dataset {demo_path} is not the one the run trained on "
             f"(sha256 {digest[:12]}... against {str(record['sha256'])[:12]}... in {out_dir / RUN_FILE})"
         )
-    return make_demo_buffer(ds.transitions, config.gamma), {"path": recorded_path(demo_path, out_dir), "sha256": digest}
+    buf = pad_demo_rows(make_demo_buffer(ds.transitions, config.gamma))
+    return buf, {"path": recorded_path(demo_path, out_dir), "sha256": digest}

@@ -20,8 +20,10 @@ __all__ = [
     "DemoBuffer",
     "discounted_returns",
     "incomplete_episode_mask",
+    "DEMO_ROWS_BLOCK",
     "make_demo_buffer",
     "pad_demo_buffers",
+    "pad_demo_rows",
     "sample_demo",
 ]
 
@@ -81,7 +83,13 @@ class DemoBuffer:
 
     @property
     def size(self) -> int:
+        """The rows held, padding included (``obs.shape[0]``)."""
         return int(self.obs.shape[0])
+
+    @property
+    def rows(self) -> int:
+        """The rows in use: ``count`` of an unstacked buffer, else :attr:`size`."""
+        return self.size if self.count is None else int(self.count)
 
 
 def make_demo_buffer(record, gamma: float) -> DemoBuffer:
@@ -118,10 +126,32 @@ def sample_demo(key: jax.Array, buf: DemoBuffer, batch_size: int) -> tuple[jax.A
     return jnp.take(buf.obs, idx, axis=0), jnp.take(buf.action, idx, axis=0), jnp.take(buf.ret, idx, axis=0)
 
 
+DEMO_ROWS_BLOCK = 32768
+"""A run's demonstration buffer holds a multiple of this many rows (:func:`pad_demo_rows`)."""
+
+
+def pad_demo_rows(buf: DemoBuffer, block: int = DEMO_ROWS_BLOCK) -> DemoBuffer:
+    """``buf`` zero-padded to the next multiple of ``block`` rows, with ``count`` = its rows:
+    :func:`sample_demo` draws the same rows as from ``buf``, and the datasets of one command at
+    other seeds (a few rows more or fewer) give the compiled update the same shapes, so runs
+    share one program (and the compilation cache's entry)."""
+    if not isinstance(block, int) or block < 1:
+        raise ValueError(f"block must be an integer >= 1, got {block!r}")
+    rows = buf.rows
+    n = -(-rows // block) * block
+
+    def pad(x):
+        x = np.asarray(x)[:rows]
+        return jnp.asarray(np.concatenate([x, np.zeros((n - rows,) + x.shape[1:], x.dtype)]))
+
+    return DemoBuffer(obs=pad(buf.obs), action=pad(buf.action), ret=pad(buf.ret), count=jnp.int32(rows),
+                      goal_rate=buf.goal_rate)  # fmt: skip
+
+
 def pad_demo_buffers(buffers) -> DemoBuffer:
     """Buffers of different sizes ``N_i`` stacked on a leading run axis: each zero-padded to the
-    largest ``N``, with ``count = N_i`` so that :func:`sample_demo` draws from its own rows only
-    (the same draws as the unpadded buffer)."""
+    largest ``N``, with ``count`` = its rows in use (:attr:`DemoBuffer.rows`) so that
+    :func:`sample_demo` draws from its own rows only (the same draws as the unpadded buffer)."""
     n = max(b.size for b in buffers)
 
     def pad(x):
@@ -132,6 +162,6 @@ def pad_demo_buffers(buffers) -> DemoBuffer:
         obs=jnp.asarray(np.stack([pad(b.obs) for b in buffers])),
         action=jnp.asarray(np.stack([pad(b.action) for b in buffers])),
         ret=jnp.asarray(np.stack([pad(b.ret) for b in buffers])),
-        count=jnp.asarray([b.size for b in buffers], jnp.int32),
+        count=jnp.asarray([b.rows for b in buffers], jnp.int32),
         goal_rate=None if any(b.goal_rate is None for b in buffers) else jnp.stack([b.goal_rate for b in buffers]),
     )

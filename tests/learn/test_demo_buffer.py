@@ -17,6 +17,7 @@ from dcdac_jax.learn.demo_buffer import (
     incomplete_episode_mask,
     make_demo_buffer,
     pad_demo_buffers,
+    pad_demo_rows,
     sample_demo,
 )
 from dcdac_jax.rollout import Transition
@@ -327,3 +328,39 @@ def test_pad_demo_buffers_stacks_goal_rates(record6):
         make_demo_buffer(record6.replace(outcome=np.zeros_like(record6.outcome)), GAMMA),
     )
     np.testing.assert_allclose(np.asarray(pad_demo_buffers([a, b]).goal_rate), [2 / 3, 0.0], rtol=1e-6)
+
+
+def _random_buffer(rows: int, seed: int = 0) -> DemoBuffer:
+    rng = np.random.default_rng(seed)
+    return DemoBuffer(
+        obs=jnp.asarray(rng.normal(size=(rows, 2, 3)), jnp.float32),
+        action=jnp.asarray(rng.integers(0, 12, size=(rows, 2)), jnp.int32),
+        ret=jnp.asarray(rng.normal(size=(rows, 2)), jnp.float32),
+        goal_rate=jnp.float32(0.25),
+    )
+
+
+def test_padded_rows_draw_what_the_buffer_draws_and_share_one_program():
+    traces = []
+
+    @jax.jit
+    def draw(key, buf):
+        traces.append(None)  # once per distinct shape
+        return sample_demo(key, buf, 64)
+
+    bufs = [_random_buffer(rows, seed) for seed, rows in enumerate((5, 7, 8))]
+    padded = [pad_demo_rows(b, block=8) for b in bufs]
+    for b, p in zip(bufs, padded, strict=True):
+        assert p.size == 8 and p.rows == b.size and int(p.count) == b.size and float(p.goal_rate) == 0.25
+        np.testing.assert_array_equal(np.asarray(p.obs)[: b.size], np.asarray(b.obs))
+        assert not np.asarray(p.obs)[b.size :].any()  # zero padding, never drawn
+        for k in range(3):
+            key = jax.random.key(k)
+            for x, y in zip(draw(key, p), sample_demo(key, b, 64), strict=True):  # the unpadded draws
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert len(traces) == 1  # 5, 7 and 8 rows: one shape, one compiled program
+    assert pad_demo_rows(bufs[0], block=4).size == 8 and pad_demo_rows(padded[0], block=8).size == 8
+    # stacking padded buffers for a vmapped sweep keeps each one's rows in use, not its padding
+    np.testing.assert_array_equal(np.asarray(pad_demo_buffers(padded).count), [5, 7, 8])
+    with pytest.raises(ValueError, match="block must be an integer >= 1"):
+        pad_demo_rows(bufs[0], block=0)
