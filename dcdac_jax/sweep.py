@@ -117,22 +117,19 @@ def plan(
     vmap: bool = False,
     named=None,
     seed_major: bool = False,
-    simulator: str | None = None,
 ) -> Sweep:
     """Every run's configuration, validated (``ValueError`` naming the grid value) before any work;
     with ``vmap``, also that the grid varies only values (:data:`dcdac_jax.learn.config.VALUE_KEYS`).
 
     ``named``: ``{name: [KEY=VALUE, ...]}``, named override sets (e.g. the methods of a paper
-    figure) applied on top of the ``--set`` pairs, each crossed with the grid. ``simulator``: the
-    simulator whose training defaults the runs start from (``TrainConfig.for_scenario``); its
-    ``env_overrides`` come with ``set_pairs``.
+    figure) applied on top of the ``--set`` pairs, each crossed with the grid.
     """
     if not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"--seeds must be an integer >= 1, got {seeds!r}")
     kw: dict[str, Any] = dict(scenario=scenario) | ({} if algo is None else dict(algo=algo))
     if env_steps is not None:
         kw["env_steps"] = env_steps
-    base = apply_overrides(TrainConfig.for_scenario(simulator=simulator, **kw), list(set_pairs)).validate()
+    base = apply_overrides(TrainConfig.for_scenario(**kw), list(set_pairs)).validate()
     grid = parse_grid(grid_pairs)
     fixed = {p.partition("=")[0] for p in set_pairs}
     for key in grid:

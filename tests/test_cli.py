@@ -152,27 +152,6 @@ def test_train_starts_from_the_scenarios_defaults():
     assert config("--scenario", "4v5", "--set", "lr_schedule=constant").lr_schedule == "constant"
 
 
-def test_train_in_the_default_simulator_takes_its_2v2_budget_and_patience():
-    from dcdac_jax.cli import build_parser, config_from_args
-    from dcdac_jax.sweep import plan
-
-    def config(*argv):
-        return config_from_args(build_parser().parse_args(["train", *argv]))[0]
-
-    server, calibrated = config(), config("--sim", "calibrated")
-    assert (server.env_steps, server.beta.patience) == (3_000_000, 10)
-    assert (calibrated.env_steps, calibrated.beta.patience) == (6_000_000, 30)  # the paper's 2,000 iterations
-    assert (config("--sim", "agent2d").env_steps, config("--scenario", "4v5").env_steps) == (6_000_000, 15_000_000)
-    # the flags and --set come after the simulator's defaults; --beta keeps the patience
-    assert config("--env-steps", "500000").env_steps == 500_000
-    assert config("--set", "beta.patience=20").beta.patience == 20
-    assert config("--beta", "fixed").beta.patience == 10 and config("--beta", "fixed").beta.schedule == "fixed"
-    # dcdac sweep starts from the same defaults
-    swept = plan("o", "2v2", None, None, [], [], 1, simulator="server").base
-    assert (swept.env_steps, swept.beta) == (server.env_steps, server.beta)
-    assert plan("o", "2v2", None, None, [], [], 1).base.env_steps == 6_000_000
-
-
 def test_train_sim_is_its_overrides_and_set_comes_after():
     from dcdac_jax.cli import build_parser, config_from_args
     from dcdac_jax.soccer import AGENT2D, SERVER

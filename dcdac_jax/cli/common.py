@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["POLICY_HELP", "SIM_HELP", "WANDB_HELP", "positive", "sim_pairs", "simulator_name"]
+__all__ = ["POLICY_HELP", "SIM_HELP", "WANDB_HELP", "positive", "sim_pairs"]
 
 
 def positive(name: str, value) -> None:
@@ -22,16 +22,10 @@ SIM_HELP = (
 )
 
 
-def simulator_name(name) -> str:
-    """``--sim NAME``, or :data:`~dcdac_jax.soccer.params.DEFAULT_SIMULATOR` when not given."""
-    from dcdac_jax.soccer.params import DEFAULT_SIMULATOR
-
-    return DEFAULT_SIMULATOR if name is None else name
-
-
 def sim_pairs(name) -> list[str]:
     """``--sim NAME`` as the ``--set env_overrides.FIELD=VALUE`` pairs it stands for (None: the
     default simulator's, :data:`~dcdac_jax.soccer.params.DEFAULT_SIMULATOR`)."""
-    from dcdac_jax.soccer.params import simulator_overrides
+    from dcdac_jax.soccer.params import DEFAULT_SIMULATOR, simulator_overrides
 
-    return [f"env_overrides.{k}={json.dumps(v)}" for k, v in simulator_overrides(simulator_name(name)).items()]
+    name = DEFAULT_SIMULATOR if name is None else name
+    return [f"env_overrides.{k}={json.dumps(v)}" for k, v in simulator_overrides(name).items()]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from dcdac_jax.cli.common import SIM_HELP, WANDB_HELP, sim_pairs, simulator_name
+from dcdac_jax.cli.common import SIM_HELP, WANDB_HELP, sim_pairs
 from dcdac_jax.jax_setup import start_jax
 
 __all__ = ["RUN_FLAGS", "add_sweep", "add_train", "cmd_sweep", "cmd_train", "config_from_args"]
@@ -56,7 +56,7 @@ def config_from_args(args):
         return config, out, True
     fields = [(arg, field) for arg, _, field in RUN_FLAGS if field is not None] + [("env_steps", "env_steps")]
     kw = {field: getattr(args, arg) for arg, field in fields if getattr(args, arg, None) is not None}
-    config = TrainConfig.for_scenario(simulator=simulator_name(getattr(args, "sim", None)), **kw)
+    config = TrainConfig.for_scenario(**kw)
     if args.beta is not None or args.beta0 is not None:
         beta = config.beta
         try:
@@ -130,8 +130,7 @@ def cmd_sweep(args):
     from dcdac_jax.sweep import plan, run_sweep
 
     fixed = sim_pairs(args.sim) + (args.set or [])
-    sweep = plan(args.out, args.scenario, args.algo, args.env_steps, args.grid or [], fixed, args.seeds,
-                 vmap=args.vmap, simulator=simulator_name(args.sim))  # fmt: skip
+    sweep = plan(args.out, args.scenario, args.algo, args.env_steps, args.grid or [], fixed, args.seeds, vmap=args.vmap)
     if not isinstance(args.eval_episodes, int) or args.eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be an integer >= 1, got {args.eval_episodes!r}")
     n = sum(1 for _ in sweep.runs())
@@ -155,11 +154,7 @@ def add_train(sub) -> None:
         "with one gradient step per batch), dcdac-ppo (on-policy PPO update), impala, bc, ippo",
     )
     t.add_argument(
-        "--env-steps",
-        type=int,
-        default=None,
-        help="total environment steps (default 6,000,000; 4v5: 15,000,000; 2v2 in the server's model, the "
-        "default simulator: 3,000,000)",
+        "--env-steps", type=int, default=None, help="total environment steps (default 6,000,000; 4v5: 15,000,000)"
     )
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--out", default=None, help="run directory (default runs/<scenario>-<algo>-s<seed>)")

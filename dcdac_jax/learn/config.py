@@ -32,7 +32,6 @@ __all__ = [
     "VALUE_FIELDS",
     "VALUE_KEYS",
     "SCENARIO_DEFAULTS",
-    "SIMULATOR_DEFAULTS",
     "TrainConfig",
 ]
 
@@ -50,13 +49,6 @@ SCENARIO_DEFAULTS: dict[str, dict[str, Any]] = {
 not named here): 4v5's budget is the paper's 15M env steps, and the learning rate once beta is
 0 differs by scenario (2v2: ``lr_off`` decayed linearly; 2v5: ``lr_off`` held; 4v5: one rate,
 ``lr``, decayed linearly from the start). :meth:`TrainConfig.for_scenario` applies them."""
-SIMULATOR_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
-    "server": {"2v2": {"env_steps": 3_000_000, "beta": BetaConfig(patience=10)}},
-}
-"""The defaults that depend on the simulator as well, over :data:`SCENARIO_DEFAULTS`: 2v2 in the
-server's model (``dcdac train``'s default simulator) trains for 3M env steps and switches the
-demonstrations off after the paper's patience of 10 reporting windows without improvement.
-Simulators and scenarios not named here take the scenario's defaults."""
 VALUE = {"value": True}
 """Field metadata of a *value*: a number the compiled update reads as an argument, not a constant,
 so configurations that differ only in values (and the seed) share one compiled program and can
@@ -84,7 +76,7 @@ class TrainConfig:
     ``"bc"`` (demonstrations only), ``"ippo"``."""
     env_steps: int = 6_000_000
     """Budget in lane-steps; the host loop runs :attr:`num_chunks` whole chunks (4v5's default is
-    15M, :data:`SCENARIO_DEFAULTS`; 2v2's in the server's model 3M, :data:`SIMULATOR_DEFAULTS`)."""
+    15M: :data:`SCENARIO_DEFAULTS`)."""
     seed: int = 0
     """The run's seed: ``init(jax.random.key(seed))`` and its demonstration dataset's."""
     num_lanes: int = 256
@@ -166,19 +158,11 @@ class TrainConfig:
             object.__setattr__(self, "env_overrides", dict(self.env_overrides))
 
     @classmethod
-    def for_scenario(cls, scenario: str = "2v2", simulator: str | None = None, **fields) -> TrainConfig:
+    def for_scenario(cls, scenario: str = "2v2", **fields) -> TrainConfig:
         """The defaults of ``scenario`` (the field defaults with :data:`SCENARIO_DEFAULTS`'s entry
-        for it, then :data:`SIMULATOR_DEFAULTS`' for ``simulator`` and ``scenario``) with
-        ``fields`` over them: the run ``dcdac train --scenario --sim`` starts from. ``simulator``
-        names a training default only; the simulator's ``env_overrides`` are the caller's
-        (``dcdac train`` applies ``--sim``'s)."""
-        from dcdac_jax.soccer.params import SIMULATORS
-
-        if simulator is not None and simulator not in SIMULATORS:
-            raise ValueError(f"simulator {simulator!r}: no such simulator; known: {', '.join(SIMULATORS)}")
-        by_sim = SIMULATOR_DEFAULTS.get(simulator or "", {}).get(scenario, {})
-        kw: dict[str, Any] = {"scenario": scenario, **copy.deepcopy(SCENARIO_DEFAULTS.get(scenario, {}))}
-        return cls(**{**kw, **copy.deepcopy(by_sim), **fields})
+        for it) with ``fields`` over them: the run ``dcdac train --scenario`` starts from."""
+        kw: dict[str, Any] = {"scenario": scenario, **copy.deepcopy(SCENARIO_DEFAULTS.get(scenario, {})), **fields}
+        return cls(**kw)
 
     # env_overrides is a dict: close over the config, never use it as a static argument
     __hash__ = None  # pyright: ignore[reportAssignmentType]

@@ -1,6 +1,6 @@
-"""The committed Table 2 in the server (experiments/results/hfo/table2/, and the earlier 6M-step
-one in table2-6M/): each seed's files agree with each other, the table is what its script makes
-of them, and the current table's runs are today's default command."""
+"""The committed Table 2 in the server (experiments/results/hfo/table2/, and table2-3M/ beside it,
+the default command at half its budget): each seed's files agree with each other, the table is
+what its script makes of them, and table2/'s runs are today's default command."""
 
 from __future__ import annotations
 
@@ -14,13 +14,14 @@ import pytest
 
 ROOT = Path(__file__).parents[2]
 TABLE = ROOT / "experiments" / "results" / "hfo" / "table2"
-TABLES = [TABLE, TABLE.with_name("table2-6M")]
+TABLES = [TABLE, TABLE.with_name("table2-3M")]
 _spec = importlib.util.spec_from_file_location("table2", ROOT / "experiments" / "hfo" / "table2.py")
 assert _spec is not None and _spec.loader is not None
 table2 = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(table2)
 
 SEEDS = [p for t in TABLES for p in sorted(t.iterdir()) if (p / "run" / "config.json").exists()]
+SHORTER = {"env_steps": 3_000_000, "beta.patience": 10}  # table2-3M's departure from the default command
 
 
 @pytest.mark.parametrize("folder", SEEDS, ids=[f"{p.parent.name}/{p.name}" for p in SEEDS])
@@ -32,12 +33,13 @@ def test_each_seed_is_the_default_command_played_in_the_server(folder):
     config = json.loads((folder / "run" / "config.json").read_text())
     assert simulator_of(config["env_overrides"]) == "server" and SERVER.items() <= config["env_overrides"].items()
     assert folder.name == f"{config['scenario']}-s{config['seed']}"
-    if folder.parent == TABLE:  # the current table: run by today's default command, or re-run it
-        argv = ["train", "--scenario", config["scenario"], "--seed", str(config["seed"])]
-        assert read_run(folder / "run")[0] == config_from_args(build_parser().parse_args(argv))[0], (
-            f"{folder}: not what `dcdac {' '.join(argv)}` trains now; the defaults changed, so Table 2 in "
-            "the server is to be run again (experiments/results/hfo/README.md says how)"
-        )
+    argv = ["train", "--scenario", config["scenario"], "--seed", str(config["seed"])]
+    if folder.parent != TABLE:
+        argv += [x for k, v in SHORTER.items() for x in ("--set", f"{k}={v}")]
+    assert read_run(folder / "run")[0] == config_from_args(build_parser().parse_args(argv))[0], (
+        f"{folder}: not what `dcdac {' '.join(argv)}` trains now; the defaults changed, so Table 2 in "
+        "the server is to be run again (experiments/results/hfo/README.md says how)"
+    )
     for mode, fullstate, trials in (("noisy", False, 1000), ("fullstate", True, 300)):
         h = json.loads((folder / f"hfo-{mode}.json").read_text())
         assert h["fullstate"] is fullstate and h["trials"] == sum(h["outcomes"].values()) == trials

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import pytest
@@ -167,24 +166,6 @@ def test_scenario_defaults_sit_over_the_field_defaults():
     assert SCENARIO_DEFAULTS["4v5"]["env_steps"] == 15_000_000  # not changed by the call
     for name in SCENARIO_DEFAULTS:
         TrainConfig.for_scenario(name).validate()
-
-
-def test_simulator_defaults_sit_over_the_scenarios_and_under_the_fields():
-    from dcdac_jax.learn.config import SIMULATOR_DEFAULTS
-
-    server = TrainConfig.for_scenario("2v2", simulator="server")
-    assert (server.env_steps, server.beta.patience) == (3_000_000, 10)
-    # nothing else moves: the same run as the field defaults with those two written out
-    assert server == dataclasses.replace(TrainConfig(), env_steps=3_000_000, beta=BetaConfig(patience=10))
-    assert TrainConfig.for_scenario("2v2", simulator="calibrated") == TrainConfig()  # not listed
-    assert TrainConfig.for_scenario("4v5", simulator="server") == TrainConfig.for_scenario("4v5")
-    assert TrainConfig.for_scenario("2v2", simulator="server", env_steps=40960).env_steps == 40960  # fields win
-    assert SIMULATOR_DEFAULTS["server"]["2v2"]["env_steps"] == 3_000_000  # not changed by the call
-    with pytest.raises(ValueError, match="'real': no such simulator; known: calibrated, agent2d, server"):
-        TrainConfig.for_scenario("2v2", simulator="real")
-    for sim, scenarios in SIMULATOR_DEFAULTS.items():
-        for name in scenarios:
-            TrainConfig.for_scenario(name, simulator=sim).validate()
 
 
 def test_run_config_written_before_lr_schedule_loads_with_a_constant_rate():
