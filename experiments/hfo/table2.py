@@ -64,18 +64,21 @@ def demonstrator_in_hfo() -> dict:
 
 
 def summarise(rows: list[dict]) -> dict:
-    """Mean and standard deviation over seeds of each column present in every row."""
+    """Mean and standard deviation over seeds of each column present in every row (the standard
+    deviation ``None`` for a single seed)."""
     out = {}
     for key in ("simulated", "demonstrator", "noisy", "fullstate"):
         vals = [r[key] if key in ("simulated", "demonstrator") else r[key]["goal_rate"] for r in rows if key in r]
         if len(vals) == len(rows) and vals:
-            out[key] = {"mean": statistics.fmean(vals), "std": statistics.stdev(vals) if len(vals) > 1 else 0.0}
+            out[key] = {"mean": statistics.fmean(vals), "std": statistics.stdev(vals) if len(vals) > 1 else None}
     return out
 
 
 def markdown(doc: dict) -> str:
     def cell(s):
-        return f"{s['mean']:.3f} +- {s['std']:.3f}" if s else "-"
+        if not s:
+            return "-"
+        return f"{s['mean']:.3f}" if s["std"] is None else f"{s['mean']:.3f} +- {s['std']:.3f}"
 
     lines = [
         "| scenario | seeds | simulator (`server`) | HFO, no fullstate | HFO, `--fullstate` "
