@@ -84,12 +84,12 @@ def worker(scenario: str, algo: str, devices: int, chunks: int, step: str = "ste
     import jax
 
     from dcdac_jax.bench import reference_env
+    from dcdac_jax.cli.common import sim_pairs
     from dcdac_jax.learn import TrainConfig, make_train
+    from dcdac_jax.learn.overrides import apply_overrides
     from dcdac_jax.learn.sharding import init_on_mesh, jit_update_chunk, make_mesh
-    from dcdac_jax.soccer.params import simulator_overrides
 
-    cfg = TrainConfig.for_scenario(scenario, algo=algo)
-    cfg = dataclasses.replace(cfg, env_overrides={**cfg.env_overrides, **simulator_overrides(sim)})
+    cfg = apply_overrides(TrainConfig.for_scenario(scenario, algo=algo), sim_pairs(sim))  # as `dcdac train --sim`
     env = cfg.make_env()
     demo = small_demo_buffer(env, cfg.gamma) if cfg.uses_demo else None
     mesh = make_mesh(devices) if devices > 1 else None

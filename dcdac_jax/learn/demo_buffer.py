@@ -139,13 +139,15 @@ def pad_demo_rows(buf: DemoBuffer, block: int = DEMO_ROWS_BLOCK) -> DemoBuffer:
         raise ValueError(f"block must be an integer >= 1, got {block!r}")
     rows = buf.rows
     n = -(-rows // block) * block
-
-    def pad(x):
-        x = np.asarray(x)[:rows]
-        return jnp.asarray(np.concatenate([x, np.zeros((n - rows,) + x.shape[1:], x.dtype)]))
-
+    pad = lambda x: _zero_rows(x[:rows], n)
     return DemoBuffer(obs=pad(buf.obs), action=pad(buf.action), ret=pad(buf.ret), count=jnp.int32(rows),
                       goal_rate=buf.goal_rate)  # fmt: skip
+
+
+def _zero_rows(x, n: int) -> jax.Array:
+    """``x [N, ...]`` with zero rows appended up to ``n`` (on device)."""
+    x = jnp.asarray(x)
+    return jnp.pad(x, ((0, n - x.shape[0]),) + ((0, 0),) * (x.ndim - 1))
 
 
 def pad_demo_buffers(buffers) -> DemoBuffer:
@@ -153,15 +155,10 @@ def pad_demo_buffers(buffers) -> DemoBuffer:
     largest ``N``, with ``count`` = its rows in use (:attr:`DemoBuffer.rows`) so that
     :func:`sample_demo` draws from its own rows only (the same draws as the unpadded buffer)."""
     n = max(b.size for b in buffers)
-
-    def pad(x):
-        x = np.asarray(x)
-        return np.concatenate([x, np.zeros((n - x.shape[0],) + x.shape[1:], x.dtype)])
-
     return DemoBuffer(
-        obs=jnp.asarray(np.stack([pad(b.obs) for b in buffers])),
-        action=jnp.asarray(np.stack([pad(b.action) for b in buffers])),
-        ret=jnp.asarray(np.stack([pad(b.ret) for b in buffers])),
+        obs=jnp.stack([_zero_rows(b.obs, n) for b in buffers]),
+        action=jnp.stack([_zero_rows(b.action, n) for b in buffers]),
+        ret=jnp.stack([_zero_rows(b.ret, n) for b in buffers]),
         count=jnp.asarray([b.rows for b in buffers], jnp.int32),
         goal_rate=None if any(b.goal_rate is None for b in buffers) else jnp.stack([b.goal_rate for b in buffers]),
     )
