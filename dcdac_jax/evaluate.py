@@ -211,20 +211,23 @@ def trained_lane_policy(source, env: Env, greedy: bool = False):
     return policy.lane_policy(greedy)
 
 
-def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = None) -> dict:
-    """Evaluate a run's newest good checkpoint on ``episodes`` fresh episodes and write its
-    ``eval.json``: the ``EvalResult.as_row()`` of the policy, plus ``extra``. Returns the row."""
+def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = None, *, lanes: int = 256) -> dict:
+    """Evaluate a run's newest good checkpoint on ``episodes`` fresh episodes (``lanes`` at a time)
+    and write its ``eval.json``: the ``EvalResult.as_row()`` of the policy, plus ``extra``.
+    Returns the row."""
     run_dir = Path(run_dir)
     env = read_run(run_dir)[0].make_env()
-    row = evaluate(env, trained_lane_policy(run_dir, env), episodes, key, name=name).as_row() | (extra or {})
+    row = evaluate(env, trained_lane_policy(run_dir, env), episodes, key, name=name, lanes=lanes).as_row()
+    row |= extra or {}
     write_json(run_dir / "eval.json", row)
     return row
 
 
-def evaluate_scripted(env: Env, episodes: int) -> EvalResult:
-    """The scripted demonstrator on ``episodes`` fresh episodes of ``env``, with
-    :func:`demonstrator_eval_key` (so every report of it on a scenario is the same number)."""
-    return evaluate(env, scripted_policy(env, env.default_params), episodes, demonstrator_eval_key(), name="scripted")
+def evaluate_scripted(env: Env, episodes: int, *, lanes: int = 256) -> EvalResult:
+    """The scripted demonstrator on ``episodes`` fresh episodes of ``env`` (``lanes`` at a time),
+    with :func:`demonstrator_eval_key` (so every report of it on a scenario is the same number)."""
+    policy = scripted_policy(env, env.default_params)
+    return evaluate(env, policy, episodes, demonstrator_eval_key(), name="scripted", lanes=lanes)
 
 
 def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
@@ -237,17 +240,18 @@ def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:
 
 
 def final_evaluation(
-    run_dir, episodes: int = 1000, *, log=None, tensorboard: bool = False, wandb: bool = False
+    run_dir, episodes: int = 1000, *, lanes: int = 256, log=None, tensorboard: bool = False, wandb: bool = False
 ) -> dict:
     """Evaluate a finished run's policy and the scripted demonstrator on ``episodes`` fresh
-    episodes each; write ``eval.json`` (the policy's row with the demonstrator's under
+    episodes each (``lanes`` at a time); write ``eval.json`` (the policy's row with the demonstrator's under
     ``"demonstrator"``) and redraw ``curves.png`` with the demonstrator's line; with
     ``tensorboard`` / ``wandb`` also log both and the curves there. Returns that row."""
     run_dir = Path(run_dir)
     config, _ = read_run(run_dir)
     env = config.make_env()
-    demo = evaluate_scripted(env, episodes)
-    row = evaluate_run(run_dir, episodes, policy_eval_key(config.seed), RUN_ITSELF, {"demonstrator": demo.as_row()})
+    demo = evaluate_scripted(env, episodes, lanes=lanes)
+    extra = {"demonstrator": demo.as_row()}
+    row = evaluate_run(run_dir, episodes, policy_eval_key(config.seed), RUN_ITSELF, extra, lanes=lanes)
     plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_title(config),
                 demonstrator=(demo.goal_rate, demo.ci95))  # fmt: skip
     rows, _ = read_csv(run_dir / "metrics.csv")

@@ -65,8 +65,9 @@ def _run_file_in_users_codegen(item) -> None:
     env = {**os.environ, "DCDAC_TEST_XLA_OPT": "1", "XLA_FLAGS": USERS_XLA_FLAGS}
     with tempfile.TemporaryDirectory() as tmp:
         junit = Path(tmp) / "junit.xml"
+        # "-m users_codegen" over the default "not slow": the parent selected these tests
         cmd = [sys.executable, "-m", "pytest", "-q", "-n0", "-p", "no:cacheprovider", f"--junitxml={junit}",
-               *(i.nodeid for i in items)]  # fmt: skip
+               "-m", "users_codegen", *(i.nodeid for i in items)]  # fmt: skip
         proc = subprocess.run(cmd, cwd=item.config.rootpath, env=env, capture_output=True, text=True)
         output = f"{proc.stdout[-6000:]}{proc.stderr[-2000:]}"
         cases = {c.get("name"): c for c in ET.parse(junit).iter("testcase")} if junit.exists() else {}

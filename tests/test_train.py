@@ -125,7 +125,7 @@ def test_final_evaluation_compares_with_the_demonstrator(full_run, tmp_path):
 
     run = tmp_path / "copy"
     shutil.copytree(full_run, run)
-    res = final_evaluation(run, episodes=16, log=lambda *a: None)
+    res = final_evaluation(run, episodes=16, lanes=16, log=lambda *a: None)
     saved = json.loads((run / "eval.json").read_text())
     assert saved == res and saved["episodes"] == saved["demonstrator"]["episodes"] == 16
     assert saved["policy"] == "trained:."  # the run the file is in, wherever it is now

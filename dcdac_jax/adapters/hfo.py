@@ -261,7 +261,7 @@ def observation_error(features, self_unum: int, sc: Scenario, params: EnvParams)
     """``|observe(lane_state(decode(features))) - observation(features)|`` per field ``[58 + 9 (T + O)]``:
     this simulator's observation of the decoded world against HFO's own vector."""
     state, me = lane_state(decode(features, sc, params), self_unum, sc, params)
-    ours = np.asarray(observe(state, params, sc))[me]
+    ours = np.asarray(_observe(sc)(state, params))[me]
     return np.abs(ours.astype(np.float64) - observation(features, sc))
 
 
@@ -280,6 +280,12 @@ def kick_targets(world: World, self_unum: int, sc: Scenario, params: EnvParams) 
     state, _ = lane_state(world, self_unum, sc, params)
     shot, receiver, ok = _kick_search(sc)(state, params)
     return KickTargets(np.asarray(shot, np.float64), int(OFFENSE_UNUMS[int(receiver)]) if bool(ok) else None)
+
+
+@functools.cache
+def _observe(sc: Scenario):
+    """jit: ``(state, params) -> observation [A, obs_dim]`` (:func:`dcdac_jax.soccer.observe.observe`)."""
+    return jax.jit(lambda state, params: observe(state, params, sc))
 
 
 @functools.cache

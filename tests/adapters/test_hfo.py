@@ -38,9 +38,13 @@ def _played_states(name: str, cycles: int, seed: int = 0):
     return env, out
 
 
+OBSERVE = jax.jit(observe, static_argnums=2)
+KICK_OPTIONS = jax.jit(kick_options, static_argnums=2)
+
+
 def _features(state, env, i: int) -> np.ndarray:
     """The HFO feature vector this simulator writes for attacker ``i`` (its observation + the flag)."""
-    obs = np.asarray(observe(state, env.default_params, env.scenario))[i]
+    obs = np.asarray(OBSERVE(state, env.default_params, env.scenario))[i]
     return np.concatenate([obs, [-1.0]]).astype(np.float32)
 
 
@@ -124,13 +128,14 @@ def test_the_kick_targets_are_the_simulators_shot_and_pass_search():
     sc, params = env.scenario, env.default_params
     checked = 0
     for state in states:
-        passer = int(jnp.argmin(jnp.linalg.norm(state.player_pos[: sc.num_offense] - state.ball_pos, axis=-1)))
-        (shot, _, _), (receiver, _, _, _, score) = kick_options(state, params, sc)
+        near = np.asarray(state.player_pos[: sc.num_offense] - state.ball_pos)
+        passer = int(np.argmin(np.linalg.norm(near, axis=-1)))
+        (shot, _, _), (receiver, _, _, _, score) = KICK_OPTIONS(state, params, sc)
         world = bridge.decode(_features(state, env, passer), sc, params)
         got = bridge.kick_targets(world, OFFENSE_UNUMS[passer], sc, params)
         # the decoded world lists only players with x > 0: compare where every player is listed
-        if bool(jnp.all(state.player_pos[:, 0] > 0)):
-            assert got.receiver == (OFFENSE_UNUMS[int(receiver)] if bool(jnp.isfinite(score)) else None)
+        if bool(np.all(np.asarray(state.player_pos)[:, 0] > 0)):
+            assert got.receiver == (OFFENSE_UNUMS[int(receiver)] if bool(np.isfinite(score)) else None)
             np.testing.assert_allclose(got.shot, shot, atol=0.05)
             checked += 1
     assert checked >= 10

@@ -12,10 +12,11 @@ from dcdac_jax.soccer import GOAL, make_env
 
 def test_collect_counts_episodes_and_keeps_compile_apart(tmp_path):
     env = make_env("1v0", max_trial_time=50)
-    tr, meta, st = collect_demos(env, 20, jax.random.key(0), lanes=8, chunk_steps=32)
+    # the default 64 cycles a call, as collect_to_file below collects: one program for both
+    tr, meta, st = collect_demos(env, 20, jax.random.key(0), lanes=8)
     assert st["episodes"] >= 20 and st["compile_s"] > 0 and st["run_s"] > 0
     assert meta["scenario"] == "1v0" and meta["obs_dim"] == 58 and meta["num_agents"] == 1
-    assert tr.obs.shape == (st["steps"], 8, 1, 58) and st["steps"] % 32 == 0
+    assert tr.obs.shape == (st["steps"], 8, 1, 58) and st["steps"] % 64 == 0
     done = np.asarray(tr.terminated | tr.truncated)
     assert int(done.sum()) == st["episodes"]
     np.testing.assert_array_equal(done, np.asarray(tr.outcome) > 0)  # an ended step has an outcome

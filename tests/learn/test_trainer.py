@@ -117,18 +117,20 @@ def _check_metrics(m, cfg, chunks):
         assert np.isnan(float(m["goal_rate"]))
 
 
-SLOW = pytest.mark.slow  # the shared-network Bernoulli-sampling chunk compiles a program of its own
+SLOW = pytest.mark.slow  # a learner compiled for these tests alone: its chunk is one more program
+# (the default tier runs the default learner, the paper's and IMPALA, which the lag tests need;
+# BC, IPPO and DCDAC-PPO keep their loss tests in tests/learn/test_bc.py and test_ppo.py)
 
 
 @pytest.mark.parametrize(
     "name",
     [
         "dcdac_lag3",
-        "dcdac_ppo",
         "dcdac_appo_lag3",
-        "impala_sync",  # these three compile for the lr_off test anyway (the same cached runs)
-        "bc",
-        "ippo",
+        "impala_sync",
+        pytest.param("dcdac_ppo", marks=SLOW),
+        pytest.param("bc", marks=SLOW),
+        pytest.param("ippo", marks=SLOW),
         pytest.param("dcdac_sample_shared", marks=SLOW),
     ],
 )
@@ -217,7 +219,7 @@ def test_linear_off_schedule_decays_only_once_beta_is_zero(demo_buf):
     np.testing.assert_allclose(float(m_off["learning_rate"]), 2e-3 * 0.875, rtol=1e-6)
 
 
-@pytest.mark.parametrize("name", ["bc", "ippo", "impala_sync"])
+@pytest.mark.parametrize("name", [pytest.param("bc", marks=SLOW), pytest.param("ippo", marks=SLOW), "impala_sync"])
 def test_lr_off_is_for_the_beta_controlled_algorithms_only(runs, name):
     # the default lr_off (5e-4) never applies to BC (beta fixed at 1) nor to IPPO / IMPALA (fixed
     # at 0, which would otherwise read as "demonstrations off" from the first update)
