@@ -226,7 +226,7 @@ def test_a_failed_start_leaves_a_directory_that_can_be_used_again(tmp_path, demo
     fails(["train", "--algo", "dcdac", "--scenario", "2v2", "--env-steps", str(CHUNK), "--out", str(out),
            "--demos", str(path), "--quiet"], "scenario")  # fmt: skip
     assert out.is_dir() and not (out / "config.json").exists()
-    assert train(out, "--demos", str(path), algo="dcdac", steps=CHUNK) == 0  # the same --out works now
+    assert train(out) == 0  # the same --out works now (the file's finished_run program, without demonstrations)
     assert (out / "config.json").exists()
 
 

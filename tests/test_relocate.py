@@ -56,7 +56,8 @@ def test_a_moved_run_evaluates_and_resumes_where_it_is_now(tmp_path, capsys):
     assert not made.exists()
 
     capsys.readouterr()
-    assert main(["eval", "--policy", str(moved), "--episodes", "8", "--lanes", "8"]) == 0
+    # 16 episodes on 16 lanes: tests/test_train.py's final evaluation of a 1v1 run, the same program
+    assert main(["eval", "--policy", str(moved), "--episodes", "16", "--lanes", "16"]) == 0
     assert "goal rate" in capsys.readouterr().out
     # resumed there: it finds its dataset by the recorded relative path (a broken path refuses to
     # resume: "the run's demonstration dataset ... is gone") and trains the third chunk

@@ -196,6 +196,7 @@ def test_entropy_cost_and_lr_once_beta_is_zero(demo_buf):
     assert float(jnp.mean(m_on["beta_weight"])) == pytest.approx(0.25)
 
 
+@pytest.mark.slow  # a program of its own; the linear decay is checked by the linear_off test below
 def test_linear_schedule_logs_the_learning_rate_it_applies(demo_buf):
     # 4 updates of 64 env steps, 2 per chunk: the scales are 1, 0.75 | 0.5, 0.25, and each
     # chunk's learning_rate is the mean of lr times them
