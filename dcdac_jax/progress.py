@@ -61,12 +61,14 @@ class Progress:
         elapsed = now - self._t0
         t1, n1 = self._first or (self._t0, 0)
         rate = (self.done - n1) / (now - t1) if now > t1 and self.done > n1 else 0.0
-        left = (self.total - self.done) / rate if rate > 0 else float("nan")
-        left_text = f", {left:.0f} s left" if left == left else ""
+        if rate > 0:
+            pace = f"{rate:.3g} {self.unit}/s, {(self.total - self.done) / rate:.0f} s left"
+        else:  # one update so far: no rate yet
+            pace = "rate from the next update on"
         head = f"{self.desc}: " if self.desc else ""
         status = f"  {self.status}" if self.status else ""
-        print(f"{head}{self.done}/{self.total} {self.unit} in {elapsed:.0f} s ({rate:.3g} {self.unit}/s{left_text})"
-              f"{status}", file=self.file, flush=True)  # fmt: skip
+        print(f"{head}{self.done}/{self.total} {self.unit} in {elapsed:.0f} s ({pace}){status}", file=self.file,
+              flush=True)  # fmt: skip
 
     def close(self) -> None:
         """The last line (or the bar closed)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import socket
 import sys
 import textwrap
@@ -144,6 +145,8 @@ def test_progress_off_a_terminal_is_plain_lines(tmp_path):
     assert "\r" not in path.read_text() and len(lines) == 3  # one line per update, one at the end
     assert lines[0].startswith("hfo eval: 4/10 trials in ") and lines[0].endswith("goal rate 0.500")
     assert lines[-1].startswith("hfo eval: 10/10 trials")
+    assert "(rate from the next update on)" in lines[0]  # one update: no rate (not "0 trials/s")
+    assert re.search(r"\(\d\S* trials/s, 0 s left\)", lines[-1]), lines[-1]
 
 
 NPC_HFO = """
