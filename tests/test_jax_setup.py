@@ -69,18 +69,25 @@ def test_the_instruction_set_pin_is_added_and_checked():
         use_cpu_flags({"DCDAC_CPU_ISA": "AVX3"}, (0, 10))
 
 
-def _digest(isa: str | None) -> str:
-    """A fresh process's bits of ``a * b + c`` and ``sin(a)``: with FMA, XLA contracts the first
-    and evaluates the second's polynomial with it; without, each product is rounded."""
+def _digests(*isas: str | None) -> list[str]:
+    """Per pin, a fresh process's bits of ``a * b + c`` and ``sin(a)`` (the processes run side by
+    side): with FMA, XLA contracts the first and evaluates the second's polynomial with it;
+    without, each product is rounded."""
     code = (
         "import dcdac_jax, jax, jax.numpy as jnp, numpy as np\n"
         "a, b, c = (jax.random.normal(jax.random.key(i), (4096,)) for i in range(3))\n"
         "f = jax.jit(lambda a, b, c: (a * b + c, jnp.sin(a)))\n"
         "print(*(int(np.asarray(x).view(np.uint32).sum(dtype=np.uint64)) for x in f(a, b, c)))\n"
     )
-    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "DCDAC_CPU_ISA")}
-    env |= {"DCDAC_CPU_ISA": isa} if isa else {}
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "DCDAC_CPU_ISA")}
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=base | ({"DCDAC_CPU_ISA": isa} if isa else {})) for isa in isas]  # fmt: skip
+    outs = []
+    for isa, proc in zip(isas, procs, strict=True):
+        out, err = proc.communicate()
+        assert proc.returncode == 0, f"DCDAC_CPU_ISA={isa}: {err[-2000:]}"
+        outs.append(out)
+    return outs
 
 
 def test_pinning_the_instruction_set_reaches_xla():
@@ -89,6 +96,6 @@ def test_pinning_the_instruction_set_reaches_xla():
     flags = set(Path("/proc/cpuinfo").read_text().split()) if Path("/proc/cpuinfo").exists() else set()
     if use_cpu_flags({}) == () or not {"avx2", "fma"} <= flags or "avx512f" in flags:
         pytest.skip("needs an AVX2 + FMA CPU without AVX-512 and a jaxlib that knows the flags")
-    default = _digest(None)
-    assert _digest("AVX2") == default
-    assert _digest("AVX") != default
+    default, avx2, avx = _digests(None, "AVX2", "AVX")
+    assert avx2 == default
+    assert avx != default
