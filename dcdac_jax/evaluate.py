@@ -62,6 +62,12 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (centre - half, centre + half)
 
 
+def shown_interval(ci) -> tuple[float, float]:
+    """An interval ``(low, high)`` clamped to [0, 1] for printing: float rounding can put a bound of
+    a rate of 0 or 1 just outside (``-0.000``)."""
+    return max(float(ci[0]), 0.0), min(float(ci[1]), 1.0)
+
+
 def scripted_policy(env: Env, params):
     """The scripted demonstrator as a one-lane policy (the same function for equal ``env`` and
     ``params``, so its evaluation program is built once per process)."""

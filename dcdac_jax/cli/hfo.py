@@ -121,7 +121,9 @@ def _agent_spec(policy: str, scenario: str) -> str:
 def _summary(doc: dict) -> str:
     """The report's lines: the server's rate and outcomes beside the simulated rate."""
     sh = doc["outcome_shares"]
-    lo, hi = max(doc["ci95"][0], 0.0), min(doc["ci95"][1], 1.0)
+    from dcdac_jax.evaluate import shown_interval
+
+    lo, hi = shown_interval(doc["ci95"])
     text = (f"HFO {doc['scenario']} {doc['policy']}: goal rate {doc['goal_rate']:.3f} ({lo:.3f}-{hi:.3f}) over "
             f"{doc['trials']} trials; captured {sh['CAPTURED_BY_DEFENSE']:.3f}, "
             f"out of bounds {sh['OUT_OF_BOUNDS']:.3f}, out of time {sh['OUT_OF_TIME']:.3f}; "

@@ -121,13 +121,15 @@ def _finish(match: Match, requested: int) -> dict:
 
 def _progress(progress: Progress | None) -> Callable[[list[Trial]], None]:
     """The ``on_trial`` callback that counts trials and shows the running goal rate."""
+    from dcdac_jax.evaluate import shown_interval
+
     seen: list[Trial] = []
 
     def on_trial(new: list[Trial]) -> None:
         seen.extend(new)
         if progress is not None:
             r = trial_row(seen)
-            lo, hi = max(r["ci95"][0], 0.0), min(r["ci95"][1], 1.0)  # float rounding can give -0.000
+            lo, hi = shown_interval(r["ci95"])
             progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({lo:.3f}-{hi:.3f})")
 
     return on_trial
