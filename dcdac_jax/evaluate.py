@@ -62,10 +62,10 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     return (centre - half, centre + half)
 
 
-def shown_interval(ci) -> tuple[float, float]:
-    """An interval ``(low, high)`` clamped to [0, 1] for printing: float rounding can put a bound of
-    a rate of 0 or 1 just outside (``-0.000``)."""
-    return max(float(ci[0]), 0.0), min(float(ci[1]), 1.0)
+def interval_text(low: float, high: float) -> str:
+    """A rate's interval as printed, ``"0.123-0.456"``: clamped to [0, 1], where float rounding
+    can put the bound of a rate of 0 or 1 just outside (``-0.000``)."""
+    return f"{max(float(low), 0.0):.3f}-{min(float(high), 1.0):.3f}"
 
 
 def scripted_policy(env: Env, params):
@@ -176,10 +176,9 @@ def evaluate(
 
 
 def format_result(res: EvalResult) -> str:
-    lo, hi = res.ci95
     parts = ", ".join(f"{k} {v}" for k, v in res.outcomes.items())
     return (
-        f"{res.scenario} {res.policy}: goal rate {res.goal_rate:.3f} (95% CI {lo:.3f}-{hi:.3f}) over "
+        f"{res.scenario} {res.policy}: goal rate {res.goal_rate:.3f} (95% CI {interval_text(*res.ci95)}) over "
         f"{res.episodes} episodes; {parts}; mean length {res.mean_length:.1f} cycles; "
         f"kick faults {100 * res.kick_fault_rate:.2f}% of agent-steps"
     )
@@ -278,8 +277,8 @@ def format_comparison(row: dict) -> str:
                else "level with")  # fmt: skip
     return (
         f"{p['scenario']}: trained team goal rate {p['goal_rate']:.3f} "
-        f"(95% CI {p['ci95_low']:.3f}-{p['ci95_high']:.3f}), "
-        f"demonstrator {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}), over {p['episodes']} episodes "
+        f"(95% CI {interval_text(p['ci95_low'], p['ci95_high'])}), demonstrator {d['goal_rate']:.3f} "
+        f"({interval_text(d['ci95_low'], d['ci95_high'])}), over {p['episodes']} episodes "
         f"each: {verdict} the demonstrator"
     )
 

@@ -312,6 +312,9 @@ def run_sweep(
 
 
 def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
+    from dcdac_jax.evaluate import interval_text
+
+    ci = lambda row: interval_text(row["ci95_low"], row["ci95_high"])  # noqa: E731
     rows = results["runs"]
     keys = list(sweep.grid)
     fields = ["variant", "seed", *keys, "goal_rate", "ci95_low", "ci95_high", "episodes", "env_steps", "wall_s",
@@ -338,11 +341,11 @@ def _write_results(out: Path, sweep: Sweep, results: dict) -> None:
     ]
     for name, _, _ in sweep.variants:
         rs = [r for r in rows if r["variant"] == name]
-        per = "; ".join(f"s{r['seed']} {r['goal_rate']:.3f} ({r['ci95_low']:.3f}-{r['ci95_high']:.3f})" for r in rs)
+        per = "; ".join(f"s{r['seed']} {r['goal_rate']:.3f} ({ci(r)})" for r in rs)
         steps = ", ".join(sorted({f"{r['env_steps']:,}" for r in rs}))
         walls = ", ".join(f"{r['wall_s']:.0f}" for r in rs if not math.isnan(r["wall_s"]))
         lines.append(f"| {name} | {mean_std([r['goal_rate'] for r in rs])} | {per or 'not run'} | {steps} | {walls} |")
-    lines += ["", f"Demonstrator (scripted): {d['goal_rate']:.3f} ({d['ci95_low']:.3f}-{d['ci95_high']:.3f}).", ""]
+    lines += ["", f"Demonstrator (scripted): {d['goal_rate']:.3f} ({ci(d)}).", ""]
     if results["left_alone"]:
         lines += ["Left alone (another configuration in the directory): " + ", ".join(results["left_alone"]), ""]
     if results.get("pending"):

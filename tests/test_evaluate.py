@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dcdac_jax.evaluate import evaluate, format_result, shown_interval, wilson_interval
+from dcdac_jax.evaluate import evaluate, format_result, interval_text, wilson_interval
 from dcdac_jax.soccer import make_env
 from dcdac_jax.soccer.actions import SHOOT
 
@@ -18,13 +18,17 @@ def test_wilson_interval_hand_case():
     assert np.isnan(wilson_interval(0, 0)[0])
 
 
-def test_a_shown_interval_of_no_goals_or_all_goals_prints_inside_zero_and_one():
+def test_the_printed_interval_of_no_goals_or_all_goals_is_inside_zero_and_one():
     # rounding puts Wilson's bound for 0 of 5 (or 5 of 5) just outside [0, 1]: printed, "-0.000"
     assert wilson_interval(0, 5)[0] < 0 and wilson_interval(5, 5)[1] > 1
-    for goals, n in ((0, 5), (5, 5), (0, 20), (19, 19)):
-        lo, hi = shown_interval(wilson_interval(goals, n))
-        assert 0.0 <= lo < hi <= 1.0 and f"{lo:.3f}" != "-0.000"
-    assert shown_interval([0.25, 0.5]) == (0.25, 0.5)  # inside: as it is
+    for goals, n in ((0, 5), (0, 20)):
+        assert interval_text(*wilson_interval(goals, n)).startswith("0.000-")
+    for n in (5, 19):
+        assert interval_text(*wilson_interval(n, n)).endswith("-1.000")
+    assert interval_text(0.25, 0.5) == "0.250-0.500"  # inside: as it is
+    res = evaluate(make_env("1v0", max_trial_time=5), lambda k, s, o: jnp.full((1,), SHOOT, jnp.int32), 5,
+                   jax.random.key(0), name="idle", lanes=5)  # fmt: skip
+    assert "(95% CI 0.000-" in format_result(res)  # no goal in 5: dcdac eval's line
 
 
 def test_idle_attacker_times_out_every_episode():

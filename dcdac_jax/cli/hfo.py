@@ -121,10 +121,10 @@ def _agent_spec(policy: str, scenario: str) -> str:
 def _summary(doc: dict) -> str:
     """The report's lines: the server's rate and outcomes beside the simulated rate."""
     sh = doc["outcome_shares"]
-    from dcdac_jax.evaluate import shown_interval
+    from dcdac_jax.evaluate import interval_text
 
-    lo, hi = shown_interval(doc["ci95"])
-    text = (f"HFO {doc['scenario']} {doc['policy']}: goal rate {doc['goal_rate']:.3f} ({lo:.3f}-{hi:.3f}) over "
+    text = (f"HFO {doc['scenario']} {doc['policy']}: goal rate {doc['goal_rate']:.3f} "
+            f"({interval_text(*doc['ci95'])}) over "
             f"{doc['trials']} trials; captured {sh['CAPTURED_BY_DEFENSE']:.3f}, "
             f"out of bounds {sh['OUT_OF_BOUNDS']:.3f}, out of time {sh['OUT_OF_TIME']:.3f}; "
             f"mean trial {doc['mean_length']:.1f} cycles")  # fmt: skip
@@ -132,7 +132,7 @@ def _summary(doc: dict) -> str:
     if sim:
         seen = sim["env_overrides"].get("perception", "exact")
         text += (f"\nsimulator ({sim['simulator']}, {seen} perception): goal rate {sim['goal_rate']:.3f} "
-                 f"({sim['ci95_low']:.3f}-{sim['ci95_high']:.3f}) over {sim['episodes']} episodes")  # fmt: skip
+                 f"({interval_text(sim['ci95_low'], sim['ci95_high'])}) over {sim['episodes']} episodes")  # fmt: skip
     return text
 
 

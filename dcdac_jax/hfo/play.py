@@ -121,7 +121,7 @@ def _finish(match: Match, requested: int) -> dict:
 
 def _progress(progress: Progress | None) -> Callable[[list[Trial]], None]:
     """The ``on_trial`` callback that counts trials and shows the running goal rate."""
-    from dcdac_jax.evaluate import shown_interval
+    from dcdac_jax.evaluate import interval_text
 
     seen: list[Trial] = []
 
@@ -129,8 +129,7 @@ def _progress(progress: Progress | None) -> Callable[[list[Trial]], None]:
         seen.extend(new)
         if progress is not None:
             r = trial_row(seen)
-            lo, hi = shown_interval(r["ci95"])
-            progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({lo:.3f}-{hi:.3f})")
+            progress.update(len(new), f"goal rate {r['goal_rate']:.3f} ({interval_text(*r['ci95'])})")
 
     return on_trial
 
@@ -248,12 +247,16 @@ def outcome_cells(r: dict) -> str:
 
 def transfer_markdown(doc: dict) -> str:
     """The table of policies played in HFO beside their simulated rates."""
+    from dcdac_jax.evaluate import interval_text
+
     lines = ["| policy | scenario | simulator goal rate (95% CI) | actions | HFO fullstate | HFO episodes "
              "| HFO goal rate (95% CI) | captured | out of bounds | out of time | mean length (cycles) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]  # fmt: skip
     for r in doc["runs"]:
         sim_row = doc["simulated"].get(r["policy"], {})
-        sim = f"{sim_row['goal_rate']:.3f} ({sim_row['ci95_low']:.3f}-{sim_row['ci95_high']:.3f})" if sim_row else "-"
+        sim = "-"
+        if sim_row:
+            sim = f"{sim_row['goal_rate']:.3f} ({interval_text(sim_row['ci95_low'], sim_row['ci95_high'])})"
         lines.append(f"| {r['policy']} | {r['scenario']} | {sim} | {r.get('actions', 'hfo')} | "
                      f"{'yes' if r['fullstate'] else 'no'} | {outcome_cells(r)}")  # fmt: skip
     return "\n".join(lines) + "\n"
