@@ -230,9 +230,37 @@ def evaluate_run(run_dir, episodes: int, key, name: str, extra: dict | None = No
 
 def evaluate_scripted(env: Env, episodes: int, *, lanes: int = 256) -> EvalResult:
     """The scripted demonstrator on ``episodes`` fresh episodes of ``env`` (``lanes`` at a time),
-    with :func:`demonstrator_eval_key` (so every report of it on a scenario is the same number)."""
-    policy = scripted_policy(env, env.default_params)
-    return evaluate(env, policy, episodes, demonstrator_eval_key(), name="scripted", lanes=lanes)
+    with :func:`demonstrator_eval_key` (so every report of it on a scenario is the same number).
+    The result is kept in the result cache (:mod:`dcdac_jax.result_cache`): a later evaluation
+    with the same code and settings reads it instead of playing the episodes again."""
+    from dcdac_jax.result_cache import cached_json, env_settings
+
+    def play() -> dict:
+        policy = scripted_policy(env, env.default_params)
+        return evaluate(env, policy, episodes, demonstrator_eval_key(), name="scripted", lanes=lanes).as_row()
+
+    try:
+        settings = {**env_settings(env, env.default_params), "episodes": episodes, "lanes": lanes,
+                    "seed": DEMONSTRATOR_EVAL_SEED}  # fmt: skip
+    except TypeError:  # parameters that are not plain scalars: not cached
+        return result_from_row(play())
+    row, _ = cached_json("scripted-eval", settings, play)
+    return result_from_row(row)
+
+
+def result_from_row(row: dict) -> EvalResult:
+    """The :class:`EvalResult` of an ``EvalResult.as_row()`` dict (extra keys ignored)."""
+    outcomes = {name: int(row[f"n_{name}"]) for name in OUTCOME_NAMES[1:]}
+    return EvalResult(
+        scenario=row["scenario"],
+        policy=row["policy"],
+        episodes=int(row["episodes"]),
+        outcomes=outcomes,
+        goal_rate=float(row["goal_rate"]),
+        ci95=(float(row["ci95_low"]), float(row["ci95_high"])),
+        mean_length=float(row["mean_length"]),
+        kick_fault_rate=float(row["kick_fault_rate"]),
+    )
 
 
 def evaluate_demonstrator(env: Env, episodes: int, path) -> dict:

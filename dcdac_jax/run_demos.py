@@ -18,9 +18,19 @@ from dcdac_jax.learn.demo_buffer import make_demo_buffer, pad_demo_rows
 from dcdac_jax.run_dir import RUN_FILE
 from dcdac_jax.soccer.params import EnvParams
 
-__all__ = ["DEMO_EPISODES", "SHAPED_REWARD_FIELDS", "check_dataset_reward", "prepare_demos"]
+__all__ = [
+    "DEMO_EPISODES",
+    "DEMO_KEY_OFFSET",
+    "SHAPED_REWARD_FIELDS",
+    "check_dataset_reward",
+    "collect_new_dataset",
+    "prepare_demos",
+]
 
 DEMO_EPISODES = 1000  # episodes collected when no --demos file is given
+
+DEMO_KEY_OFFSET = 10_000
+"""A run of seed ``s`` collects its dataset on ``jax.random.key(DEMO_KEY_OFFSET + s)``."""
 
 SHAPED_REWARD_FIELDS = tuple(f.name for f in dataclasses.fields(EnvParams) if f.name.startswith("reward_"))
 """The ``EnvParams`` coefficients of HFO's shaped reward (with ``sparse_reward``, what defines the
@@ -54,6 +64,39 @@ def check_dataset_reward(path, meta, env) -> None:
             )
 
 
+def collect_new_dataset(env, seed: int, path: Path, log=print) -> bool:
+    """Write a run's dataset to ``path``: :data:`DEMO_EPISODES` scripted episodes of ``env`` on
+    the key ``10_000 + seed`` (:data:`DEMO_KEY_OFFSET`), or their copy from the result cache
+    (:mod:`dcdac_jax.result_cache`) when the same code collected them before. Returns whether it
+    was a copy."""
+    from dcdac_jax.demo.collect import COLLECT_LANES, collect_to_file
+    from dcdac_jax.result_cache import cached_file, env_settings
+
+    def collect(target: Path) -> dict:
+        log(f"collecting {DEMO_EPISODES} demonstration episodes of {env.name} -> {target}")
+        _, st = collect_to_file(env, DEMO_EPISODES, target, jax.random.key(DEMO_KEY_OFFSET + seed), lanes=COLLECT_LANES)
+        log(
+            f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
+            f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
+        )
+        return {"episodes": st["episodes"], "goals": st["goals"]}
+
+    try:
+        settings = {**env_settings(env, env.default_params), "episodes": DEMO_EPISODES, "lanes": COLLECT_LANES,
+                    "seed": DEMO_KEY_OFFSET + seed}  # fmt: skip
+    except TypeError:  # parameters that are not plain scalars: not cached
+        collect(path)
+        return False
+    facts, hit = cached_file("demos", settings, path, collect, suffix=".npz")
+    if hit:
+        log(
+            f"demonstrations: {facts['episodes']} episodes of {env.name} (demonstrator goal rate "
+            f"{facts['goals'] / max(facts['episodes'], 1):.3f}) copied from the result cache, collected "
+            f"before by the same code and settings -> {path}"
+        )
+    return hit
+
+
 def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print, resume: bool = False):
     """The demonstration buffer and its record ``{"path", "sha256"}`` for ``config.json`` (the path
     relative to ``out_dir``).
@@ -78,15 +121,8 @@ def prepare_demos(config, out_dir: Path, demo_path=None, record=None, log=print,
                 "with --demos FILE"
             )
     if demo_path is None:
-        from dcdac_jax.demo.collect import collect_to_file
-
         demo_path = own_copy
-        log(f"collecting {DEMO_EPISODES} demonstration episodes of {config.scenario} -> {demo_path}")
-        _, st = collect_to_file(env, DEMO_EPISODES, demo_path, jax.random.key(10_000 + config.seed))
-        log(
-            f"  {st['episodes']} episodes, demonstrator goal rate {st['goals'] / max(st['episodes'], 1):.3f}, "
-            f"collect {st['run_s']:.1f} s (+ compile {st['compile_s']:.1f} s)"
-        )
+        collect_new_dataset(env, config.seed, demo_path, log)
     ds = load_dataset(demo_path, scenario=config.scenario, obs_dim=env.obs_dim, num_agents=env.num_agents)
     check_dataset_reward(demo_path, ds.meta, env)
     digest = content_hash(ds.transitions)

@@ -3,7 +3,8 @@
 Most of the suite's time is XLA compiling the same programs run after run; the cache keeps the
 compiled executables on disk (``DCDAC_TEST_COMPILATION_CACHE``, default the user's cache
 directory ``~/.cache/dcdac-jax/jax-tests``; ``0`` turns it off). The environment variables are
-set before JAX starts, so the CLI and multi-process tests' child processes use it too.
+set before JAX starts, so the CLI and multi-process tests' child processes use it too. The
+result cache (``dcdac_jax.result_cache``) is off, so every test computes what it checks.
 
 The suite compiles several hundred small programs, each about once: XLA's backend optimisation
 level 0 (the same HLO, LLVM's optimisation passes off) compiles them a quarter faster and runs
@@ -40,6 +41,9 @@ if _dir is not None:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 else:  # off for the CLI called in-process and its children as well (it turns the cache on by default)
     os.environ.setdefault("DCDAC_COMPILATION_CACHE", "0")
+
+# every test computes what it checks: the result cache off (its own tests turn it on in a tmp dir)
+os.environ["DCDAC_RESULT_CACHE"] = "0"
 
 # the flags as the user set them (the first conftest import; pytest-xdist's workers inherit both)
 USERS_XLA_FLAGS = os.environ.setdefault("DCDAC_USERS_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))

@@ -13,6 +13,7 @@ LAYERS = {
     "soccer": 0,
     "vtrace": 0,
     "files": 0,
+    "result_cache": 0,
     "progress": 0,
     "rollout": 1,
     "demo": 2,

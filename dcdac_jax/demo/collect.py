@@ -14,8 +14,13 @@ from dcdac_jax.demo.policy import scripted_actions
 from dcdac_jax.rollout import Transition, check_lane_memory, lane_policy, reset_lanes, rollout
 from dcdac_jax.soccer import GOAL, Env
 
+COLLECT_LANES = 256
+"""Lanes a collection runs at once unless told (with the key, what fixes a dataset's episodes)."""
 
-def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps: int = 64, params=None, progress=None):
+
+def collect_demos(
+    env: Env, episodes: int, key, *, lanes: int = COLLECT_LANES, chunk_steps: int = 64, params=None, progress=None
+):
     """Run the demonstrator on ``lanes`` lanes, ``chunk_steps`` cycles per compiled call, until at
     least ``episodes`` episodes have ended.
 
@@ -70,7 +75,7 @@ def collect_demos(env: Env, episodes: int, key, *, lanes: int = 256, chunk_steps
     return tr, meta, stats
 
 
-def collect_to_file(env: Env, episodes: int, path, key, *, lanes: int = 256, progress=None):
+def collect_to_file(env: Env, episodes: int, path, key, *, lanes: int = COLLECT_LANES, progress=None):
     """:func:`collect_demos` then :func:`save_dataset` -> ``(path, stats)``."""
     tr, meta, stats = collect_demos(env, episodes, key, lanes=lanes, progress=progress)
     return save_dataset(path, tr, meta), stats
