@@ -74,8 +74,10 @@ def use_compilation_cache(environ=os.environ) -> str | None:
     for off. An explicit ``JAX_COMPILATION_CACHE_DIR`` wins. Returns the directory used (None when
     off). A later run of the same program (the same configuration's shapes) loads its compiled
     executables instead of compiling them; the executables, and so the results, are the same.
-    Must run before JAX is imported: JAX reads these environment variables once, at import (they
-    reach child processes too).
+    Every program is kept, however quickly it compiled (the many small ones of eager calls, such
+    as a network's initialisation, add up to seconds; an explicit
+    ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` wins). Must run before JAX is imported: JAX
+    reads these environment variables once, at import (they reach child processes too).
     """
     choice = environ.get("DCDAC_COMPILATION_CACHE", "1")
     if choice == "0":
@@ -84,7 +86,7 @@ def use_compilation_cache(environ=os.environ) -> str | None:
         base = Path(environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
         choice = str(base / "dcdac-jax" / "jax")
     environ.setdefault("JAX_COMPILATION_CACHE_DIR", choice)
-    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     return environ["JAX_COMPILATION_CACHE_DIR"]
 
 

@@ -193,6 +193,10 @@ def test_compilation_cache_setting():
     env = {"XDG_CACHE_HOME": "/c"}
     assert use_compilation_cache(env) == "/c/dcdac-jax/jax"  # on by default, the user's cache directory
     assert env["JAX_COMPILATION_CACHE_DIR"] == "/c/dcdac-jax/jax"
+    assert env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "0"  # small programs kept too
+    mine = {"XDG_CACHE_HOME": "/c", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "2"}
+    use_compilation_cache(mine)
+    assert mine["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] == "2"
     assert use_compilation_cache({"DCDAC_COMPILATION_CACHE": "/d"}) == "/d"
     assert use_compilation_cache({"DCDAC_COMPILATION_CACHE": "/d", "JAX_COMPILATION_CACHE_DIR": "/j"}) == "/j"
     off = {"DCDAC_COMPILATION_CACHE": "0", "XDG_CACHE_HOME": "/c"}
