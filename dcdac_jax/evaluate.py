@@ -239,11 +239,10 @@ def evaluate_scripted(env: Env, episodes: int, *, lanes: int = 256) -> EvalResul
         policy = scripted_policy(env, env.default_params)
         return evaluate(env, policy, episodes, demonstrator_eval_key(), name="scripted", lanes=lanes).as_row()
 
-    try:
-        settings = {**env_settings(env, env.default_params), "episodes": episodes, "lanes": lanes,
-                    "seed": DEMONSTRATOR_EVAL_SEED}  # fmt: skip
-    except TypeError:  # parameters that are not plain scalars: not cached
-        return result_from_row(play())
+    def settings() -> dict:  # TypeError for parameters that are not plain scalars: not cached
+        return {**env_settings(env, env.default_params), "episodes": episodes, "lanes": lanes,
+                "seed": DEMONSTRATOR_EVAL_SEED}  # fmt: skip
+
     row, _ = cached_json("scripted-eval", settings, play)
     return result_from_row(row)
 

@@ -127,11 +127,11 @@ def _max_bytes(environ: Mapping[str, str] = os.environ) -> int:
 def prune(directory: Path, max_bytes: int) -> list[Path]:
     """Remove the entries of ``directory`` used least recently (oldest modification time first)
     until the rest hold at most ``max_bytes``; returns the removed paths."""
-    entries = [p for p in Path(directory).iterdir() if p.is_file() and not p.name.startswith(".")]
-    entries.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    entries = [(p, p.stat()) for p in Path(directory).iterdir() if p.is_file() and not p.name.startswith(".")]
+    entries.sort(key=lambda e: e[1].st_mtime, reverse=True)
     kept, removed = 0, []
-    for path in entries:
-        kept += path.stat().st_size
+    for path, st in entries:
+        kept += st.st_size
         if kept > max_bytes:
             path.unlink(missing_ok=True)
             removed.append(path)
@@ -145,17 +145,32 @@ def _touch(path: Path) -> None:
         pass
 
 
-def cached_json(kind: str, settings: Mapping[str, Any], compute: Callable[[], dict]) -> tuple[dict, bool]:
-    """``(compute(), False)``, stored under ``settings``; or ``(the stored dict, True)`` when an
-    entry of the same settings and code exists. Off, or with settings that are not JSON: computed."""
+def _entry(kind: str, settings: Callable[[], Mapping[str, Any]]) -> Path | None:
+    """The cache path (no suffix) of a result, or None: the cache is off, or ``settings()`` cannot
+    be keyed (it raises ``TypeError``, or the settings are not JSON)."""
     directory = cache_dir()
+    if directory is None:
+        return None
     try:
-        name = cache_key(kind, settings) if directory is not None else None
+        return directory / cache_key(kind, settings())
     except TypeError:
-        name = None
-    if directory is None or name is None:
+        return None
+
+
+def _copy(src: Path, dst: Path) -> None:
+    """``src``'s bytes to ``dst``, written atomically."""
+    with atomic_file(dst, "wb") as out, open(src, "rb") as f:
+        shutil.copyfileobj(f, out, length=2**22)
+
+
+def cached_json(kind: str, settings: Callable[[], Mapping[str, Any]], compute: Callable[[], dict]) -> tuple[dict, bool]:
+    """``(compute(), False)``, stored under ``settings()``; or ``(the stored dict, True)`` when an
+    entry of the same settings and code exists. Off, or with settings that cannot be keyed:
+    computed."""
+    entry = _entry(kind, settings)
+    if entry is None:
         return compute(), False
-    path = directory / f"{name}.json"
+    path = entry.with_name(entry.name + ".json")
     try:
         stored = json.loads(path.read_text())
         if isinstance(stored, dict):
@@ -169,36 +184,30 @@ def cached_json(kind: str, settings: Mapping[str, Any], compute: Callable[[], di
 
 
 def cached_file(
-    kind: str, settings: Mapping[str, Any], target: Path, produce: Callable[[Path], dict], suffix: str = ""
+    kind: str,
+    settings: Callable[[], Mapping[str, Any]],
+    target: Path,
+    produce: Callable[[Path], dict],
+    suffix: str = "",
 ) -> tuple[dict, bool]:
     """A file ``target`` as ``produce(target)`` writes it (returning a JSON-serialisable dict of
-    facts about it), or copied from the cache when an entry of the same settings and code exists.
-    Returns ``(facts, hit)``. Off, or with settings that are not JSON: produced."""
-    directory = cache_dir()
-    try:
-        name = cache_key(kind, settings) if directory is not None else None
-    except TypeError:
-        name = None
-    if directory is None or name is None:
+    facts about it), or copied from the cache when an entry of the same ``settings()`` and code
+    exists. Returns ``(facts, hit)``. Off, or with settings that cannot be keyed: produced."""
+    entry = _entry(kind, settings)
+    if entry is None:
         return produce(target), False
-    data, facts_path = directory / f"{name}{suffix}", directory / f"{name}.json"
+    data, facts_path = entry.with_name(entry.name + suffix), entry.with_name(entry.name + ".json")
     try:
         facts = json.loads(facts_path.read_text())
         if isinstance(facts, dict) and data.is_file():
-            with atomic_file(target, "wb") as out, open(data, "rb") as src:
-                shutil.copyfileobj(src, out, length=2**22)
+            _copy(data, target)
             _touch(data)
             _touch(facts_path)
             return facts, True
     except (OSError, ValueError):
         pass
     facts = produce(target)
-
-    def store(p: Path) -> None:
-        with atomic_file(p, "wb") as out, open(target, "rb") as src:
-            shutil.copyfileobj(src, out, length=2**22)
-
-    if _store(data, store):
+    if _store(data, lambda p: _copy(target, p)):
         _store(facts_path, lambda p: write_json(p, facts))
     return facts, False
 

@@ -66,7 +66,7 @@ def check_dataset_reward(path, meta, env) -> None:
 
 def collect_new_dataset(env, seed: int, path: Path, log=print) -> bool:
     """Write a run's dataset to ``path``: :data:`DEMO_EPISODES` scripted episodes of ``env`` on
-    the key ``10_000 + seed`` (:data:`DEMO_KEY_OFFSET`), or their copy from the result cache
+    the key ``DEMO_KEY_OFFSET + seed``, or their copy from the result cache
     (:mod:`dcdac_jax.result_cache`) when the same code collected them before. Returns whether it
     was a copy."""
     from dcdac_jax.demo.collect import COLLECT_LANES, collect_to_file
@@ -81,12 +81,10 @@ def collect_new_dataset(env, seed: int, path: Path, log=print) -> bool:
         )
         return {"episodes": st["episodes"], "goals": st["goals"]}
 
-    try:
-        settings = {**env_settings(env, env.default_params), "episodes": DEMO_EPISODES, "lanes": COLLECT_LANES,
-                    "seed": DEMO_KEY_OFFSET + seed}  # fmt: skip
-    except TypeError:  # parameters that are not plain scalars: not cached
-        collect(path)
-        return False
+    def settings() -> dict:  # TypeError for parameters that are not plain scalars: not cached
+        return {**env_settings(env, env.default_params), "episodes": DEMO_EPISODES, "lanes": COLLECT_LANES,
+                "seed": DEMO_KEY_OFFSET + seed}  # fmt: skip
+
     facts, hit = cached_file("demos", settings, path, collect, suffix=".npz")
     if hit:
         log(
