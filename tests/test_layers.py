@@ -31,6 +31,7 @@ LAYERS = {
     "adapters": 4,
     "hfo": 5,
     "sweep": 5,
+    "sweep_report": 5,
     "cli": 6,
 }
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import dcdac_jax.sweep as sweep_mod
+import dcdac_jax.sweep_report as sweep_report
 from dcdac_jax.cli import main
 from dcdac_jax.logs import trailing_mean, window_chunks
 from dcdac_jax.sweep import parse_grid, plan
@@ -183,7 +184,7 @@ def test_named_variants_cross_the_grid_and_bad_names_stop(tmp_path):
     assert [v[0] for v in sweep.variants] == ["fixed-lr0.001", "fixed-lr0.002", "imp-lr0.001", "imp-lr0.002"]
     assert sweep.variants[0][2].beta.schedule == "fixed" and sweep.variants[3][2].algo == "impala"
     assert sweep.variants[3][2].lr == 0.002 and sweep.spec()["variants"]["imp"] == ["algo=impala"]
-    sweep_mod._write_results(tmp_path, sweep, {"runs": [], "demonstrator": {"goal_rate": 0.1, "ci95_low": 0.05,
+    sweep_report.write_results(tmp_path, sweep, {"runs": [], "demonstrator": {"goal_rate": 0.1, "ci95_low": 0.05,
                              "ci95_high": 0.15, "episodes": 10}, "left_alone": []})  # fmt: skip
     md = (tmp_path / "results.md").read_text()
     assert "Variants: fixed (beta.schedule=fixed); imp (algo=impala)" in md and "| imp-lr0.002 | - | not run |" in md
